@@ -1,0 +1,1 @@
+"""Adaptive motion/force controller node and reference trajectory node."""

@@ -1,0 +1,5 @@
+"""trajectory_node: not implemented yet (work in progress, see the open issues)."""
+
+
+def main(args=None) -> None:
+    raise SystemExit("trajectory_node is not implemented yet")

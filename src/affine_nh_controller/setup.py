@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = 'affine_nh_controller'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='affine_nh maintainers',
+    maintainer_email='maintainers@example.com',
+    description='Adaptive motion/force controller node and reference trajectory node.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'controller_node = affine_nh_controller.controller_node:main',
+            'trajectory_node = affine_nh_controller.trajectory_node:main',
+        ],
+    },
+)

@@ -1,0 +1,5 @@
+"""plant_node: not implemented yet (work in progress, see the open issues)."""
+
+
+def main(args=None) -> None:
+    raise SystemExit("plant_node is not implemented yet")
