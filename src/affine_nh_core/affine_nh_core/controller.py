@@ -1,0 +1,204 @@
+"""The adaptive motion/force controller of the paper: eq. (11)-(13), (15), (19), (20), Remark 4.
+
+At each sample k (period Ts, t_k = k Ts, k = 0 right after construction or reset):
+
+    e1 = z_d - z,   e1' = z_d' - z',   e2 = e1' + alpha1 e1                 (11), (13)
+    e_lambda = lambda - lambda_d,  lambda_c = lambda_d - k_lambda e_lambda  (12), (15)
+    Theta_hat_k = Theta_hat_0 + (|e2_k|_1 - |e2_0|_1)/gamma
+                  + (alpha2/gamma) trapz(|e2|_1, 0..k)                       Remark 4 / (20)
+    mu_k = (ks + 1)(e2_k - e2_0)
+           + trapz((ks + 1) alpha2 e2 + Theta_hat sgn(e2), 0..k)             (19), so mu_0 = 0
+    tau = (S^T B)^-1 (M1 z_d'' + V1 z_d' + G1 + mu)                          (15) projected with S^T
+
+with M1 = S^T M0, V1 = S^T V0, G1 = S^T G0 of the NOMINAL model (M0 = M_nom S,
+V0 = M_nom S' + V_nom S, G0 = M_nom eta' + V_nom eta + G_nom) at the measured q, q', and
+S^T S1^T = I.  Under this projection the -J lambda_c term of (15) vanishes (S^T J = 0): the
+multiplier is not steered by k_lambda.  lambda_c is reported as `multiplier_command` only; e_lambda
+stays bounded because the physics bounds it (Theorem 1 (iii)).  The integrals are kept in
+incremental (telescoped) form, identical to the closed forms above for constant gains.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ._validate import all_finite, as_list, as_scalar
+from .errors import ConfigError, InvalidInputError, SingularInputMatrixError, format_vector, AffineNHError
+from .model import ConstrainedModel, condition_number_small, solve_small
+
+#: Default bound on cond(S^T B) above which the controller refuses to invert it.  With the paper's
+#: B, cond = 1/|sin 2 theta|, so 100 rejects |theta| < 0.005 rad around 0 and pi/2: tau would be
+#: amplified by more than 100x there.
+DEFAULT_SINGULARITY_CONDITION_MAX = 100.0
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Design gains; the proof of Theorem 1 needs alpha1 > 1/2, alpha2 > 1, ks > 0, gamma > 0."""
+
+    alpha1: float = 1.0
+    alpha2: float = 2.0
+    ks: float = 1.0
+    k_lambda: float = 2.0
+    gamma: float = 10.0
+    theta_hat0: float = 1.0
+
+    def validate(self) -> "ControllerGains":
+        """Return self if every gain is in range, else raise ConfigError naming the key."""
+        rules = {
+            "alpha1": (lambda v: v > 0.5, "must be > 0.5 (proof of Theorem 1)"),
+            "alpha2": (lambda v: v > 1.0, "must be > 1 (proof of Theorem 1)"),
+            "ks": (lambda v: v > 0.0, "must be > 0 (proof of Theorem 1)"),
+            "k_lambda": (lambda v: v >= 0.0, "must be >= 0"),
+            "gamma": (lambda v: v > 0.0, "must be > 0 (adaptation rate 1/gamma, eq. 20)"),
+            "theta_hat0": (lambda v: v >= 0.0, "must be >= 0 (estimate of a positive bound)"),
+        }
+        for key, (ok, text) in rules.items():
+            value = getattr(self, key)
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise ConfigError(f"controller.{key}", f"must be a number, got {value!r}") from None
+            if not math.isfinite(v):
+                raise ConfigError(f"controller.{key}", f"must be finite, got {value!r}")
+            if not ok(v):
+                raise ConfigError(f"controller.{key}", f"{text}, got {value!r}")
+        return self
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """Everything the controller computed at one sample (numpy arrays, theta_hat a float)."""
+
+    tau: np.ndarray
+    e1: np.ndarray
+    e1_dot: np.ndarray
+    e2: np.ndarray
+    mu: np.ndarray
+    theta_hat: float
+    multiplier_error: np.ndarray
+    multiplier_command: np.ndarray
+    condition_number: float = 1.0
+    step: int = 0
+
+
+def _sgn(v: float) -> float:
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+
+
+class AdaptiveController:
+    """Adaptive tracking controller at a fixed sample period; see the module docstring."""
+
+    def __init__(self, nominal_model: ConstrainedModel, gains: ControllerGains, control_period: float,
+                 singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX):
+        self.nominal_model = nominal_model
+        if nominal_model.r != nominal_model.k:
+            raise InvalidInputError(f"nominal_model: S^T B must be square, got r={nominal_model.r}, "
+                                    f"n-m={nominal_model.k}")
+        self.control_period = as_scalar("control_period", control_period)
+        if self.control_period <= 0.0:
+            raise InvalidInputError(f"control_period: must be > 0, got {control_period!r}")
+        cmax = as_scalar("singularity_condition_max", singularity_condition_max)
+        if cmax <= 1.0:
+            raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {singularity_condition_max!r}")
+        self.singularity_condition_max = cmax
+        self.gains = gains.validate()
+        self.reset()
+
+    # ---- public API -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the integrals: the next update is t = 0 of eq. (19) (mu = 0, Theta_hat = Theta_hat0)."""
+        self._step = 0
+        self._e2_prev = None
+        self._l1_prev = 0.0
+        self._f_prev = None
+        self._mu = [0.0] * self.nominal_model.k
+        self._theta_hat = float(self.gains.theta_hat0)
+
+    def set_gains(self, gains: ControllerGains) -> None:
+        """Replace the gains (validated; on ConfigError the old gains stay). Integrals continue."""
+        self.gains = gains.validate()
+
+    @property
+    def step_count(self) -> int:
+        """Number of accepted updates since construction/reset."""
+        return self._step
+
+    @property
+    def theta_hat(self) -> float:
+        return self._theta_hat
+
+    @property
+    def mu(self) -> np.ndarray:
+        return np.array(self._mu)
+
+    def update(self, q, q_dot, z, z_dot, multiplier, reference_sample) -> ControllerOutput:
+        """One control period.  Validates every input (InvalidInputError names it) and raises
+        SingularInputMatrixError when cond(S^T B) exceeds the threshold; then the state is untouched."""
+        mdl = self.nominal_model
+        n, k, m = mdl.n, mdl.k, mdl.m
+        args = (as_list("q", q, n), as_list("q_dot", q_dot, n), as_list("z", z, k), as_list("z_dot", z_dot, k),
+                as_list("multiplier", multiplier, m),
+                as_list("reference z_d", reference_sample.z_d, k),
+                as_list("reference z_d_dot", reference_sample.z_d_dot, k),
+                as_list("reference z_d_ddot", reference_sample.z_d_ddot, k),
+                as_list("reference multiplier_d", reference_sample.multiplier_d, m))
+        tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond = self._update(*args)
+        return ControllerOutput(np.array(tau), np.array(e1), np.array(e1_dot), np.array(e2), np.array(mu),
+                                theta_hat, np.array(e_lam), np.array(lam_c), cond, self._step - 1)
+
+    # ---- fast internals (lists of floats; used by update and by the offline closed loop) -----
+    def _update(self, q, q_dot, z, z_dot, lam, z_d, z_d_dot, z_d_ddot, lam_d):
+        if not all_finite(q, q_dot, z, z_dot, lam, z_d, z_d_dot, z_d_ddot, lam_d):
+            names = ("q", "q_dot", "z", "z_dot", "multiplier", "reference z_d", "reference z_d_dot",
+                     "reference z_d_ddot", "reference multiplier_d")
+            for name, v in zip(names, (q, q_dot, z, z_dot, lam, z_d, z_d_dot, z_d_ddot, lam_d)):
+                as_list(name, v)
+        g = self.gains
+        a1, a2, ks1, gam = g.alpha1, g.alpha2, g.ks + 1.0, g.gamma
+        Ts = self.control_period
+        k = len(z)
+        rk = range(k)
+        e1 = [z_d[i] - z[i] for i in rk]                                   # (11)
+        e1_dot = [z_d_dot[i] - z_dot[i] for i in rk]
+        e2 = [e1_dot[i] + a1 * e1[i] for i in rk]                          # (13)
+        l1 = sum(abs(v) for v in e2)
+        if self._step == 0:
+            theta_hat = float(g.theta_hat0)
+            mu = [0.0] * k                                                 # (19) at t = 0
+            f = [ks1 * a2 * e2[i] + theta_hat * _sgn(e2[i]) for i in rk]
+        else:
+            # Remark 4 closed form of (20), trapezoidal rule on the samples
+            theta_hat = (self._theta_hat + (l1 - self._l1_prev) / gam
+                         + (a2 / gam) * 0.5 * Ts * (self._l1_prev + l1))
+            f = [ks1 * a2 * e2[i] + theta_hat * _sgn(e2[i]) for i in rk]  # integrand of (19)
+            fp, e2p, mup = self._f_prev, self._e2_prev, self._mu
+            mu = [mup[i] + ks1 * (e2[i] - e2p[i]) + 0.5 * Ts * (fp[i] + f[i]) for i in rk]
+        M1, V1, G1, B1 = self.nominal_model.reduced_terms(q, q_dot)
+        cond = condition_number_small(B1)
+        if not cond <= self.singularity_condition_max:
+            raise SingularInputMatrixError(
+                f"S(q)^T B(q) is (near) singular at q={format_vector(q)}: condition number {cond:.3g} "
+                f"exceeds controller.singularity_condition_max={self.singularity_condition_max:.3g}",
+                q=q, condition_number=cond)
+        rhs = [sum(M1[i][j] * z_d_ddot[j] + V1[i][j] * z_d_dot[j] for j in rk) + G1[i] + mu[i] for i in rk]
+        tau = solve_small(B1, rhs)                                         # (15) with S^T, S^T S1^T = I
+        if not all_finite(tau):
+            raise AffineNHError(f"non-finite tau {format_vector(tau)} at q={format_vector(q)}")
+        e_lam = [lam[i] - lam_d[i] for i in range(len(lam))]               # (12)
+        lam_c = [lam_d[i] - g.k_lambda * e_lam[i] for i in range(len(lam))]
+        # commit
+        self._step += 1
+        self._theta_hat = theta_hat
+        self._mu = mu
+        self._f_prev = f
+        self._e2_prev = e2
+        self._l1_prev = l1
+        return tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond
+
+
+def with_gain(gains: ControllerGains, **changes) -> ControllerGains:
+    """Copy of `gains` with some fields changed (validated)."""
+    return replace(gains, **changes).validate()

@@ -1,0 +1,161 @@
+"""The exact constrained plant: integrates (q, z, z') in reduced coordinates.
+
+    q'  = S(q) z' + eta(q)                                             (7)
+    S^T M S z'' = S^T (B tau - M (S' z' + eta') - V q' - G)            (8) projected with S^T
+    J lambda = M q'' + V q' + G - B tau   (least squares, m x m)        (1)
+
+Every admissible velocity satisfies the constraint (2) by construction, so J^T q' - A stays at
+rounding level with no Baumgarte terms.  tau is held (zero-order hold) over each `advance`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import all_finite, as_list, as_scalar
+from .errors import InvalidInputError, SimulationDivergedError, format_vector
+from .model import ConstrainedModel
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """State of the plant at time t (numpy arrays; multiplier uses the tau held before t)."""
+
+    t: float
+    q: np.ndarray
+    q_dot: np.ndarray
+    z: np.ndarray
+    z_dot: np.ndarray
+    multiplier: np.ndarray
+    constraint_residual: np.ndarray
+
+
+class ConstrainedPlant:
+    """Simulated plant of a ConstrainedModel, fixed-step RK4 (default) or scipy solve_ivp ("scipy")."""
+
+    METHODS = ("rk4", "scipy")
+
+    def __init__(self, model: ConstrainedModel, q0, z0, z_dot0, integrator_dt: float,
+                 method: str = "rk4", t0: float = 0.0, rtol: float = 1e-10, atol: float = 1e-12):
+        self.model = model
+        if method not in self.METHODS:
+            raise InvalidInputError(f"method: must be one of {self.METHODS}, got {method!r}")
+        self.method = method
+        self.integrator_dt = as_scalar("integrator_dt", integrator_dt)
+        if self.integrator_dt <= 0.0:
+            raise InvalidInputError(f"integrator_dt: must be > 0, got {integrator_dt!r}")
+        self.rtol, self.atol = float(rtol), float(atol)
+        self.reset(q0, z0, z_dot0, t0)
+
+    # ---- public API -------------------------------------------------------------------------
+    def reset(self, q0, z0, z_dot0, t0: float = 0.0) -> None:
+        """Set the state; the held tau is zero until the first advance."""
+        model = self.model
+        q = as_list("q0", q0, model.n)
+        z = as_list("z0", z0, model.k)
+        z_dot = as_list("z_dot0", z_dot0, model.k)
+        self._t = as_scalar("t0", t0)
+        self._q, self._z, self._z_dot = q, z, z_dot
+        self._tau = [0.0] * model.r
+        self._update_outputs()
+        self._state_cache = None
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    @property
+    def state(self) -> PlantState:
+        if self._state_cache is None:
+            self._state_cache = PlantState(self._t, np.array(self._q), np.array(self._q_dot), np.array(self._z),
+                                           np.array(self._z_dot), np.array(self._multiplier),
+                                           np.array(self._residual))
+        return self._state_cache
+
+    def advance(self, tau, duration: float) -> PlantState:
+        """Hold tau for `duration` seconds and return the new state.
+
+        Substeps: ceil(duration / integrator_dt) equal steps (exactly integrator_dt when it divides
+        duration).  Raises InvalidInputError for bad tau/duration and SimulationDivergedError if the
+        state becomes non-finite; in both cases the plant state is unchanged.
+        """
+        tau_l = as_list("tau", tau, self.model.r)
+        duration = as_scalar("duration", duration)
+        if duration <= 0.0:
+            raise InvalidInputError(f"duration: must be > 0, got {duration}")
+        self._advance(tau_l, duration)
+        return self.state
+
+    # ---- fast internals (lists of floats) ---------------------------------------------------
+    def _substeps(self, duration: float) -> int:
+        return max(1, int(math.ceil(duration / self.integrator_dt - 1e-9)))
+
+    def _advance(self, tau: list, duration: float) -> None:
+        if self.method == "scipy":
+            q, z, z_dot = self._advance_scipy(tau, duration)
+        else:
+            q, z, z_dot = self._advance_rk4(tau, duration)
+        if not all_finite(q, z, z_dot):
+            raise SimulationDivergedError(
+                f"plant state became non-finite over [{self._t:.6g}, {self._t + duration:.6g}] s with "
+                f"tau={format_vector(tau)}: q={format_vector(q)}, z_dot={format_vector(z_dot)}")
+        self._q, self._z, self._z_dot = q, z, z_dot
+        self._tau = tau
+        self._t += duration
+        self._update_outputs()
+        self._state_cache = None
+
+    def _update_outputs(self) -> None:
+        """q', lambda (with the held tau) and the constraint residual at the current state."""
+        model = self.model
+        q_dot, z_ddot = model.reduced_rhs(self._q, self._z_dot, self._tau)
+        self._q_dot = q_dot
+        self._multiplier = model.multiplier(self._q, self._z_dot, z_ddot, self._tau)
+        self._residual = model.constraint_residual(self._q, q_dot)
+
+    def _advance_rk4(self, tau, duration):
+        rhs = self.model.reduced_rhs
+        n_sub = self._substeps(duration)
+        h = duration / n_sub
+        h2, h6 = 0.5 * h, h / 6.0
+        q, z, zd = self._q, self._z, self._z_dot
+        n, k = len(q), len(z)
+        rn, rk = range(n), range(k)
+        for _ in range(n_sub):
+            # y = (q, z, z'), y' = (q', z', z'')
+            k1q, k1a = rhs(q, zd, tau)
+            k1z = zd
+            q2 = [q[i] + h2 * k1q[i] for i in rn]
+            zd2 = [zd[i] + h2 * k1a[i] for i in rk]
+            k2q, k2a = rhs(q2, zd2, tau)
+            q3 = [q[i] + h2 * k2q[i] for i in rn]
+            zd3 = [zd[i] + h2 * k2a[i] for i in rk]
+            k3q, k3a = rhs(q3, zd3, tau)
+            q4 = [q[i] + h * k3q[i] for i in rn]
+            zd4 = [zd[i] + h * k3a[i] for i in rk]
+            k4q, k4a = rhs(q4, zd4, tau)
+            q = [q[i] + h6 * (k1q[i] + 2.0 * (k2q[i] + k3q[i]) + k4q[i]) for i in rn]
+            z = [z[i] + h6 * (k1z[i] + 2.0 * (zd2[i] + zd3[i]) + zd4[i]) for i in rk]
+            zd = [zd[i] + h6 * (k1a[i] + 2.0 * (k2a[i] + k3a[i]) + k4a[i]) for i in rk]
+        return q, z, zd
+
+    def _advance_scipy(self, tau, duration):
+        from scipy.integrate import solve_ivp
+
+        model = self.model
+        n, k = model.n, model.k
+
+        def f(_t, y):
+            q, zd = y[:n].tolist(), y[n + k:].tolist()
+            q_dot, z_ddot = model.reduced_rhs(q, zd, tau)
+            return np.concatenate([q_dot, zd, z_ddot])
+
+        y0 = np.concatenate([self._q, self._z, self._z_dot])
+        sol = solve_ivp(f, (self._t, self._t + duration), y0, method="DOP853", rtol=self.rtol, atol=self.atol,
+                        max_step=self.integrator_dt * 10)
+        if not sol.success:
+            raise SimulationDivergedError(f"solve_ivp failed at t={self._t:.6g}: {sol.message}")
+        y = sol.y[:, -1]
+        return y[:n].tolist(), y[n:n + k].tolist(), y[n + k:].tolist()
