@@ -1,0 +1,200 @@
+"""Start ROS executables as real subprocesses (the way `ros2 run` resolves them) and stop them cleanly.
+
+    from helpers import RosProcess, executable_path
+
+    proc = RosProcess.ros_run("affine_nh_sim", "plant_node", "--ros-args", "-p", "mode:=lockstep",
+                              domain_id=ros_domain, log_path=tmp_path / "plant.log")
+    proc.wait_for_output(r"ready", timeout=20)
+    ...
+    proc.stop()                      # SIGINT, then SIGTERM, then SIGKILL, each with a timeout
+    print(proc.output())             # everything it wrote to stdout and stderr
+
+The `ros_process` fixture of conftest.py wraps this: it passes the test's `ros_domain`, stops every
+process it started at teardown and prints their output when the test failed.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+_PR_SET_PDEATHSIG = 1
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """`<ament index prefix of package>/lib/<package>/<executable>`, what `ros2 run` executes."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError as exc:
+        raise RuntimeError(
+            f"package {package!r} is not in the ament index (AMENT_PREFIX_PATH="
+            f"{os.environ.get('AMENT_PREFIX_PATH', '')!r}); run scripts/setup.sh and source scripts/env.sh"
+        ) from exc
+    path = Path(prefix) / "lib" / package / executable
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        available = sorted(p.name for p in (Path(prefix) / "lib" / package).glob("*")) if (
+            Path(prefix) / "lib" / package).is_dir() else []
+        raise RuntimeError(f"no executable {executable!r} in {path.parent} (found: {available}); "
+                           "is it declared in setup.py entry_points and was scripts/setup.sh run since?")
+    return path
+
+
+def ros_environment(domain_id: int | None, extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The current environment with the ROS domain, localhost-only discovery and unbuffered output."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+    if extra:
+        env.update(extra)
+    return env
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    os.setsid()  # own process group: signals reach its children too, and not pytest's Ctrl-C
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)  # no orphan keeps a test domain busy
+    except Exception:
+        pass
+
+
+class RosProcess:
+    """A running subprocess whose merged stdout/stderr goes to a log file (no pipe to fill up)."""
+
+    def __init__(self, argv: Sequence[str | os.PathLike], *, domain_id: int | None,
+                 env: Mapping[str, str] | None = None, log_path: str | os.PathLike | None = None,
+                 name: str | None = None, cwd: str | os.PathLike | None = None) -> None:
+        self.argv = [str(a) for a in argv]
+        self.name = name or Path(self.argv[0]).name
+        self.domain_id = domain_id
+        if log_path is None:
+            fd, log_path = tempfile.mkstemp(prefix=f"affine_nh_{self.name}_", suffix=".log")
+            os.close(fd)
+        self.log_path = Path(log_path)
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "wb")
+        self.returncode: int | None = None
+        self.popen = subprocess.Popen(
+            self.argv, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
+            env=ros_environment(domain_id, env), cwd=cwd, preexec_fn=_die_with_parent,
+        )
+        self.pid = self.popen.pid
+
+    # -- constructors ---------------------------------------------------------------------------
+    @classmethod
+    def ros_run(cls, package: str, executable: str, *args: str, domain_id: int | None,
+                **kwargs) -> "RosProcess":
+        """Like `ros2 run package executable args...`."""
+        kwargs.setdefault("name", executable)
+        return cls([executable_path(package, executable), *args], domain_id=domain_id, **kwargs)
+
+    @classmethod
+    def python(cls, script: str | os.PathLike, *args: str, domain_id: int | None,
+               **kwargs) -> "RosProcess":
+        """Run a Python script with this interpreter (for test-side publisher/subscriber processes)."""
+        kwargs.setdefault("name", Path(script).stem)
+        return cls([sys.executable, str(script), *args], domain_id=domain_id, **kwargs)
+
+    # -- state ----------------------------------------------------------------------------------
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            self.returncode = self.popen.poll()
+        return self.returncode
+
+    @property
+    def running(self) -> bool:
+        return self.poll() is None
+
+    def output(self) -> str:
+        """Everything the process has written so far (stdout and stderr interleaved)."""
+        try:
+            self._log.flush()
+        except ValueError:
+            pass
+        return self.log_path.read_bytes().decode("utf-8", errors="replace")
+
+    def describe(self) -> str:
+        """A block for failure messages: command, domain, exit code and the whole output."""
+        return (f"--- {self.name} (pid {self.pid}, ROS_DOMAIN_ID={self.domain_id}, "
+                f"exit code {self.poll()}) ---\n$ {' '.join(self.argv)}\n{self.output()}"
+                f"--- end of {self.name} ---")
+
+    def wait_for_output(self, pattern: str, timeout: float) -> re.Match:
+        """Wait until the output matches the regex `pattern`; fail with the output if it never does."""
+        regex = re.compile(pattern, re.MULTILINE)
+        deadline = time.monotonic() + timeout
+        while True:
+            match = regex.search(self.output())
+            if match:
+                return match
+            if not self.running:
+                raise AssertionError(f"{self.name} exited before printing /{pattern}/:\n{self.describe()}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{self.name} did not print /{pattern}/ within {timeout} s:\n"
+                                     f"{self.describe()}")
+            time.sleep(0.05)
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to exit on its own; fail with its output if it does not."""
+        try:
+            self.returncode = self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{self.name} still running after {timeout} s:\n{self.describe()}") from None
+        return self.returncode
+
+    # -- stopping -------------------------------------------------------------------------------
+    def _signal(self, sig: int) -> None:
+        try:
+            os.killpg(self.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            try:
+                self.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, sigint_timeout: float = 10.0, sigterm_timeout: float = 5.0,
+             sigkill_timeout: float = 5.0) -> int:
+        """SIGINT (rclpy's clean shutdown), then SIGTERM, then SIGKILL; returns the exit code."""
+        for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
+                             (signal.SIGKILL, sigkill_timeout)):
+            if self.poll() is not None:
+                break
+            self._signal(sig)
+            try:
+                self.returncode = self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                continue
+        if self.poll() is None:
+            raise RuntimeError(f"{self.name} (pid {self.pid}) survived SIGKILL")
+        self._signal(signal.SIGKILL)  # leftovers in its process group, if any
+        try:
+            self._log.close()
+        except Exception:
+            pass
+        return self.returncode
+
+    def __enter__(self) -> "RosProcess":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def stop_all(processes: Iterable[RosProcess]) -> None:
+    """Stop processes in reverse start order, ignoring any that have already exited."""
+    for proc in reversed(list(processes)):
+        proc.stop()
