@@ -1,0 +1,399 @@
+"""Run configuration: one YAML format (sections plant / controller / reference / run) for every run,
+offline and in ROS (flattened to parameters with the same dotted names: `plant.m`, ...).
+
+Precedence in `load_config`: built-in defaults (the paper's Section 4) < named scenario < YAML
+file < overrides.  Unknown keys and out-of-range values raise ConfigError naming the key.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, asdict
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from .errors import ConfigError, AffineNHError
+
+SYSTEMS = ("boat_on_river", "wheeled_robot")
+STREAMS = ("linear", "uniform", "parabolic")
+INTEGRATORS = ("rk4", "scipy")
+REFERENCE_TYPES = ("paper_sinusoid", "sinusoid", "constant", "quintic")
+INPUT_MATRICES = {"boat_on_river": ("paper", "heading"), "wheeled_robot": ("differential_drive", "heading")}
+
+
+@dataclass
+class PlantConfig:
+    """The true (simulated) system and its initial state."""
+
+    system: str = "boat_on_river"        # boat_on_river | wheeled_robot
+    m: float = 1.0                       # kg, nominal mass of the vehicle
+    I: float = 1.0                       # kg m^2, nominal yaw inertia
+    m0: float = 0.1                      # kg, unknown payload mass (the uncertainty)
+    I0: float = 0.1                      # kg m^2, unknown payload inertia
+    stream: str = "linear"               # boat: linear C = c x | uniform C = c | parabolic (peak c)
+    stream_c: float = 1.0                # linear: 1/s; uniform, parabolic: m/s
+    river_width: float = 10.0            # m, parabolic stream: banks at x = 0 and x = river_width
+    input_matrix: str = "paper"          # boat: paper | heading; wheeled_robot: differential_drive | heading
+    wheel_radius: float = 0.1            # m, wheeled_robot
+    axle_half_width: float = 0.25        # m, wheeled_robot
+    q0: list = field(default_factory=lambda: [-1.0, 0.0, 0.5])   # boat [y, x, theta]: theta(0) = z2(0)
+    z0: list = field(default_factory=lambda: [0.5, 0.5])
+    z_dot0: list = field(default_factory=lambda: [0.5, 0.5])
+    integrator: str = "rk4"              # rk4 (fixed step, ZOH tau) | scipy (solve_ivp DOP853)
+
+
+@dataclass
+class ControllerConfig:
+    """Gains of eq. (15), (19), (20) and the controller's nominal model."""
+
+    alpha1: float = 1.0
+    alpha2: float = 2.0
+    ks: float = 1.0
+    k_lambda: float = 2.0
+    gamma: float = 10.0
+    theta_hat0: float = 1.0
+    nominal_m: float = 1.0
+    nominal_I: float = 1.0
+    singularity_condition_max: float = 100.0   # cond(S^T B) above this raises SingularInputMatrixError
+
+
+@dataclass
+class ReferenceConfig:
+    """Desired motion z_d(t) and multiplier lambda_d; q_d0 starts the q_d path of eq. (7)."""
+
+    type: str = "paper_sinusoid"         # paper_sinusoid | sinusoid | constant | quintic
+    multiplier_d: list = field(default_factory=lambda: [5.0])
+    q_d0: list = field(default_factory=lambda: [-1.0, 0.0, math.pi / 4.0])
+    # sinusoid: z_d = offset + slope t + amplitude sin(omega t + phase)  (defaults: the paper's)
+    offset: list = field(default_factory=lambda: [2.0, math.pi / 4.0])
+    slope: list = field(default_factory=lambda: [0.0, 0.0])
+    amplitude: list = field(default_factory=lambda: [math.sqrt(2.0), 0.0])
+    omega: list = field(default_factory=lambda: [1.0, 1.0])
+    phase: list = field(default_factory=lambda: [0.0, 0.0])
+    # constant
+    z_d: list = field(default_factory=lambda: [2.0, math.pi / 4.0])
+    # quintic (rest-to-rest from z_start at t_start to z_end at t_end)
+    z_start: list = field(default_factory=lambda: [0.0, math.pi / 4.0])
+    z_end: list = field(default_factory=lambda: [5.0, math.pi / 4.0])
+    t_start: float = 0.0
+    t_end: float = 10.0
+
+
+@dataclass
+class RunSection:
+    duration: float = 20.0               # s
+    control_rate_hz: float = 1000.0      # Hz, Ts = 1 / control_rate_hz
+    integrator_dt: float = 0.001         # s, plant RK4 step; must divide Ts
+
+
+SECTIONS = {"plant": PlantConfig, "controller": ControllerConfig, "reference": ReferenceConfig, "run": RunSection}
+
+# Named scenarios: flat overrides on top of the defaults (which are the paper's Section 4).
+SCENARIOS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "paper_heading_b": {"plant.input_matrix": "heading"},
+    "wheeled_robot": {
+        # a 4 kg robot with a 0.5 kg payload.  The paper's ks = 1 is too low for it: the linear part
+        # of the loop, m s^3 + (ks+1)(s^2 + (a1+a2) s + a1 a2), is Hurwitz only if
+        # (ks+1)(a1+a2) > m a1 a2 (Routh), i.e. ks > 2 here; ks = 10 gives a wide margin.
+        "plant.system": "wheeled_robot", "plant.m": 4.0, "plant.I": 0.5, "plant.m0": 0.5, "plant.I0": 0.05,
+        "plant.input_matrix": "differential_drive", "plant.q0": [0.0, 0.0, 0.2], "plant.z0": [0.0, 0.2],
+        "plant.z_dot0": [0.0, 0.0], "controller.nominal_m": 4.0, "controller.nominal_I": 0.5,
+        "controller.ks": 10.0,
+        "reference.type": "sinusoid", "reference.offset": [0.5, 0.0], "reference.slope": [0.5, 0.0],
+        "reference.amplitude": [0.0, 0.5], "reference.omega": [1.0, 0.5], "reference.phase": [0.0, 0.0],
+        "reference.multiplier_d": [0.0], "reference.q_d0": [0.5, 0.0, 0.0],
+    },
+    "parabolic_river": {
+        "plant.stream": "parabolic", "plant.stream_c": 1.0, "plant.river_width": 10.0,
+        "plant.q0": [0.0, 2.0, 0.5], "reference.type": "quintic", "reference.z_start": [0.0, math.pi / 4.0],
+        "reference.z_end": [8.0, math.pi / 4.0], "reference.t_start": 0.0, "reference.t_end": 15.0,
+        "reference.q_d0": [0.0, 2.0, math.pi / 4.0], "reference.multiplier_d": [0.0],
+    },
+}
+
+
+def _kind(section_cls, key):
+    for f in fields(section_cls):
+        if f.name == key:
+            default = f.default if f.default_factory is __import__("dataclasses").MISSING else f.default_factory()
+            return type(default)
+    return None
+
+
+def _coerce(key: str, kind, value, from_string: bool = False):
+    """Convert a YAML/parameter value to the field's type, or raise ConfigError naming `key`."""
+    if from_string and isinstance(value, str) and kind is not str:
+        try:
+            value = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ConfigError(key, f"cannot parse {value!r}: {exc}") from None
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, f"must be a string, got {value!r}")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(key, f"must be a number, got {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigError(key, f"must be finite, got {value!r}")
+        return v
+    if kind is list:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(key, f"must be a list of numbers, got {value!r}")
+        out = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(key, f"element {i} must be a number, got {v!r}")
+            if not math.isfinite(float(v)):
+                raise ConfigError(key, f"element {i} must be finite, got {v!r}")
+            out.append(float(v))
+        return out
+    raise ConfigError(key, "unsupported field type")  # pragma: no cover
+
+
+@dataclass
+class RunConfig:
+    """A complete, validated run configuration."""
+
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    run: RunSection = field(default_factory=RunSection)
+    scenario: str = "paper"
+
+    # ---- conversions ------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """Nested dict {section: {key: value}} (what the YAML file holds)."""
+        return {name: asdict(getattr(self, name)) for name in SECTIONS}
+
+    def to_flat_dict(self) -> dict:
+        """{"plant.m": 1.0, ...}: the ROS parameter names (lists of floats stay lists, strings stay strings)."""
+        return {f"{sec}.{key}": (list(v) if isinstance(v, list) else v)
+                for sec, d in self.to_dict().items() for key, v in d.items()}
+
+    @classmethod
+    def from_flat_dict(cls, d: Mapping[str, Any], base: "RunConfig | None" = None, scenario: str | None = None) -> "RunConfig":
+        """Build from dotted keys (missing keys keep `base`/defaults); validated, errors name the key."""
+        cfg = cls.from_dict({}, base=base)
+        cfg = _apply_flat(cfg, d, from_string=False)
+        if scenario is not None:
+            cfg.scenario = scenario
+        return cfg.validate()
+
+    @classmethod
+    def from_dict(cls, nested: Mapping[str, Any], base: "RunConfig | None" = None) -> "RunConfig":
+        """Build from a nested {section: {key: value}} mapping on top of `base` (not yet validated)."""
+        cfg = base.copy() if base is not None else cls()
+        if nested is None:
+            return cfg
+        if not isinstance(nested, Mapping):
+            raise ConfigError("<top level>", f"must be a mapping of sections {tuple(SECTIONS)}, got {type(nested).__name__}")
+        flat = {}
+        for sec, body in nested.items():
+            if sec not in SECTIONS:
+                raise ConfigError(str(sec), f"unknown section (known: {', '.join(SECTIONS)})")
+            if body is None:
+                continue
+            if not isinstance(body, Mapping):
+                raise ConfigError(str(sec), f"must be a mapping of keys, got {body!r}")
+            for key, value in body.items():
+                flat[f"{sec}.{key}"] = value
+        return _apply_flat(cfg, flat, from_string=False)
+
+    def copy(self) -> "RunConfig":
+        return RunConfig(PlantConfig(**asdict(self.plant)), ControllerConfig(**asdict(self.controller)),
+                         ReferenceConfig(**asdict(self.reference)), RunSection(**asdict(self.run)), self.scenario)
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
+
+    def save(self, path) -> None:
+        Path(path).write_text(f"# affine_nh run configuration (scenario: {self.scenario})\n" + self.to_yaml())
+
+    # ---- derived ----------------------------------------------------------------------------
+    @property
+    def control_period(self) -> float:
+        return 1.0 / self.run.control_rate_hz
+
+    @property
+    def samples(self) -> int:
+        return int(round(self.run.duration * self.run.control_rate_hz))
+
+    # ---- validation -------------------------------------------------------------------------
+    def validate(self) -> "RunConfig":
+        """Check every key; raise ConfigError naming the first offending key. Returns self."""
+        p, c, r, run = self.plant, self.controller, self.reference, self.run
+        if p.system not in SYSTEMS:
+            raise ConfigError("plant.system", f"must be one of {SYSTEMS}, got {p.system!r}")
+        for key in ("m", "I"):
+            if not getattr(p, key) > 0:
+                raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
+        for key in ("m0", "I0"):
+            if not getattr(p, key) >= 0:
+                raise ConfigError(f"plant.{key}", f"must be >= 0, got {getattr(p, key)!r}")
+        if p.stream not in STREAMS:
+            raise ConfigError("plant.stream", f"must be one of {STREAMS}, got {p.stream!r}")
+        if not p.river_width > 0:
+            raise ConfigError("plant.river_width", f"must be > 0, got {p.river_width!r}")
+        if p.input_matrix not in INPUT_MATRICES[p.system]:
+            raise ConfigError("plant.input_matrix",
+                              f"must be one of {INPUT_MATRICES[p.system]} for {p.system}, got {p.input_matrix!r}")
+        for key in ("wheel_radius", "axle_half_width"):
+            if not getattr(p, key) > 0:
+                raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
+        if p.integrator not in INTEGRATORS:
+            raise ConfigError("plant.integrator", f"must be one of {INTEGRATORS}, got {p.integrator!r}")
+        n, m, k = 3, 1, 2  # both built-in systems
+        for key, length in (("q0", n), ("z0", k), ("z_dot0", k)):
+            v = getattr(p, key)
+            if len(v) != length:
+                raise ConfigError(f"plant.{key}", f"must have {length} components for {p.system}, got {len(v)}: {v}")
+        # z2 = theta for both systems: the initial state must agree
+        if abs(p.z0[1] - p.q0[2]) > 1e-12:
+            raise ConfigError("plant.z0", f"z0[1] is the heading and must equal q0[2]={p.q0[2]!r}, got {p.z0[1]!r}")
+        # controller
+        from .controller import ControllerGains
+        ControllerGains(c.alpha1, c.alpha2, c.ks, c.k_lambda, c.gamma, c.theta_hat0).validate()
+        for key in ("nominal_m", "nominal_I"):
+            if not getattr(c, key) > 0:
+                raise ConfigError(f"controller.{key}", f"must be > 0, got {getattr(c, key)!r}")
+        if not c.singularity_condition_max > 1.0:
+            raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {c.singularity_condition_max!r}")
+        # reference
+        if r.type not in REFERENCE_TYPES:
+            raise ConfigError("reference.type", f"must be one of {REFERENCE_TYPES}, got {r.type!r}")
+        if len(r.multiplier_d) != m:
+            raise ConfigError("reference.multiplier_d", f"must have {m} components, got {len(r.multiplier_d)}")
+        if len(r.q_d0) != n:
+            raise ConfigError("reference.q_d0", f"must have {n} components, got {len(r.q_d0)}")
+        used = {"sinusoid": ("offset", "slope", "amplitude", "omega", "phase"), "constant": ("z_d",),
+                "quintic": ("z_start", "z_end"), "paper_sinusoid": ()}[r.type]
+        for key in used:
+            if len(getattr(r, key)) != k:
+                raise ConfigError(f"reference.{key}", f"must have {k} components, got {len(getattr(r, key))}")
+        if r.type == "quintic" and not r.t_end > r.t_start:
+            raise ConfigError("reference.t_end", f"must be > reference.t_start={r.t_start!r}, got {r.t_end!r}")
+        # run
+        if not run.duration > 0:
+            raise ConfigError("run.duration", f"must be > 0, got {run.duration!r}")
+        if not run.control_rate_hz > 0:
+            raise ConfigError("run.control_rate_hz", f"must be > 0, got {run.control_rate_hz!r}")
+        if not run.integrator_dt > 0:
+            raise ConfigError("run.integrator_dt", f"must be > 0, got {run.integrator_dt!r}")
+        Ts = 1.0 / run.control_rate_hz
+        ratio = Ts / run.integrator_dt
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ConfigError("run.integrator_dt",
+                              f"must divide the control period 1/control_rate_hz={Ts:.6g} s, got {run.integrator_dt!r}")
+        if self.samples < 1:
+            raise ConfigError("run.duration", f"gives no sample at {run.control_rate_hz} Hz: {run.duration!r}")
+        return self
+
+
+def _apply_flat(cfg: RunConfig, flat: Mapping[str, Any], from_string: bool) -> RunConfig:
+    for dotted, value in flat.items():
+        if not isinstance(dotted, str) or "." not in dotted:
+            raise ConfigError(str(dotted), "must be a dotted key 'section.key'")
+        sec, key = dotted.split(".", 1)
+        if sec not in SECTIONS:
+            raise ConfigError(dotted, f"unknown section {sec!r} (known: {', '.join(SECTIONS)})")
+        kind = _kind(SECTIONS[sec], key)
+        if kind is None:
+            known = ", ".join(f.name for f in fields(SECTIONS[sec]))
+            raise ConfigError(dotted, f"unknown key (known in {sec}: {known})")
+        setattr(getattr(cfg, sec), key, _coerce(dotted, kind, value, from_string))
+    return cfg
+
+
+def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario: str | None = None) -> RunConfig:
+    """Defaults (paper) < scenario < YAML file at `path` < overrides {"section.key": value}.
+
+    String override values (from a command line) are parsed as YAML scalars/lists unless the key
+    is a string key.  The result is validated; every error is a ConfigError naming the key."""
+    cfg = RunConfig()
+    if scenario is not None:
+        if scenario not in SCENARIOS:
+            raise ConfigError("scenario", f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})")
+        cfg = _apply_flat(cfg, SCENARIOS[scenario], from_string=False)
+        cfg.scenario = scenario
+    if path is not None:
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError("config", f"cannot read {path}: {exc.strerror or exc}") from None
+        try:
+            nested = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError("config", f"{path} is not valid YAML: {exc}") from None
+        cfg = RunConfig.from_dict(nested or {}, base=cfg)
+        if scenario is None:
+            cfg.scenario = path.stem
+    if overrides:
+        cfg = _apply_flat(cfg, overrides, from_string=True)
+    return cfg.validate()
+
+
+# ---- builders ---------------------------------------------------------------------------------
+def _stream(p: PlantConfig):
+    from .boat import LinearStream, ParabolicStream, UniformStream
+    if p.stream == "linear":
+        return LinearStream(p.stream_c)
+    if p.stream == "uniform":
+        return UniformStream(p.stream_c)
+    return ParabolicStream(p.stream_c, p.river_width)
+
+
+def _model(p: PlantConfig, m: float, I: float, m0: float, I0: float):
+    if p.system == "boat_on_river":
+        from .boat import BoatOnRiver
+        return BoatOnRiver(m=m, I=I, m0=m0, I0=I0, stream=_stream(p), input_matrix=p.input_matrix)
+    from .wheeled_robot import WheeledMobileRobot
+    return WheeledMobileRobot(m=m, I=I, m0=m0, I0=I0, wheel_radius=p.wheel_radius,
+                              axle_half_width=p.axle_half_width, input_matrix=p.input_matrix)
+
+
+def build_model(cfg: RunConfig):
+    """The true system (m + m0, I + I0) the plant simulates."""
+    p = cfg.plant
+    return _model(p, p.m, p.I, p.m0, p.I0)
+
+
+def build_nominal_model(cfg: RunConfig):
+    """The controller's nominal model: nominal_m, nominal_I, no payload; same kinematics and B."""
+    return _model(cfg.plant, cfg.controller.nominal_m, cfg.controller.nominal_I, 0.0, 0.0)
+
+
+def build_plant(cfg: RunConfig, model=None):
+    from .plant import ConstrainedPlant
+    p = cfg.plant
+    return ConstrainedPlant(model or build_model(cfg), p.q0, p.z0, p.z_dot0, cfg.run.integrator_dt, method=p.integrator)
+
+
+def build_gains(cfg: RunConfig):
+    from .controller import ControllerGains
+    c = cfg.controller
+    return ControllerGains(c.alpha1, c.alpha2, c.ks, c.k_lambda, c.gamma, c.theta_hat0).validate()
+
+
+def build_controller(cfg: RunConfig, nominal_model=None):
+    from .controller import AdaptiveController
+    return AdaptiveController(nominal_model or build_nominal_model(cfg), build_gains(cfg), cfg.control_period,
+                              singularity_condition_max=cfg.controller.singularity_condition_max)
+
+
+def build_reference(cfg: RunConfig):
+    from .reference import ConstantReference, PaperSinusoid, QuinticPointToPoint, Sinusoid
+    r = cfg.reference
+    if r.type == "paper_sinusoid":
+        return PaperSinusoid(multiplier_d=r.multiplier_d)
+    if r.type == "sinusoid":
+        return Sinusoid(r.offset, r.amplitude, r.omega, r.phase, r.slope, multiplier_d=r.multiplier_d)
+    if r.type == "constant":
+        return ConstantReference(r.z_d, multiplier_d=r.multiplier_d)
+    return QuinticPointToPoint(r.z_start, r.z_end, r.t_start, r.t_end, multiplier_d=r.multiplier_d)
