@@ -3,7 +3,8 @@
 #
 # ROS 2 Jazzy (/opt/ros/jazzy when installed, otherwise the PyPI wheels in .venv/), the .venv/,
 # then the colcon overlay ros2_ws/install. Safe to source repeatedly; never exits your shell.
-# Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless you set it yourself.
+# Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_PYTHON_CHECK_FIELDS=1 (message field type
+# and range checks) unless you set them yourself.
 # Build the environment first with scripts/setup.sh.
 
 _affine_nh_prepend() {  # _affine_nh_prepend VAR DIR: put DIR first in the :-list VAR, once
@@ -24,6 +25,9 @@ _affine_nh_env() {
     ros_setup="${AFFINE_NH_ROS_SETUP:-/opt/ros/jazzy/setup.bash}"
     export AFFINE_NH_ROOT="$repo"
     export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    # Generated message classes check field types and ranges only with this set: without it a
+    # uint8 of 300 is sent as 44 and a str in a float64 field aborts the process inside rosidl's C.
+    export ROS_PYTHON_CHECK_FIELDS="${ROS_PYTHON_CHECK_FIELDS:-1}"
 
     if [ -f "$ros_setup" ] && [ "${AFFINE_NH_FORCE_VENV:-0}" != "1" ]; then
         mode=system

@@ -38,6 +38,7 @@ except ImportError:
 from helpers import RosProcess  # noqa: E402
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_PYTHON_CHECK_FIELDS", "1")  # as scripts/env.sh: message setters check types
 
 
 def pytest_configure(config: pytest.Config) -> None:
