@@ -110,14 +110,6 @@ class Timeseries:
         return Timeseries(meta=dict(self.meta), **kw)
 
 
-class ClosedLoopError(AffineNHError):
-    """A run stopped early; `.cause` is the original error, `.partial` the Timeseries up to it."""
-
-    def __init__(self, message, cause, partial, step, t):
-        super().__init__(message)
-        self.cause, self.partial, self.step, self.t = cause, partial, step, t
-
-
 ProgressCallback = Callable[[int, int], None]
 
 
@@ -126,8 +118,9 @@ def simulate(plant, controller, reference, samples: int, control_period: float, 
     """Run the sampling convention with these objects for `samples` periods (t_k = t0 + k Ts).
 
     `progress(k, samples)` is called every `progress_every` steps (default: 1 % of the run)
-    and at the end.  A controller or plant error stops the run with ClosedLoopError (carrying
-    the rows recorded so far)."""
+    and at the end.  A controller or plant error (e.g. SingularInputMatrixError) stops the run:
+    the same exception propagates, its message prefixed with the time and step, with the
+    attributes `.partial` (the Timeseries of the rows recorded so far), `.step` and `.t`."""
     K = int(samples)
     if K < 1:
         raise InvalidInputError(f"samples: must be >= 1, got {samples}")
@@ -156,7 +149,9 @@ def simulate(plant, controller, reference, samples: int, control_period: float, 
     except AffineNHError as exc:
         partial = _assemble(model, reference, t[:len(rows_q)], zd[:len(rows_q)], lam_d[:len(rows_q)], q_d0,
                             rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl)
-        raise ClosedLoopError(f"run stopped at t = {t[k]:.6g} s (step {k}): {exc}", exc, partial, k, float(t[k])) from exc
+        exc.args = (f"run stopped at t = {t[k]:.6g} s (step {k}): {exc}",) + tuple(exc.args[1:])
+        exc.partial, exc.step, exc.t = partial, k, float(t[k])
+        raise
     if progress is not None and K % step != 0:
         progress(K, K)
     return _assemble(model, reference, t, zd, lam_d, q_d0, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res,
