@@ -34,7 +34,7 @@ done
 
 STEP="start"
 T0=$SECONDS
-step() { STEP="$1"; echo "[setup] $1"; }
+step() { STEP="$1"; echo "[setup] [$((SECONDS - T0)) s] $1"; }
 on_exit() {
     local rc=$?
     if [ "$rc" -ne 0 ]; then
