@@ -210,7 +210,13 @@ class RunConfig:
                          ReferenceConfig(**asdict(self.reference)), RunSection(**asdict(self.run)), self.scenario)
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
+        """The configuration as YAML (one key per line, lists inline), loadable by load_config."""
+        lines = []
+        for sec, body in self.to_dict().items():
+            lines.append(f"{sec}:")
+            for key, value in body.items():
+                lines.append(f"  {key}: " + yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("\n...").strip())
+        return "\n".join(lines) + "\n"
 
     def save(self, path) -> None:
         Path(path).write_text(f"# affine_nh run configuration (scenario: {self.scenario})\n" + self.to_yaml())

@@ -1,0 +1,196 @@
+"""Command line of the offline closed loop (scripts/simulate.sh):
+
+    python -m affine_nh_core.cli [--config FILE] [--scenario NAME] [--duration S] [--rate HZ]
+                                 [--out DIR] [--set KEY=VALUE ...] [--quiet]
+
+Writes timeseries.npz, fig2_e1.png, fig3_e1_dot.png, fig4_theta_hat_e_lambda.png, fig5_tau.png,
+trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR.
+Exit codes: 0 success, 1 the run stopped (e.g. singular S^T B; partial data is saved), 2 bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+from .errors import AffineNHError, ConfigError
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _repo_root() -> Path | None:
+    """The repository root when running from a checkout (config/paper.yaml next to src/)."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "config" / "paper.yaml").is_file() and (parent / "src").is_dir():
+            return parent
+    return None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .config import SCENARIOS
+    p = argparse.ArgumentParser(
+        prog="simulate.sh",
+        description="Run the adaptive controller against the exact constrained plant offline and write the "
+                    "timeseries, the paper's Figs. 2-5 and summary.json.")
+    p.add_argument("--config", metavar="FILE", help="YAML run configuration (default: config/paper.yaml for the "
+                   "paper scenario; otherwise the scenario's built-in values)")
+    p.add_argument("--scenario", metavar="NAME", choices=sorted(SCENARIOS),
+                   help=f"named scenario, one of {', '.join(SCENARIOS)} (default: paper)")
+    p.add_argument("--duration", metavar="S", type=float, help="run.duration in seconds")
+    p.add_argument("--rate", metavar="HZ", type=float, help="run.control_rate_hz (integrator_dt is adjusted to "
+                   "divide the period unless set explicitly)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sim-<UTC timestamp>/)")
+    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                   help="override one key, e.g. --set controller.ks=2 --set plant.q0=[0,0,0.6] (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    # (--bag FILE, writing the run as an MCAP bag, is added by affine_nh_bag: see write_outputs().)
+    return p
+
+
+def parse_overrides(items: Sequence[str]) -> dict:
+    """["controller.ks=2", ...] -> {"controller.ks": "2"} (values parsed later as YAML scalars)."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(item, "--set needs KEY=VALUE, e.g. controller.ks=2")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ConfigError(item, "--set has an empty key")
+        out[key] = value.strip()
+    return out
+
+
+def resolve_config(args):
+    """RunConfig from the parsed arguments (ConfigError on bad input)."""
+    from .config import load_config
+    overrides = parse_overrides(args.set)
+    if args.duration is not None:
+        overrides["run.duration"] = args.duration
+    config_path = args.config
+    scenario = args.scenario
+    if config_path is None and scenario in (None, "paper"):
+        root = _repo_root()
+        if root is not None:
+            config_path = root / "config" / "paper.yaml"
+        scenario = "paper"
+    if config_path is not None and not Path(config_path).is_file():
+        raise ConfigError("--config", f"no such file: {config_path}")
+    if args.rate is not None:
+        if not (math.isfinite(args.rate) and args.rate > 0):
+            raise ConfigError("run.control_rate_hz", f"must be > 0, got {args.rate}")
+        overrides["run.control_rate_hz"] = args.rate
+        if "run.integrator_dt" not in overrides:
+            base = load_config(config_path, {k: v for k, v in overrides.items()
+                                             if k not in ("run.control_rate_hz",)}, scenario)
+            period = 1.0 / args.rate
+            overrides["run.integrator_dt"] = period / max(1, math.ceil(period / base.run.integrator_dt - 1e-9))
+    cfg = load_config(config_path, overrides, scenario)
+    if scenario is None and args.config is None:
+        cfg.scenario = "paper"
+    return cfg, config_path
+
+
+def default_out_dir() -> Path:
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    root = _repo_root() or Path.cwd()
+    return root / "runs" / f"sim-{stamp}"
+
+
+class _Progress:
+    """Prints progress (every 10 %, or a live line on a terminal) for runs longer than ~2 s."""
+
+    def __init__(self, stream=sys.stderr, enabled=True):
+        self.stream, self.enabled = stream, enabled
+        self.t0 = time.perf_counter()
+        self.last_decile = 0
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def __call__(self, k: int, K: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.t0
+        decile = int(10 * k / K)
+        eta = elapsed * (K - k) / max(k, 1)
+        if self.tty:
+            self.stream.write(f"\r[simulate] {100 * k / K:5.1f} %  step {k}/{K}  elapsed {elapsed:5.1f} s  "
+                              f"eta {eta:5.1f} s")
+            if k == K:
+                self.stream.write("\n")
+            self.stream.flush()
+        elif decile > self.last_decile:
+            self.last_decile = decile
+            self.stream.write(f"[simulate] {100 * k / K:5.1f} %  step {k}/{K}  elapsed {elapsed:.1f} s\n")
+            self.stream.flush()
+
+
+def write_outputs(ts, cfg, out_dir: Path, wall_time_s: float) -> dict:
+    """Write timeseries.npz, the figures, summary.json and config.yaml; return {name: path}."""
+    from .closed_loop import summarize
+    from .config import build_model
+    from .plots import plot_paper_figures, plot_trajectory
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"timeseries": ts.save_npz(out_dir / "timeseries.npz")}
+    for path in plot_paper_figures(ts, out_dir=out_dir):
+        paths[path.stem] = path
+    model = build_model(cfg)
+    paths["trajectory"] = plot_trajectory(ts, out_dir / "trajectory.png", stream=getattr(model, "stream", None))
+    summary = summarize(ts, cfg.scenario, wall_time_s, cfg.run.control_rate_hz, cfg.run.duration)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    paths["summary"] = out_dir / "summary.json"
+    cfg.save(out_dir / "config.yaml")
+    paths["config"] = out_dir / "config.yaml"
+    return paths, summary
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg, config_path = resolve_config(args)
+    except ConfigError as exc:
+        print(f"simulate: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out_dir = Path(args.out) if args.out else default_out_dir()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"simulate: error: --out {out_dir}: cannot create: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from .closed_loop import run_closed_loop
+    log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
+    log(f"[simulate] scenario {cfg.scenario}" + (f" from {config_path}" if config_path else "")
+        + f": {cfg.run.duration:g} s at {cfg.run.control_rate_hz:g} Hz ({cfg.samples} samples), "
+          f"plant {cfg.plant.system} ({cfg.plant.input_matrix} B, {cfg.plant.integrator} dt={cfg.run.integrator_dt:g} s)")
+    t0 = time.perf_counter()
+    try:
+        ts = run_closed_loop(cfg, progress=_Progress(enabled=not args.quiet))
+    except AffineNHError as exc:
+        partial = getattr(exc, "partial", None)
+        print(f"simulate: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        if partial is not None and len(partial) > 0:
+            path = partial.save_npz(out_dir / "timeseries_partial.npz")
+            cfg.save(out_dir / "config.yaml")
+            print(f"simulate: the {len(partial)} rows before the failure are in {path}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    wall = time.perf_counter() - t0
+    paths, summary = write_outputs(ts, cfg, out_dir, wall)
+    log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
+        f"(at 10 s {summary['e1_norm_at_10s']:.4g}), theta_hat_max {summary['theta_hat_max']:.4g}, "
+        f"max|tau| {[round(v, 4) for v in summary['tau_max_abs']]}, "
+        f"max|constraint residual| {summary['constraint_residual_max_abs']:.3g}")
+    log(f"[simulate] wrote into {out_dir}:")
+    for name, path in paths.items():
+        log(f"  {Path(path).name}")
+    print(out_dir)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
