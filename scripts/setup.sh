@@ -74,12 +74,21 @@ python_ok() {  # usable for our pins: CPython 3.11 or 3.12 with venv + ensurepip
     "$1" -c 'import sys, venv, ensurepip; sys.exit(0 if sys.version_info[:2] in ((3, 11), (3, 12)) else 1)' \
         >/dev/null 2>&1
 }
-venv_ok() { [ -x "$VENV/bin/python" ] && "$VENV/bin/python" -c 'import sys' >/dev/null 2>&1; }
+MODE_FILE="$VENV/.affine_nh_mode"
+venv_ok() {  # exists, runs, and was made for this mode (a venv from before the mode file: wheels)
+    [ -x "$VENV/bin/python" ] && "$VENV/bin/python" -c 'import sys' >/dev/null 2>&1 \
+        && [ "$(cat "$MODE_FILE" 2>/dev/null || echo venv)" = "$MODE" ]
+}
 
 if ! venv_ok; then
     step "venv: choosing a Python interpreter (3.11 or 3.12)"
     PY=""
-    for cand in ${AFFINE_NH_PYTHON:-} python3.11 python3.12 python3; do
+    if [ "$MODE" = "system" ]; then
+        CANDIDATES="${AFFINE_NH_PYTHON:-} /usr/bin/python3 python3"   # the interpreter ROS was built for
+    else
+        CANDIDATES="${AFFINE_NH_PYTHON:-} python3.11 python3.12 python3"
+    fi
+    for cand in $CANDIDATES; do
         if command -v "$cand" >/dev/null 2>&1 && python_ok "$cand"; then PY="$(command -v "$cand")"; break; fi
     done
     if [ -z "$PY" ]; then
@@ -92,6 +101,7 @@ if ! venv_ok; then
     step "venv: creating $VENV with $PY ($("$PY" --version 2>&1)) ${VENV_ARGS[*]:-}"
     "$PY" -m venv "${VENV_ARGS[@]}" "$VENV"
 fi
+echo "$MODE" > "$MODE_FILE"
 VPY="$VENV/bin/python"
 
 # ---------------------------------------------------------------------------------------------
