@@ -200,7 +200,9 @@ def summarize(ts: Timeseries, scenario: str, wall_time_s: float, control_rate_hz
         raise InvalidInputError("timeseries: has no rows to summarize")
     t = ts.t
     if control_rate_hz is None:
-        control_rate_hz = ts.meta.get("control_rate_hz") or (1.0 / float(np.median(np.diff(t))) if K > 1 else float("nan"))
+        # from the stamps (rounded to 9 significant digits: stamps of a bag carry ns rounding)
+        control_rate_hz = ts.meta.get("control_rate_hz") or (
+            float(f"{(K - 1) / float(t[-1] - t[0]):.9g}") if K > 1 and t[-1] > t[0] else float("nan"))
     if duration_s is None:
         duration_s = ts.meta.get("duration_s") or K / float(control_rate_hz)
     e1n, e1dn = ts.e1_norm, ts.e1_dot_norm

@@ -93,10 +93,15 @@ class ConstrainedPlant:
         return max(1, int(math.ceil(duration / self.integrator_dt - 1e-9)))
 
     def _advance(self, tau: list, duration: float) -> None:
-        if self.method == "scipy":
-            q, z, z_dot = self._advance_scipy(tau, duration)
-        else:
-            q, z, z_dot = self._advance_rk4(tau, duration)
+        try:
+            if self.method == "scipy":
+                q, z, z_dot = self._advance_scipy(tau, duration)
+            else:
+                q, z, z_dot = self._advance_rk4(tau, duration)
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:  # math.sin(inf), overflow, ...
+            raise SimulationDivergedError(
+                f"plant state became non-finite over [{self._t:.6g}, {self._t + duration:.6g}] s with "
+                f"tau={format_vector(tau)}: {exc}") from None
         if not all_finite(q, z, z_dot):
             raise SimulationDivergedError(
                 f"plant state became non-finite over [{self._t:.6g}, {self._t + duration:.6g}] s with "
