@@ -1,0 +1,223 @@
+"""The closed loop for N parameter sets at once, vectorised over runs (numpy arrays of shape (N,)).
+
+Same equations, same sampling convention and same discretisation as closed_loop.simulate with
+ConstrainedPlant (RK4) and AdaptiveController; only the payload (m0, I0) and the initial state
+(q0, z0, z_dot0) vary per run.  Each run gets a summary with the keys of closed_loop.summarize
+plus `run`, `parameters` and `error` (None, or why the run stopped: singular S^T B, divergence).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .closed_loop import SUMMARY_KEYS
+from .config import RunConfig, build_model, build_nominal_model, build_reference
+from .errors import InvalidInputError, format_vector
+
+BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
+
+
+def sample_parameters(config: RunConfig, n_runs: int, ranges: Mapping[str, tuple], seed: int = 0) -> dict:
+    """Draw n_runs parameter sets uniformly: ranges {"m0": (lo, hi), "z0": ([lo..], [hi..]), ...}.
+
+    Keys not in `ranges` take the configuration's value.  The heading z0[1] follows q0[2] (the
+    two describe the same angle) unless both are sampled consistently by the caller."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for key, (lo, hi) in ranges.items():
+        if key not in BATCH_PARAMETERS:
+            raise InvalidInputError(f"ranges: unknown parameter {key!r} (known: {BATCH_PARAMETERS})")
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        shape = (n_runs,) + lo.shape
+        out[key] = rng.uniform(lo, hi, size=shape)
+    if "q0" in out and "z0" not in out:
+        z0 = np.tile(np.asarray(config.plant.z0, float), (n_runs, 1))
+        z0[:, 1] = out["q0"][:, 2]
+        out["z0"] = z0
+    elif "z0" in out and "q0" not in out:
+        q0 = np.tile(np.asarray(config.plant.q0, float), (n_runs, 1))
+        q0[:, 2] = out["z0"][:, 1]
+        out["q0"] = q0
+    return out
+
+
+def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -> tuple:
+    sizes = {}
+    for key, value in parameters.items():
+        if key not in BATCH_PARAMETERS:
+            raise InvalidInputError(f"parameters: unknown key {key!r} (known: {BATCH_PARAMETERS})")
+        arr = np.asarray(value, float)
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInputError(f"parameters.{key}: non-finite values")
+        sizes[key] = arr.shape[0] if arr.ndim else 1
+    N = max(sizes.values()) if sizes else 1
+    p = config.plant
+    dims = {"m0": (), "I0": (), "q0": (model.n,), "z0": (model.k,), "z_dot0": (model.k,)}
+    base = {"m0": p.m0, "I0": p.I0, "q0": p.q0, "z0": p.z0, "z_dot0": p.z_dot0}
+    out = {}
+    for key, shape in dims.items():
+        arr = np.asarray(parameters.get(key, base[key]), float)
+        if arr.shape == shape:
+            arr = np.broadcast_to(arr, (N,) + shape).copy()
+        if arr.shape != (N,) + shape:
+            raise InvalidInputError(f"parameters.{key}: expected shape {(N,) + shape}, got {arr.shape}")
+        out[key] = arr
+    if np.any(out["m0"] < 0) or np.any(out["I0"] < 0):
+        raise InvalidInputError("parameters.m0/I0: must be >= 0")
+    return N, out
+
+
+def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list:
+    """Run N closed loops at once; returns N summaries (see the module docstring)."""
+    config.validate()
+    if config.plant.integrator != "rk4":
+        raise InvalidInputError("plant.integrator: batch runs use the fixed-step rk4 integrator")
+    model, nominal = build_model(config), build_nominal_model(config)
+    reference = build_reference(config)
+    N, par = _broadcast(config, parameters or {}, model)
+    n, k, m, r = model.n, model.k, model.m, model.r
+    if r != k:
+        raise InvalidInputError("batch: S^T B must be square")
+    pc, g = config.plant, config.controller
+    p_true = {"mass": pc.m + par["m0"], "inertia": pc.I + par["I0"]}
+    Ts = config.control_period
+    K = config.samples
+    n_sub = max(1, int(math.ceil(Ts / config.run.integrator_dt - 1e-9)))
+    h = Ts / n_sub
+    h2, h6 = 0.5 * h, h / 6.0
+    a1, a2, ks1, gam, klam = g.alpha1, g.alpha2, g.ks + 1.0, g.gamma, g.k_lambda
+    cond_max = g.singularity_condition_max
+    t = Ts * np.arange(K)
+    i10 = int(np.argmin(np.abs(t - 10.0)))
+    zd_all, zd1_all, zd2_all, _, lam_d_all = reference.evaluate(t)
+    rhs = model.reduced_rhs
+    terms = nominal.reduced_terms
+    mult = model.multiplier
+    resid = model.constraint_residual
+
+    q = [par["q0"][:, i].copy() for i in range(n)]
+    z = [par["z0"][:, i].copy() for i in range(k)]
+    zd = [par["z_dot0"][:, i].copy() for i in range(k)]
+    tau = [np.zeros(N) for _ in range(r)]
+    active = np.ones(N, dtype=bool)
+    errors = [None] * N
+    # controller state
+    theta_hat = np.full(N, float(g.theta_hat0))
+    mu = [np.zeros(N) for _ in range(k)]
+    e2_prev = f_prev = None
+    l1_prev = np.zeros(N)
+    # running statistics
+    e1_norm0 = e1_norm10 = e1_norm_last = e1d_norm_last = None
+    theta_max = np.full(N, -np.inf)
+    theta_last = np.zeros(N)
+    tau_max = np.zeros((r, N))
+    elam_max = np.zeros(N)
+    res_max = np.zeros(N)
+    samples = np.zeros(N, dtype=int)
+    step = max(1, K // 100)
+    wall0 = time.perf_counter()
+    with np.errstate(all="ignore"):
+        for kk in range(K):
+            # 1. plant outputs at t_k (multiplier with the held tau)
+            q_dot, z_ddot = rhs(q, zd, tau, np, p_true)
+            lam = mult(q, zd, z_ddot, tau, np, p_true)
+            res = resid(q, q_dot, np)
+            # 2. controller, eq. (11)-(13), (19), Remark 4, (15) projected
+            zdk, zd1k, zd2k, lamdk = zd_all[kk], zd1_all[kk], zd2_all[kk], lam_d_all[kk]
+            e1 = [zdk[i] - z[i] for i in range(k)]
+            e1d = [zd1k[i] - zd[i] for i in range(k)]
+            e2 = [e1d[i] + a1 * e1[i] for i in range(k)]
+            l1 = sum(np.abs(v) for v in e2)
+            if kk == 0:
+                th = theta_hat
+                f = [ks1 * a2 * e2[i] + th * np.sign(e2[i]) for i in range(k)]
+                mu_new = [np.zeros(N) for _ in range(k)]
+            else:
+                th = theta_hat + (l1 - l1_prev) / gam + (a2 / gam) * 0.5 * Ts * (l1_prev + l1)
+                f = [ks1 * a2 * e2[i] + th * np.sign(e2[i]) for i in range(k)]
+                mu_new = [mu[i] + ks1 * (e2[i] - e2_prev[i]) + 0.5 * Ts * (f_prev[i] + f[i]) for i in range(k)]
+            M1, V1, G1, B1 = terms(q, q_dot, np)
+            rhs_c = [sum(M1[i][j] * zd2k[j] + V1[i][j] * zd1k[j] for j in range(k)) + G1[i] + mu_new[i]
+                     for i in range(k)]
+            b11, b12, b21, b22 = B1[0][0], B1[0][1], B1[1][0], B1[1][1]
+            det = b11 * b22 - b12 * b21
+            fro2 = b11 * b11 + b12 * b12 + b21 * b21 + b22 * b22
+            root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
+            cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
+            tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+            finite = np.isfinite(tau_new[0]) & np.isfinite(tau_new[1]) & np.isfinite(q[0]) & np.isfinite(zd[0])
+            bad = active & ~((cond <= cond_max) & finite)
+            if np.any(bad):
+                for j in np.flatnonzero(bad):
+                    qj = [float(v[j]) for v in q]
+                    if not (cond[j] <= cond_max):
+                        errors[j] = (f"SingularInputMatrixError at t = {t[kk]:.6g} s (step {kk}): S(q)^T B(q) is "
+                                     f"(near) singular at q={format_vector(qj)}: condition number {cond[j]:.3g}")
+                    else:
+                        errors[j] = f"diverged at t = {t[kk]:.6g} s (step {kk}): q={format_vector(qj)}"
+                active &= ~bad
+            # record row k (runs that stopped keep their statistics)
+            e1n = np.sqrt(sum(v * v for v in e1))
+            e1dn = np.sqrt(sum(v * v for v in e1d))
+            if kk == 0:
+                e1_norm0 = e1n.copy()
+                e1_norm10 = e1n.copy()
+                e1_norm_last, e1d_norm_last = e1n.copy(), e1dn.copy()
+            upd = active
+            if kk == i10:
+                e1_norm10 = np.where(upd, e1n, e1_norm10)
+            e1_norm_last = np.where(upd, e1n, e1_norm_last)
+            e1d_norm_last = np.where(upd, e1dn, e1d_norm_last)
+            theta_last = np.where(upd, th, theta_last)
+            theta_max = np.where(upd, np.maximum(theta_max, th), theta_max)
+            for i in range(r):
+                tau_max[i] = np.where(upd, np.maximum(tau_max[i], np.abs(tau_new[i])), tau_max[i])
+            elam = sum(np.abs(lam[i] - lamdk[i]) for i in range(m)) if m == 1 else \
+                np.max(np.abs(np.array([lam[i] - lamdk[i] for i in range(m)])), axis=0)
+            elam_max = np.where(upd, np.maximum(elam_max, elam), elam_max)
+            res_abs = np.max(np.abs(np.array(res)), axis=0)
+            res_max = np.where(upd, np.maximum(res_max, res_abs), res_max)
+            samples += upd
+            # commit the controller state (stopped runs are frozen with tau = 0)
+            theta_hat, mu, f_prev, e2_prev, l1_prev = th, mu_new, f, e2, l1
+            tau = [np.where(active, v, 0.0) for v in tau_new]
+            # 3. plant: RK4 substeps with tau held
+            for _ in range(n_sub):
+                k1q, k1a = rhs(q, zd, tau, np, p_true)
+                q2 = [q[i] + h2 * k1q[i] for i in range(n)]
+                zd2 = [zd[i] + h2 * k1a[i] for i in range(k)]
+                k2q, k2a = rhs(q2, zd2, tau, np, p_true)
+                q3 = [q[i] + h2 * k2q[i] for i in range(n)]
+                zd3 = [zd[i] + h2 * k2a[i] for i in range(k)]
+                k3q, k3a = rhs(q3, zd3, tau, np, p_true)
+                q4 = [q[i] + h * k3q[i] for i in range(n)]
+                zd4 = [zd[i] + h * k3a[i] for i in range(k)]
+                k4q, k4a = rhs(q4, zd4, tau, np, p_true)
+                q = [q[i] + h6 * (k1q[i] + 2.0 * (k2q[i] + k3q[i]) + k4q[i]) for i in range(n)]
+                z = [z[i] + h6 * (zd[i] + 2.0 * (zd2[i] + zd3[i]) + zd4[i]) for i in range(k)]
+                zd = [zd[i] + h6 * (k1a[i] + 2.0 * (k2a[i] + k3a[i]) + k4a[i]) for i in range(k)]
+            if progress is not None and (kk + 1) % step == 0:
+                progress(kk + 1, K)
+    wall = time.perf_counter() - wall0
+    out = []
+    for j in range(N):
+        s = {
+            "scenario": config.scenario, "duration_s": float(config.run.duration),
+            "control_rate_hz": float(config.run.control_rate_hz), "samples": int(samples[j]),
+            "e1_norm_initial": float(e1_norm0[j]), "e1_norm_at_10s": float(e1_norm10[j]),
+            "e1_norm_final": float(e1_norm_last[j]), "e1_dot_norm_final": float(e1d_norm_last[j]),
+            "theta_hat_final": float(theta_last[j]), "theta_hat_max": float(theta_max[j]),
+            "tau_max_abs": [float(tau_max[i][j]) for i in range(r)], "e_lambda_max_abs": float(elam_max[j]),
+            "constraint_residual_max_abs": float(res_max[j]), "wall_time_s": wall / N,
+        }
+        assert tuple(s) == SUMMARY_KEYS
+        s["run"] = j
+        s["parameters"] = {key: (float(par[key][j]) if par[key].ndim == 1 else par[key][j].tolist())
+                           for key in BATCH_PARAMETERS}
+        s["error"] = errors[j]
+        out.append(s)
+    return out
