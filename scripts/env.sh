@@ -7,14 +7,13 @@
 # and range checks) unless you set them yourself.
 # Build the environment first with scripts/setup.sh.
 
-_affine_nh_prepend() {  # _affine_nh_prepend VAR DIR: put DIR first in the :-list VAR, once
-    local var="$1" dir="$2" cur new="" part
+_affine_nh_prepend() {  # _affine_nh_prepend VAR DIR: put DIR first in the :-list VAR unless it is there
+    local var="$1" dir="$2" cur
     cur="${!var:-}"
-    local IFS=:
-    for part in $cur; do
-        [ -n "$part" ] && [ "$part" != "$dir" ] && new="${new:+$new:}$part"
-    done
-    export "$var=$dir${new:+:$new}"
+    case ":$cur:" in
+        *":$dir:"*) ;;                               # already present: leave the order alone
+        *) export "$var=$dir${cur:+:$cur}" ;;
+    esac
 }
 
 _affine_nh_env() {
@@ -43,7 +42,10 @@ _affine_nh_env() {
     fi
     # The venv (like bin/activate, but idempotent and without changing the prompt).
     export VIRTUAL_ENV="$venv"
-    _affine_nh_prepend PATH "$venv/bin"
+    case ":$PATH:" in
+        ":$venv/bin:"*) ;;                           # already first
+        *) PATH="$venv/bin:$(printf '%s' ":$PATH:" | sed "s#:$venv/bin:#:#g; s#^:##; s#:\$##")"; export PATH ;;
+    esac
     hash -r 2>/dev/null
 
     if [ "$mode" = venv ]; then

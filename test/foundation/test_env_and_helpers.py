@@ -1,0 +1,158 @@
+"""scripts/env.sh, the installed executables, the ros_domain fixture and the process helpers."""
+
+from __future__ import annotations
+
+import ast
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import conftest
+from helpers import RosProcess, executable_path
+
+REPO = Path(__file__).resolve().parents[2]
+ENV_SH = REPO / "scripts" / "env.sh"
+
+
+def bash(script: str, cwd: Path = REPO, env: dict | None = None) -> subprocess.CompletedProcess:
+    base = {k: v for k, v in os.environ.items()
+            if not k.startswith(("AMENT_", "COLCON_", "ROS_", "_ROS_WHEELS", "AFFINE_NH_"))
+            and k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "CMAKE_PREFIX_PATH", "VIRTUAL_ENV")}
+    base.update(env or {})
+    return subprocess.run(["bash", "-c", script], cwd=cwd, env=base, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_env_sh_is_idempotent_and_keeps_shell_options(tmp_path):
+    result = bash(textwrap.dedent(f"""\
+        set -eu
+        source '{ENV_SH}'
+        first="$PATH|$LD_LIBRARY_PATH|$AMENT_PREFIX_PATH|$PYTHONPATH|$CMAKE_PREFIX_PATH"
+        source '{ENV_SH}'
+        second="$PATH|$LD_LIBRARY_PATH|$AMENT_PREFIX_PATH|$PYTHONPATH|$CMAKE_PREFIX_PATH"
+        [ "$first" = "$second" ] || {{ echo "CHANGED"; echo "$first"; echo "$second"; }}
+        echo "OPTS=$-"
+        echo "RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE CHECK=$ROS_PYTHON_CHECK_FIELDS"
+        python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_core; print("IMPORTED")'
+        """), cwd=tmp_path)  # from another directory
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "CHANGED" not in result.stdout, result.stdout
+    opts = result.stdout.split("OPTS=")[1].split()[0]
+    assert "e" in opts and "u" in opts, opts
+    assert "RANGE=LOCALHOST CHECK=1" in result.stdout
+    assert "IMPORTED" in result.stdout
+
+
+def test_env_sh_keeps_the_users_discovery_range():
+    result = bash(f"source '{ENV_SH}'; echo RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE",
+                  env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert "RANGE=SUBNET" in result.stdout, result.stdout + result.stderr
+
+
+def test_env_sh_in_an_unbuilt_checkout_says_so_and_does_not_exit_the_shell(tmp_path):
+    fake = tmp_path / "checkout"
+    (fake / "scripts").mkdir(parents=True)
+    (fake / "scripts" / "env.sh").write_text(ENV_SH.read_text())
+    (fake / ".venv").symlink_to(REPO / ".venv")  # a venv, but no ros2_ws/install
+    result = bash(f"set -u; source '{fake}/scripts/env.sh'; echo rc=$?; echo OPTS=$-; echo STILL-HERE",
+                  env={"AFFINE_NH_FORCE_VENV": "1"})
+    assert "STILL-HERE" in result.stdout and "rc=1" in result.stdout, result.stdout + result.stderr
+    assert "not built" in result.stderr and "scripts/setup.sh" in result.stderr, result.stderr
+    assert "u" in result.stdout.split("OPTS=")[1].split()[0]
+    (fake / ".venv").unlink()
+    result = bash(f"source '{fake}/scripts/env.sh'; echo rc=$?", env={"AFFINE_NH_FORCE_VENV": "1"})
+    assert "rc=1" in result.stdout and "setup.sh" in result.stderr, result.stdout + result.stderr
+
+
+def _console_scripts(setup_py: Path) -> list[str]:
+    """The console_scripts names declared in a setup.py (parsed, not executed)."""
+    names = []
+    for node in ast.walk(ast.parse(setup_py.read_text())):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values):
+                if isinstance(key, ast.Constant) and key.value == "console_scripts":
+                    names += [ast.literal_eval(e).split("=")[0].strip() for e in value.elts]
+    return names
+
+
+DECLARED = [(p.parent.name, exe) for p in sorted((REPO / "src").glob("*/setup.py"))
+            for exe in _console_scripts(p)]
+
+
+@pytest.mark.parametrize("package,executable", DECLARED, ids=[f"{p}/{e}" for p, e in DECLARED])
+def test_every_declared_executable_is_where_ros2_run_finds_it(package, executable):
+    path = executable_path(package, executable)
+    shebang = path.read_text().splitlines()[0]
+    interpreter = shebang[2:].split()[0]
+    assert shebang.startswith("#!") and os.access(interpreter, os.X_OK), shebang
+    # Its interpreter resolves to this environment's (the venv's), so it sees our packages.
+    assert Path(interpreter).resolve() == Path(sys.executable).resolve() or \
+        Path(interpreter).parent.parent.resolve() == Path(sys.prefix).resolve(), (shebang, sys.executable)
+
+
+def test_ros_domain_is_exclusive_across_processes(ros_domain):
+    assert 100 <= ros_domain <= 199 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
+    probe = textwrap.dedent(f"""\
+        import fcntl, os, sys
+        fd = os.open('{conftest.DOMAIN_LOCK_DIR}/{ros_domain}.lock', os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print('HELD')
+        else:
+            print('FREE')
+        """)
+    held = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert held.stdout.strip() == "HELD", held.stdout + held.stderr
+    other, fd = conftest._acquire_domain()  # this process can take another one, never the same
+    try:
+        assert other != ros_domain
+    finally:
+        os.close(fd)
+    freed = subprocess.run([sys.executable, "-c", probe.replace(str(ros_domain), str(other))],
+                           capture_output=True, text=True, timeout=60)
+    assert freed.stdout.strip() == "FREE", freed.stdout + freed.stderr
+
+
+STUBBORN = textwrap.dedent("""\
+    import signal, sys, time
+    for name in sys.argv[1:]:
+        signal.signal(getattr(signal, name), lambda *a: print('ignored', a[0], flush=True))
+    print('up', flush=True)
+    while True:
+        time.sleep(0.05)
+    """)
+
+
+@pytest.mark.parametrize("ignored,expected_signal", [
+    ((), signal.SIGINT), (("SIGINT",), signal.SIGTERM), (("SIGINT", "SIGTERM"), signal.SIGKILL)])
+def test_stop_escalates_sigint_sigterm_sigkill(tmp_path, ignored, expected_signal):
+    script = tmp_path / "stubborn.py"
+    script.write_text(STUBBORN)
+    proc = RosProcess.python(script, *ignored, domain_id=None, log_path=tmp_path / "stubborn.log")
+    proc.wait_for_output(r"^up", timeout=30)
+    rc = proc.stop(sigint_timeout=1.0, sigterm_timeout=1.0, sigkill_timeout=5.0)
+    if expected_signal == signal.SIGINT:
+        assert rc != 0 and "KeyboardInterrupt" in proc.output(), proc.describe()
+    else:
+        assert rc == -expected_signal, proc.describe()
+    assert not proc.running
+
+
+def test_wait_for_output_reports_the_output_of_a_process_that_died(tmp_path):
+    script = tmp_path / "dies.py"
+    script.write_text("print('something went wrong: 42', flush=True)\nraise SystemExit(3)\n")
+    proc = RosProcess.python(script, domain_id=None, log_path=tmp_path / "dies.log")
+    with pytest.raises(AssertionError, match="something went wrong: 42"):
+        proc.wait_for_output(r"never printed", timeout=30)
+    assert proc.stop() == 3
+
+
+def test_executable_path_names_the_missing_package():
+    with pytest.raises(RuntimeError, match="no_such_package.*setup.sh"):
+        executable_path("no_such_package", "node")
