@@ -1,0 +1,592 @@
+"""Bags in the layout Jazzy's rosbag2 writes with its mcap storage plugin: write, read, inspect, repair.
+
+A bag is a directory ``<name>/`` holding ``metadata.yaml`` (rosbag2_bagfile_information, version 9)
+and ``<name>_0.mcap`` (profile ``ros2``, ``ros2msg`` schemas with the complete definition text,
+``cdr`` channels carrying ``offered_qos_profiles``, zstd chunks, summary and index). The same
+library serves the recorder node, the offline ``simulate.sh --bag`` path (no rclpy here), the
+replay node, ``bag.sh info|repair`` and the analysis. Every failure is a :class:`BagError` whose
+message names the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from affine_nh_bag import definitions
+
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+METADATA_FILE = 'metadata.yaml'
+METADATA_VERSION = 9          # rosbag2_storage BagMetadata::version in Jazzy
+ROS_DISTRO = 'jazzy'
+LIBRARY = 'affine_nh_bag 0.1.0 (python mcap)'
+
+# RMW_DURATION_INFINITE as Jazzy serialises it.
+INFINITE_TIME = {'sec': 9223372036, 'nsec': 854775807}
+
+
+class BagError(Exception):
+    """A bag that cannot be written or read; the message names the file and the problem."""
+
+
+# ---------------------------------------------------------------------------------------- QoS
+
+def qos_profile(history: str = 'keep_last', depth: int = 10, reliability: str = 'reliable',
+                durability: str = 'volatile', deadline_ns: int | None = None,
+                lifespan_ns: int | None = None, liveliness: str = 'automatic',
+                liveliness_lease_duration_ns: int | None = None,
+                avoid_ros_namespace_conventions: bool = False) -> dict:
+    """One offered QoS profile as rosbag2 (metadata version 9) serialises it."""
+    def duration(ns: int | None) -> dict:
+        if ns is None or ns >= 0x7FFFFFFFFFFFFFFF or ns < 0:
+            return dict(INFINITE_TIME)
+        return {'sec': ns // 1_000_000_000, 'nsec': ns % 1_000_000_000}
+    return {
+        'history': history, 'depth': int(depth), 'reliability': reliability,
+        'durability': durability, 'deadline': duration(deadline_ns),
+        'lifespan': duration(lifespan_ns), 'liveliness': liveliness,
+        'liveliness_lease_duration': duration(liveliness_lease_duration_ns),
+        'avoid_ros_namespace_conventions': bool(avoid_ros_namespace_conventions),
+    }
+
+
+def qos_to_yaml(profiles: list[dict]) -> str:
+    """The ``offered_qos_profiles`` channel metadata string (YAML list, like YAML::Dump)."""
+    return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False)
+
+
+def qos_from_yaml(text: str) -> list[dict]:
+    """Parse ``offered_qos_profiles`` (string or already-parsed list); [] when absent or invalid."""
+    if isinstance(text, list):
+        return text
+    if not text:
+        return []
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return []
+    return value if isinstance(value, list) else []
+
+
+# -------------------------------------------------------------------------------------- writing
+
+@dataclass
+class TopicInfo:
+    """A topic of a bag: what rosbag2 keeps per topic in metadata.yaml."""
+    name: str
+    type: str
+    qos_profiles: list[dict] = field(default_factory=list)
+    type_hash: str = ''
+    message_count: int = 0
+    schema_encoding: str = 'ros2msg'
+
+
+class _UnbufferedFile:
+    """A write-only file whose every write goes straight to the OS.
+
+    The mcap Writer writes each finished chunk (and its message index) with a few write() calls,
+    so after a SIGKILL the file holds every chunk completed before it.
+    """
+
+    def __init__(self, path: Path):
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._pos = 0
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            written = os.write(self._fd, view)
+            view = view[written:]
+        self._pos += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        os.close(self._fd)
+
+
+def _mcap_name(bag_dir: Path) -> str:
+    return f'{bag_dir.name}_0.mcap'
+
+
+class BagWriter:
+    """Writes one bag directory. Never overwrites: an existing path is an error.
+
+    ``write`` is cheap (the message goes into the current chunk); a chunk is compressed and written
+    when it exceeds ``chunk_size`` bytes or when ``max_chunk_interval_s`` passed since the last one.
+    """
+
+    def __init__(self, path: str | os.PathLike, chunk_size: int = 512 * 1024,
+                 compression: str = 'zstd', max_chunk_interval_s: float | None = 1.0):
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path}: already exists; a recording never overwrites a bag '
+                           '(choose another name or remove it)')
+        if not self.path.parent.is_dir():
+            raise BagError(f'{self.path}: parent directory {self.path.parent} does not exist')
+        try:
+            self.path.mkdir()
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot create the bag directory: {exc}') from exc
+        self.mcap_path = self.path / _mcap_name(self.path)
+        self._file = _UnbufferedFile(self.mcap_path)
+        compression_type = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                            'none': CompressionType.NONE, '': CompressionType.NONE}[compression]
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression_type)
+        self._writer.start(profile='ros2', library=LIBRARY)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self.topics: dict[str, TopicInfo] = {}
+        self._counts: dict[int, int] = {}
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self.bytes_written = 0
+        self._max_interval_ns = None if max_chunk_interval_s is None else int(max_chunk_interval_s * 1e9)
+        self._last_flush = time.monotonic_ns()
+        self._pending = 0
+        self.closed = False
+
+    def add_topic(self, name: str, type_name: str, qos_profiles: list[dict] | None = None,
+                  type_hash: str | None = None, definition: str | None = None) -> int:
+        """Register a topic (schema + channel); returns its channel id. Unknown .msg -> empty schema."""
+        if name in self._channels:
+            return self._channels[name]
+        type_name = definitions.normalize_type(type_name)
+        encoding = 'ros2msg'
+        if definition is None:
+            try:
+                definition = definitions.full_definition(type_name)
+            except definitions.DefinitionNotFoundError:
+                definition, encoding = '', ''   # as rosbag2 does for types it cannot resolve
+        if type_hash is None:
+            type_hash = definitions.type_hash(type_name)
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding=encoding, data=definition.encode())
+        profiles = list(qos_profiles) if qos_profiles is not None else [qos_profile()]
+        channel_id = self._writer.register_channel(
+            topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
+            metadata={'offered_qos_profiles': qos_to_yaml(profiles), 'topic_type_hash': type_hash})
+        self._channels[name] = channel_id
+        self._counts[channel_id] = 0
+        self.topics[name] = TopicInfo(name, type_name, profiles, type_hash, 0, encoding)
+        return channel_id
+
+    def channel_id(self, topic: str) -> int:
+        return self._channels[topic]
+
+    def write(self, channel_id: int, data: bytes, log_time: int, publish_time: int | None = None,
+              sequence: int = 0) -> None:
+        """Append one serialized (CDR) message; times in ns."""
+        self._writer.add_message(channel_id=channel_id, log_time=log_time, data=data,
+                                 publish_time=log_time if publish_time is None else publish_time,
+                                 sequence=sequence)
+        self._counts[channel_id] += 1
+        self.bytes_written += len(data)
+        if self.start_ns is None or log_time < self.start_ns:
+            self.start_ns = log_time
+        if self.end_ns is None or log_time > self.end_ns:
+            self.end_ns = log_time
+        self._pending += 1
+        if self._max_interval_ns is not None and (self._pending & 63) == 0:
+            self.maybe_flush()
+
+    def maybe_flush(self) -> None:
+        """Finish the current chunk if it is older than max_chunk_interval_s (bounds loss on SIGKILL)."""
+        if self._pending and self._max_interval_ns is not None:
+            now = time.monotonic_ns()
+            if now - self._last_flush >= self._max_interval_ns:
+                self._writer.flush()
+                self._last_flush = now
+                self._pending = 0
+
+    def metadata(self, custom_data: dict[str, str] | None = None) -> dict:
+        """The rosbag2_bagfile_information dict for what was written so far."""
+        by_id = {cid: name for name, cid in self._channels.items()}
+        for cid, count in self._counts.items():
+            self.topics[by_id[cid]].message_count = count
+        return build_metadata(self.mcap_path.name, list(self.topics.values()),
+                              self.start_ns or 0, (self.end_ns or 0) - (self.start_ns or 0),
+                              custom_data)
+
+    def close(self, custom_data: dict[str, str] | None = None) -> dict:
+        """Finalise: last chunk, rosbag2 metadata record, summary, index, footer; then metadata.yaml."""
+        if self.closed:
+            return self.metadata(custom_data)
+        info = self.metadata(custom_data)
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
+            info['rosbag2_bagfile_information'], sort_keys=False)})
+        self._writer.finish()
+        self._file.close()
+        write_metadata_file(self.path, info)
+        self.closed = True
+        return info
+
+
+def build_metadata(mcap_name: str, topics: list[TopicInfo], start_ns: int, duration_ns: int,
+                   custom_data: dict[str, str] | None = None) -> dict:
+    total = sum(t.message_count for t in topics)
+    return {'rosbag2_bagfile_information': {
+        'version': METADATA_VERSION,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': int(duration_ns)},
+        'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
+        'message_count': total,
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': t.name, 'type': t.type, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': t.qos_profiles,
+                                'type_description_hash': t.type_hash},
+             'message_count': t.message_count} for t in topics],
+        'compression_format': '',
+        'compression_mode': '',
+        'relative_file_paths': [mcap_name],
+        'files': [{'path': mcap_name, 'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
+                   'duration': {'nanoseconds': int(duration_ns)}, 'message_count': total}],
+        'custom_data': {str(k): str(v) for k, v in (custom_data or {}).items()},
+        'ros_distro': ROS_DISTRO,
+    }}
+
+
+def write_metadata_file(bag_dir: Path, info: dict) -> None:
+    tmp = bag_dir / (METADATA_FILE + '.tmp')
+    tmp.write_text(yaml.safe_dump(info, sort_keys=False, default_flow_style=False))
+    os.replace(tmp, bag_dir / METADATA_FILE)
+
+
+# -------------------------------------------------------------------------------------- reading
+
+def _check_magic(path: Path) -> None:
+    try:
+        with open(path, 'rb') as f:
+            head = f.read(8)
+    except OSError as exc:
+        raise BagError(f'{path}: cannot open: {exc.strerror}') from exc
+    if len(head) < 8:
+        raise BagError(f'{path}: file is empty or truncated ({len(head)} bytes; an MCAP file starts '
+                       'with an 8-byte magic)')
+    if head != MCAP_MAGIC:
+        raise BagError(f'{path}: not an MCAP file (it does not start with the MCAP magic)')
+
+
+def _has_footer(path: Path) -> bool:
+    size = path.stat().st_size
+    if size < 8 + 8 + 29:
+        return False
+    with open(path, 'rb') as f:
+        f.seek(size - 8)
+        return f.read(8) == MCAP_MAGIC
+
+
+class BagReader:
+    """Reads a bag directory (or a bare .mcap file) of ours or any rosbag2 mcap bag."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise BagError(f'{self.path}: no such bag (neither a bag directory nor an .mcap file)')
+        self.metadata: dict | None = None
+        if self.path.is_dir():
+            meta_path = self.path / METADATA_FILE
+            mcaps = sorted(self.path.glob('*.mcap'))
+            if not meta_path.is_file():
+                hint = (f'; the recording did not finish (killed?): run `scripts/bag.sh repair {self.path}`'
+                        if mcaps else '; and it holds no .mcap file either: this is not a bag')
+                raise BagError(f'{self.path}: missing {METADATA_FILE}{hint}')
+            try:
+                meta = yaml.safe_load(meta_path.read_text())
+                self.metadata = meta['rosbag2_bagfile_information']
+                files = self.metadata['relative_file_paths']
+            except (yaml.YAMLError, KeyError, TypeError) as exc:
+                raise BagError(f'{meta_path}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})') from exc
+            if self.metadata.get('storage_identifier') != 'mcap':
+                raise BagError(f'{meta_path}: storage_identifier is '
+                               f'{self.metadata.get("storage_identifier")!r}; only mcap bags are supported')
+            if len(files) != 1:
+                raise BagError(f'{meta_path}: {len(files)} storage files; only single-file bags are supported')
+            self.mcap_path = self.path / files[0]
+            if not self.mcap_path.is_file():
+                raise BagError(f'{meta_path}: names {files[0]}, which is missing from {self.path}')
+        else:
+            self.mcap_path = self.path
+        _check_magic(self.mcap_path)
+        if not _has_footer(self.mcap_path):
+            raise BagError(f'{self.mcap_path}: truncated: no MCAP footer (the writer was killed or the '
+                           f'file was cut); run `scripts/bag.sh repair {self.path}` to recover its complete chunks')
+        try:
+            with open(self.mcap_path, 'rb') as f:
+                reader = make_reader(f)
+                self.header = reader.get_header()
+                self.summary = reader.get_summary()
+                self._metadata_records = {m.name: m.metadata for m in reader.iter_metadata()}
+        except (McapError, ValueError, EOFError, KeyError, OSError) as exc:
+            raise BagError(f'{self.mcap_path}: corrupt MCAP ({type(exc).__name__}: {exc}); '
+                           f'`scripts/bag.sh repair {self.path}` may recover the complete chunks') from exc
+        if self.summary is None:
+            raise BagError(f'{self.mcap_path}: no summary section (not finalised); run '
+                           f'`scripts/bag.sh repair {self.path}`')
+        if self.header.profile != 'ros2':
+            raise BagError(f'{self.mcap_path}: foreign MCAP: profile {self.header.profile!r}, '
+                           "expected 'ros2' (a ROS 2 bag)")
+        self.topics: dict[str, TopicInfo] = {}
+        stats = self.summary.statistics
+        for channel in self.summary.channels.values():
+            schema = self.summary.schemas.get(channel.schema_id)
+            self.topics[channel.topic] = TopicInfo(
+                name=channel.topic, type=schema.name if schema else '',
+                qos_profiles=qos_from_yaml(channel.metadata.get('offered_qos_profiles', '')),
+                type_hash=channel.metadata.get('topic_type_hash', ''),
+                message_count=stats.channel_message_counts.get(channel.id, 0) if stats else 0,
+                schema_encoding=schema.encoding if schema else '')
+        self._decoders: dict[int, Any] = {}
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        if self.metadata and isinstance(self.metadata.get('custom_data'), dict):
+            return self.metadata['custom_data']
+        return {}
+
+    @property
+    def start_ns(self) -> int:
+        stats = self.summary.statistics
+        return stats.message_start_time if stats else 0
+
+    @property
+    def end_ns(self) -> int:
+        stats = self.summary.statistics
+        return stats.message_end_time if stats else 0
+
+    def _decoder(self, channel: Channel, schema: Schema | None):
+        decoder = self._decoders.get(channel.id)
+        if decoder is None:
+            from mcap_ros2._dynamic import generate_dynamic
+            if schema is None or schema.encoding != 'ros2msg' or not schema.data:
+                raise BagError(f'{self.mcap_path}: topic {channel.topic}: unknown schema '
+                               f'({"none" if schema is None else repr(schema.name)} with encoding '
+                               f'{"-" if schema is None else repr(schema.encoding)}; need ros2msg text)')
+            if channel.message_encoding != 'cdr':
+                raise BagError(f'{self.mcap_path}: topic {channel.topic}: message encoding '
+                               f'{channel.message_encoding!r}, expected cdr')
+            try:
+                decoders = generate_dynamic(schema.name, schema.data.decode())
+                decoder = decoders[schema.name]
+            except Exception as exc:  # mcap_ros2 raises bare exceptions on unparsable text
+                raise BagError(f'{self.mcap_path}: topic {channel.topic}: cannot parse schema '
+                               f'{schema.name!r} ({type(exc).__name__}: {exc})') from exc
+            self._decoders[channel.id] = decoder
+        return decoder
+
+    def messages(self, topics: Iterable[str] | None = None, decode: bool = False
+                 ) -> Iterator[tuple[str, int, int, Any]]:
+        """Yield (topic, log_time ns, publish_time ns, CDR bytes or decoded message) in log-time order."""
+        wanted = None if topics is None else set(topics)
+        try:
+            with open(self.mcap_path, 'rb') as f:
+                reader = make_reader(f)
+                for schema, channel, message in reader.iter_messages(
+                        topics=None if wanted is None else list(wanted), log_time_order=True):
+                    if decode:
+                        try:
+                            payload = self._decoder(channel, schema)(message.data)
+                        except BagError:
+                            raise
+                        except Exception as exc:
+                            raise BagError(f'{self.mcap_path}: topic {channel.topic}: message at log '
+                                           f'time {message.log_time} does not decode as {schema.name} '
+                                           f'({type(exc).__name__}: {exc})') from exc
+                    else:
+                        payload = message.data
+                    yield channel.topic, message.log_time, message.publish_time, payload
+        except BagError:
+            raise
+        except (McapError, ValueError, EOFError, KeyError, OSError) as exc:
+            raise BagError(f'{self.mcap_path}: corrupt MCAP data ({type(exc).__name__}: {exc}); '
+                           f'`scripts/bag.sh repair {self.path}` may recover the complete chunks') from exc
+
+    def info(self) -> dict:
+        """Topics, types, counts, rates, duration and lost-message counts (from custom_data)."""
+        duration = (self.end_ns - self.start_ns) * 1e-9
+        lost = {}
+        try:
+            lost = json.loads(self.custom_data.get('affine_nh.lost', '{}'))
+        except ValueError:
+            pass
+        topics = []
+        for t in sorted(self.topics.values(), key=lambda t: t.name):
+            rate = (t.message_count - 1) / duration if duration > 0 and t.message_count > 1 else 0.0
+            topics.append({'name': t.name, 'type': t.type, 'count': t.message_count,
+                           'rate_hz': rate, 'lost': int(lost.get(t.name, 0)),
+                           'schema': t.schema_encoding or 'unknown',
+                           'qos': t.qos_profiles[0] if t.qos_profiles else None})
+        return {'path': str(self.path), 'file': str(self.mcap_path),
+                'size_bytes': self.mcap_path.stat().st_size, 'start_ns': self.start_ns,
+                'duration_s': duration, 'message_count': sum(t['count'] for t in topics),
+                'chunks': self.summary.statistics.chunk_count if self.summary.statistics else 0,
+                'compression': sorted({c.compression or 'none' for c in self.summary.chunk_indexes}),
+                'topics': topics, 'lost_total': sum(t['lost'] for t in topics),
+                'custom_data': self.custom_data, 'has_metadata_yaml': self.metadata is not None}
+
+
+def format_info(info: dict) -> str:
+    """Human-readable `bag.sh info` text."""
+    lines = [f'Bag:          {info["path"]}',
+             f'File:         {info["file"]} ({info["size_bytes"] / 1024:.1f} KiB, '
+             f'{info["chunks"]} chunks, compression {",".join(info["compression"]) or "none"})',
+             f'Duration:     {info["duration_s"]:.3f} s',
+             f'Messages:     {info["message_count"]}',
+             f'Lost:         {info["lost_total"]}',
+             'Topics:']
+    width = max([len(t['name']) for t in info['topics']] + [5])
+    twidth = max([len(t['type']) for t in info['topics']] + [4])
+    for t in info['topics']:
+        qos = t['qos']
+        qtxt = f'{qos["reliability"]}/{qos["durability"]}' if qos else '-'
+        schema = '' if t['schema'] == 'ros2msg' else f'  schema: {t["schema"]}'
+        lines.append(f'  {t["name"]:<{width}}  {t["type"]:<{twidth}}  {t["count"]:>8} msgs  '
+                     f'{t["rate_hz"]:>9.2f} Hz  lost {t["lost"]}  qos {qtxt}{schema}')
+    for key, value in sorted(info['custom_data'].items()):
+        if key != 'affine_nh.lost':
+            lines.append(f'custom_data {key}: {value}')
+    return '\n'.join(lines)
+
+
+# --------------------------------------------------------------------------------------- repair
+
+@dataclass
+class RepairResult:
+    bag: Path
+    messages: int
+    chunks: int
+    topics: dict[str, int]
+    original: Path | None
+    error: str
+
+
+def _scan_records(path: Path):
+    """Read records in file order until the data stops making sense; return what was complete."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    metadata: dict[str, dict] = {}
+    chunks = 0
+    error = ''
+    with open(path, 'rb') as f:
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=True)
+        try:
+            from mcap.stream_reader import breakup_chunk
+            for record in reader.records:
+                if type(record).__name__ == 'Chunk':
+                    inner = breakup_chunk(record, validate_crc=True)
+                    chunks += 1
+                    for item in inner:
+                        if isinstance(item, Schema):
+                            schemas[item.id] = item
+                        elif isinstance(item, Channel):
+                            channels[item.id] = item
+                        elif isinstance(item, Message):
+                            messages.append(item)
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    messages.append(record)
+                elif isinstance(record, Metadata):
+                    metadata[record.name] = record.metadata
+        except Exception as exc:  # truncation shows up as any of several mcap/zstd/struct errors
+            error = f'{type(exc).__name__}: {exc}'
+    return schemas, channels, messages, metadata, chunks, error
+
+
+def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> RepairResult:
+    """Rewrite a killed or truncated recording into a complete bag (summary, index, metadata.yaml).
+
+    In place (default): the damaged file is kept as ``<file>.damaged`` and a complete
+    ``<name>_0.mcap`` plus ``metadata.yaml`` are written in the bag directory. With ``out``, a new
+    bag directory is written instead and the input is left untouched.
+    """
+    path = Path(path)
+    if path.is_dir():
+        mcaps = sorted(p for p in path.glob('*.mcap'))
+        if not mcaps:
+            raise BagError(f'{path}: no .mcap file to repair')
+        if len(mcaps) > 1:
+            raise BagError(f'{path}: {len(mcaps)} .mcap files; repair handles single-file bags')
+        source = mcaps[0]
+    elif path.is_file():
+        source = path
+    else:
+        raise BagError(f'{path}: no such bag')
+    _check_magic(source)
+    if out is None and path.is_dir() and (path / METADATA_FILE).is_file() and _has_footer(source):
+        try:
+            BagReader(path)
+            raise BagError(f'{path}: already complete (metadata.yaml, summary and index present); nothing to repair')
+        except BagError as exc:
+            if 'nothing to repair' in str(exc):
+                raise
+    schemas, channels, messages, metadata, chunks, error = _scan_records(source)
+    if not channels:
+        raise BagError(f'{source}: no complete chunk with channel definitions could be read '
+                       f'({error or "empty"}); nothing to recover')
+    messages.sort(key=lambda m: m.log_time)
+    if out is None:
+        bag_dir = source.parent if path.is_file() else path
+        target = bag_dir / f'{bag_dir.name}.repairing'
+        final_dir, original = bag_dir, source.with_name(source.name + '.damaged')
+        if original.exists():
+            raise BagError(f'{original}: exists from an earlier repair; move it away first')
+    else:
+        target = Path(out)
+        final_dir, original = target, None
+    writer = BagWriter(target, max_chunk_interval_s=None)
+    saved_custom = {}
+    if 'rosbag2' in metadata:
+        try:
+            saved = yaml.safe_load(metadata['rosbag2'].get('serialized_metadata', '')) or {}
+            saved_custom = dict(saved.get('custom_data') or {})
+        except yaml.YAMLError:
+            pass
+    ids = {}
+    for cid, channel in sorted(channels.items()):
+        schema = schemas.get(channel.schema_id)
+        ids[cid] = writer.add_topic(
+            channel.topic, schema.name if schema else 'unknown/msg/Unknown',
+            qos_from_yaml(channel.metadata.get('offered_qos_profiles', '')) or None,
+            channel.metadata.get('topic_type_hash', ''),
+            definition=schema.data.decode() if schema else '')
+    counts: dict[str, int] = {}
+    for m in messages:
+        if m.channel_id in ids:
+            writer.write(ids[m.channel_id], m.data, m.log_time, m.publish_time, m.sequence)
+            topic = channels[m.channel_id].topic
+            counts[topic] = counts.get(topic, 0) + 1
+    saved_custom['affine_nh.repaired'] = (f'{sum(counts.values())} messages from {chunks} complete chunks'
+                                          + (f'; stopped at: {error}' if error else ''))
+    writer.close(saved_custom)
+    if out is None:
+        os.replace(source, original)
+        new_mcap = target / _mcap_name(target)
+        os.replace(new_mcap, final_dir / source.name)
+        info = yaml.safe_load((target / METADATA_FILE).read_text())
+        info['rosbag2_bagfile_information']['relative_file_paths'] = [source.name]
+        info['rosbag2_bagfile_information']['files'][0]['path'] = source.name
+        write_metadata_file(final_dir, info)
+        (target / METADATA_FILE).unlink()
+        target.rmdir()
+    return RepairResult(final_dir, sum(counts.values()), chunks, counts, original, error)
