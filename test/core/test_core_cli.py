@@ -1,0 +1,74 @@
+"""scripts/simulate.sh end to end (real subprocess), and the plots module."""
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from affine_nh_core.closed_loop import SUMMARY_KEYS, Timeseries, run_closed_loop
+from affine_nh_core.config import build_model, load_config
+from affine_nh_core.plots import FIGURE_FILES, plot_paper_figures, plot_trajectory
+
+REPO = Path(__file__).resolve().parents[2]
+SIMULATE = REPO / "scripts" / "simulate.sh"
+
+
+def _run(*args, timeout=120):
+    return subprocess.run(["bash", str(SIMULATE), *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_simulate_writes_outputs(tmp_path):
+    out = tmp_path / "run"
+    proc = _run("--duration", "2", "--out", str(out), "--set", "controller.gamma=8")
+    assert proc.returncode == 0, proc.stderr
+    for name in FIGURE_FILES + ("timeseries.npz", "summary.json", "config.yaml", "trajectory.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert tuple(summary) == SUMMARY_KEYS
+    assert summary["scenario"] == "paper" and summary["samples"] == 2000 and summary["duration_s"] == 2.0
+    ts = Timeseries.load_npz(out / "timeseries.npz")
+    assert len(ts) == 2000 and ts.e1_norm[0] == pytest.approx(summary["e1_norm_initial"])
+    assert load_config(out / "config.yaml").controller.gamma == 8.0
+    assert str(out) in proc.stdout and "100.0 %" in proc.stderr
+
+
+@pytest.mark.parametrize("args, text", [
+    (("--set", "controller.alpha1=0.3"), "controller.alpha1: must be > 0.5"),
+    (("--set", "plant.colour=red"), "plant.colour: unknown key"),
+    (("--set", "nonsense"), "--set needs KEY=VALUE"),
+    (("--config", "/nonexistent/x.yaml"), "no such file"),
+    (("--rate", "-5"), "run.control_rate_hz"),
+    (("--duration", "abc"), "invalid float value"),
+    (("--scenario", "moon"), "invalid choice"),
+])
+def test_simulate_bad_input_exit_2_without_traceback(tmp_path, args, text):
+    proc = _run(*args, "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2, proc.stderr
+    assert text in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_simulate_singular_run_exit_1_keeps_partial(tmp_path):
+    out = tmp_path / "sing"
+    proc = _run("--set", "reference.type=constant", "--set", "reference.z_d=[2.0, 0.0]", "--duration", "30",
+                "--out", str(out), "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert "SingularInputMatrixError" in proc.stderr and "Traceback" not in proc.stderr
+    partial = Timeseries.load_npz(out / "timeseries_partial.npz")
+    assert len(partial) > 1000 and np.all(np.isfinite(partial.tau))
+
+
+def test_plots_overlay_and_trajectory(tmp_path):
+    a = run_closed_loop(load_config(overrides={"run.duration": 3.0}))
+    b = run_closed_loop(load_config(scenario="paper_heading_b", overrides={"run.duration": 3.0}))
+    paths = plot_paper_figures([("paper B", a), ("heading B", b)], out_dir=tmp_path / "two")
+    assert [p.name for p in paths] == list(FIGURE_FILES)
+    assert all(p.stat().st_size > 10000 for p in paths)
+    paths = plot_paper_figures([a, b], ["x", "y"], tmp_path / "labels")
+    assert len(paths) == 4
+    cfg = load_config(scenario="parabolic_river", overrides={"run.duration": 3.0})
+    traj = plot_trajectory(run_closed_loop(cfg), tmp_path / "traj.png", stream=build_model(cfg).stream)
+    assert traj.stat().st_size > 10000
+    robot = run_closed_loop(load_config(scenario="wheeled_robot", overrides={"run.duration": 3.0}))
+    assert plot_trajectory(robot, tmp_path / "robot.png").stat().st_size > 10000
