@@ -107,6 +107,9 @@ VPY="$VENV/bin/python"
 # ---------------------------------------------------------------------------------------------
 PYVER="$("$VPY" -c 'import platform, sys; print(sys.implementation.name, platform.python_version(), sys.base_prefix)')"
 PIP_HASH="$( { echo "mode=$MODE"; echo "python=$PYVER"; cat "$REQ" "$CONS"; } | sha256sum | cut -d' ' -f1)"
+quiet_pip() {  # drop pip's one-line-per-package notes about configured find-links that do not exist
+    grep -v -E "^WARNING: Location '[^']*' is ignored: it is neither a file nor a directory\.$" || true
+}
 if [ "$FORCE" = "0" ] && [ -f "$PIP_STAMP" ] && [ "$(cat "$PIP_STAMP")" = "$PIP_HASH" ]; then
     step "pip: pinned packages up to date (stamp matches requirements, constraints and $PYVER); skipping"
 else
@@ -115,7 +118,8 @@ else
     [ -t 1 ] || PIP_ARGS+=(--progress-bar off)
     if [ "$MODE" = "venv" ]; then
         step "pip: installing scripts/requirements.txt with scripts/constraints.txt into .venv (about a minute on first run)"
-        "$VPY" -m pip install "${PIP_ARGS[@]}" -r "$REQ" -c "$CONS"
+        "$VPY" -m pip install "${PIP_ARGS[@]}" -r "$REQ" -c "$CONS" 2>&1 | quiet_pip \
+            || { echo "[setup] pip failed: is the package index reachable? ('pip config list' shows where pip looks)" >&2; exit 1; }
     else
         # With a system ROS: keep its numpy (its compiled message modules were built against it)
         # and its ROS packages; install only the other pins. The full constraints file describes
@@ -126,7 +130,8 @@ else
         if command -v colcon >/dev/null 2>&1; then
             sed -i '/^colcon-common-extensions/d' "$FILTERED"
         fi
-        "$VPY" -m pip install "${PIP_ARGS[@]}" -r "$FILTERED"
+        "$VPY" -m pip install "${PIP_ARGS[@]}" -r "$FILTERED" 2>&1 | quiet_pip \
+            || { echo "[setup] pip failed: is the package index reachable? ('pip config list' shows where pip looks)" >&2; exit 1; }
     fi
     echo "$PIP_HASH" > "$PIP_STAMP"
 fi
