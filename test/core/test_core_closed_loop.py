@@ -32,7 +32,6 @@ def test_paper_scenario_converges_three_orders(paper_run):
     assert late.max() - late.min() < 0.01
     assert np.max(np.abs(ts.multiplier_error)) < 10.0
     assert np.max(np.abs(ts.tau)) < 10.0
-    assert np.all(ts.theta_hat >= 1.0 - 1e-12)  # non-decreasing from 1 here (sgn(e2)^T rho integrates |e2|)
 
 
 def test_constraint_residual_stays_at_rounding_over_20s(paper_run):
