@@ -18,7 +18,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-
+            'simulate = affine_nh_core.cli:main',
         ],
     },
 )

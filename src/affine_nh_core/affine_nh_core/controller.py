@@ -139,6 +139,10 @@ class AdaptiveController:
         SingularInputMatrixError when cond(S^T B) exceeds the threshold; then the state is untouched."""
         mdl = self.nominal_model
         n, k, m = mdl.n, mdl.k, mdl.m
+        for name in ("z_d", "z_d_dot", "z_d_ddot", "multiplier_d"):
+            if not hasattr(reference_sample, name):
+                raise InvalidInputError(f"reference_sample: has no field {name!r} (expected a ReferenceSample), "
+                                        f"got {type(reference_sample).__name__}")
         args = (as_list("q", q, n), as_list("q_dot", q_dot, n), as_list("z", z, k), as_list("z_dot", z_dot, k),
                 as_list("multiplier", multiplier, m),
                 as_list("reference z_d", reference_sample.z_d, k),
