@@ -8,7 +8,7 @@ from affine_nh_core.config import load_config
 from affine_nh_core.errors import InvalidInputError
 
 
-@pytest.mark.parametrize("scenario", ["paper", "wheeled_robot"])
+@pytest.mark.parametrize("scenario", ["paper", "wheeled_robot", "parabolic_river"])
 def test_batch_equals_single_runs(scenario):
     cfg = load_config(scenario=scenario, overrides={"run.duration": 3.0})
     lo, hi = np.array(cfg.plant.q0) - 0.2, np.array(cfg.plant.q0) + 0.2

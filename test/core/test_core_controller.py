@@ -90,7 +90,7 @@ def test_remark4_closed_form_matches_fine_integration_of_eq20():
     sol = solve_ivp(lambda t, y: [np.sign(e2(t)) @ rho(t) / gains.gamma], (0.0, T), [gains.theta_hat0],
                     t_eval=times[::500], rtol=1e-11, atol=1e-12, max_step=1e-3)
     got = np.array([o.theta_hat for o in outs])[::500]
-    assert np.max(np.abs(got - sol.y[0])) < 2e-5
+    assert np.max(np.abs(got - sol.y[0])) < 2e-6  # measured 2.6e-7 (trapezoidal rule at Ts = 1 ms)
     assert got[-1] != pytest.approx(gains.theta_hat0, abs=0.1)  # the estimate moved: the test is not vacuous
     # mu follows eq. (19) discretised with the trapezoidal rule on the same samples
     e2s = np.array([o.e2 for o in outs])
