@@ -131,7 +131,9 @@ class _Progress:
 
 
 def write_outputs(ts, cfg, out_dir: Path, wall_time_s: float) -> dict:
-    """Write timeseries.npz, the figures, summary.json and config.yaml; return {name: path}."""
+    """Write timeseries.npz, the figures, summary.json and config.yaml; return ({name: path}, summary).
+
+    A bag writer (affine_nh_bag, `--bag FILE`) hooks in after this call in main()."""
     from .closed_loop import summarize
     from .config import build_model
     from .plots import plot_paper_figures, plot_trajectory
@@ -181,6 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_RUN_FAILED
     wall = time.perf_counter() - t0
     paths, summary = write_outputs(ts, cfg, out_dir, wall)
+    # (--bag: write `ts` as an MCAP bag here, via affine_nh_bag.)
     log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
         f"(at 10 s {summary['e1_norm_at_10s']:.4g}), theta_hat_max {summary['theta_hat_max']:.4g}, "
         f"max|tau| {[round(v, 4) for v in summary['tau_max_abs']]}, "
