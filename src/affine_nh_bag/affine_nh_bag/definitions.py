@@ -120,8 +120,9 @@ def type_hash(type_name: str) -> str:
     return ''
 
 
-def first_field_is_header(type_name: str) -> bool:
-    """True when the message starts with a std_msgs/Header (its CDR stamp is then at bytes 4..12)."""
+def starts_with_stamp(type_name: str) -> bool:
+    """True when the message's first field is a std_msgs/Header or a builtin_interfaces/Time
+    (e.g. Header itself, rosgraph_msgs/Clock): its CDR stamp is then at bytes 4..12."""
     try:
         text = _msg_text(normalize_type(type_name))
     except DefinitionNotFoundError:
@@ -129,5 +130,6 @@ def first_field_is_header(type_name: str) -> bool:
     for line in text.splitlines():
         line = line.split('#', 1)[0].strip()
         if line:
-            return line.split()[0] in ('std_msgs/Header', 'std_msgs/msg/Header', 'Header')
+            return line.split()[0] in ('std_msgs/Header', 'std_msgs/msg/Header', 'Header',
+                                       'builtin_interfaces/Time', 'builtin_interfaces/msg/Time')
     return False

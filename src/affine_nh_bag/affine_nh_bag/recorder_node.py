@@ -1,5 +1,255 @@
-"""recorder_node: not implemented yet (work in progress, see the open issues)."""
+"""recorder_node: record topics to a rosbag2-layout MCAP bag, off the DDS callback path.
+
+Raw (serialized) subscriptions: the DDS callback only puts (topic, bytes, receive time, source
+time) on a queue; a writer thread puts them into MCAP chunks (zstd) and writes each finished chunk
+straight to the file. Topics are found by name list and/or regex, re-scanning the graph every
+``discovery_period`` s, and subscribed with QoS matching their publishers, whose offered QoS is
+recorded. Lost messages (queue overflow, DDS message-lost events) are counted, published on
+``status_topic`` as affine_nh_msgs/RecorderStatus and written to metadata.yaml custom_data.
+SIGINT or SIGTERM finalise the bag (summary, index, metadata.yaml) and exit 0.
+
+Parameters: output (bag directory; default rosbag2_<UTC time>), topics (string list), regex
+(default: every topic of the suite, ``^/affine_nh/.*`` and ``/clock``), discovery_period,
+queue_size, qos_depth, chunk_size, compression, max_chunk_interval, status_period, status_topic.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import re
+import signal
+import struct
+import sys
+import threading
+import time
+from datetime import datetime, timezone
+
+import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from affine_nh_bag import definitions
+from affine_nh_bag.bagfile import BagError, BagWriter
+from affine_nh_bag.ros_qos import profile_to_dict, request_for_offers
+
+DEFAULT_REGEX = r'^(/affine_nh/.*|/clock)$'
+_STAMP = struct.Struct('<iI')
+_STAMP_BE = struct.Struct('>iI')
+_STOP = object()
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """The leading stamp (header.stamp, Clock.clock, ...) of a CDR message, in ns (bytes 4..12)."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = (_STAMP if data[1] == 1 else _STAMP_BE).unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class RecorderNode(Node):
+    """Subscribes, enqueues, and owns the writer thread that fills the bag."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        default_name = 'rosbag2_' + datetime.now(timezone.utc).strftime('%Y_%m_%d-%H_%M_%S')
+        self.output = self.declare_parameter('output', default_name).value
+        self.topic_list = list(self.declare_parameter('topics', ['']).value or [])
+        self.topic_list = [t for t in self.topic_list if t]
+        regex = self.declare_parameter('regex', '').value
+        if not regex and not self.topic_list:
+            regex = DEFAULT_REGEX
+        self.regex = re.compile(regex) if regex else None
+        self.queue_size = int(self.declare_parameter('queue_size', 200000).value)
+        self.qos_depth = int(self.declare_parameter('qos_depth', 1000).value)
+        discovery_period = float(self.declare_parameter('discovery_period', 0.25).value)
+        status_period = float(self.declare_parameter('status_period', 1.0).value)
+        status_topic = self.declare_parameter('status_topic', '/affine_nh/recorder_status').value
+        chunk_size = int(self.declare_parameter('chunk_size', 512 * 1024).value)
+        compression = self.declare_parameter('compression', 'zstd').value
+        max_chunk_interval = float(self.declare_parameter('max_chunk_interval', 1.0).value)
+
+        self.writer = BagWriter(self.output, chunk_size=chunk_size, compression=compression,
+                                max_chunk_interval_s=max_chunk_interval)
+        self.topics: list[str] = []           # index -> topic name
+        self.types: list[str] = []
+        self.received: list[int] = []
+        self.written: list[int] = []
+        self.lost: list[int] = []
+        self._has_header: list[bool] = []
+        self._channel: list[int] = []
+        self._subs = {}
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._writer_error: BaseException | None = None
+        self._thread = threading.Thread(target=self._write_loop, name='bag-writer', daemon=True)
+        self._thread.start()
+
+        from affine_nh_msgs.msg import RecorderStatus
+        self._status_type = RecorderStatus
+        self._status_pub = self.create_publisher(RecorderStatus, status_topic, 10)
+        self.create_timer(discovery_period, self._discover)
+        self.create_timer(status_period, self._publish_status)
+        self.get_logger().info(f'recording to {self.writer.path} '
+                               f'(topics {self.topic_list or "-"}, regex {regex or "-"})')
+        self._discover()
+
+    # -- discovery (executor thread) -----------------------------------------------------------
+    def _wanted(self, name: str) -> bool:
+        return name in self.topic_list or bool(self.regex and self.regex.match(name))
+
+    def _discover(self) -> None:
+        for name, types in self.get_topic_names_and_types():
+            if name in self._subs or not self._wanted(name) or not types:
+                continue
+            offers = self.get_publishers_info_by_topic(name)
+            if not offers:
+                continue  # no publisher yet: its QoS is unknown; try again at the next scan
+            self._subscribe(name, types[0], offers)
+
+    def _subscribe(self, name: str, type_name: str, offers) -> None:
+        try:
+            msg_class = _import_type(type_name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self.get_logger().error(f'{name}: cannot subscribe to type {type_name} ({exc}); not recorded')
+            self._subs[name] = None
+            return
+        index = len(self.topics)
+        profiles = [profile_to_dict(o.qos_profile) for o in offers]
+        type_hash = getattr(offers[0], 'topic_type_hash', None)
+        type_hash = str(type_hash) if type_hash else definitions.type_hash(type_name)
+        self.topics.append(name)
+        self.types.append(type_name)
+        self.received.append(0)
+        self.written.append(0)
+        self.lost.append(0)
+        self._has_header.append(definitions.starts_with_stamp(type_name))
+        self._channel.append(-1)
+        # Registration goes through the queue, so it reaches the writer before any message.
+        self._queue.put(('topic', index, name, type_name, profiles, type_hash))
+        q, limit, received, lost = self._queue, self.queue_size, self.received, self.lost
+
+        def on_message(data, info, index=index):
+            received[index] += 1
+            if q.qsize() >= limit:
+                lost[index] += 1
+                return
+            q.put((index, data, info['received_timestamp'] or time.time_ns(), info['source_timestamp']))
+
+        def on_lost(event, index=index):
+            lost[index] += event.total_count_change
+
+        try:
+            events = SubscriptionEventCallbacks(message_lost=on_lost)
+        except TypeError:
+            events = None
+        qos = request_for_offers([o.qos_profile for o in offers], self.qos_depth)
+        self._subs[name] = self.create_subscription(
+            msg_class, name, on_message, qos, raw=True, event_callbacks=events)
+        self.get_logger().info(
+            f'subscribed to {name} [{type_name}] ({qos.reliability.name.lower()}, '
+            f'{qos.durability.name.lower()}, {len(offers)} publisher(s))')
+
+    # -- writer thread ---------------------------------------------------------------------------
+    def _write_loop(self) -> None:
+        writer, q = self.writer, self._queue
+        try:
+            while True:
+                try:
+                    item = q.get(timeout=0.2)
+                except queue.Empty:
+                    writer.maybe_flush()
+                    continue
+                if item is _STOP:
+                    return
+                if item[0] == 'topic':
+                    _, index, name, type_name, profiles, type_hash = item
+                    self._channel[index] = writer.add_topic(name, type_name, profiles, type_hash)
+                    continue
+                index, data, log_time, source_time = item
+                publish_time = header_stamp_ns(data) if self._has_header[index] else None
+                writer.write(self._channel[index], data, log_time,
+                             source_time if publish_time is None else publish_time)
+                self.written[index] += 1
+        except BaseException as exc:  # keep the error for the final report; stop writing
+            self._writer_error = exc
+            self.get_logger().error(f'bag writer failed: {type(exc).__name__}: {exc}')
+
+    # -- status ---------------------------------------------------------------------------------
+    def _publish_status(self) -> None:
+        msg = self._status_type()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.bag_path = str(self.writer.path)
+        msg.topics = list(self.topics)
+        msg.received = list(self.received)
+        msg.written = list(self.written)
+        msg.lost = list(self.lost)
+        msg.bytes_written = int(self.writer.bytes_written)
+        self._status_pub.publish(msg)
+
+    def custom_data(self) -> dict[str, str]:
+        return {
+            'affine_nh.recorder': 'affine_nh_bag recorder_node',
+            'affine_nh.received': json.dumps(dict(zip(self.topics, self.received))),
+            'affine_nh.written': json.dumps(dict(zip(self.topics, self.written))),
+            'affine_nh.lost': json.dumps(dict(zip(self.topics, self.lost))),
+            'affine_nh.queue_size': str(self.queue_size),
+        }
+
+    def finish(self) -> dict:
+        """Stop taking messages, drain the queue, finalise the bag."""
+        for sub in self._subs.values():
+            if sub is not None:
+                self.destroy_subscription(sub)
+        self._subs = {name: None for name in self._subs}
+        self._queue.put(_STOP)
+        self._thread.join()
+        return self.writer.close(self.custom_data())
+
+
+def _import_type(type_name: str):
+    package, kind, name = definitions.normalize_type(type_name).split('/')
+    module = __import__(f'{package}.{kind}', fromlist=[name])
+    return getattr(module, name)
 
 
 def main(args=None) -> None:
-    raise SystemExit("recorder_node is not implemented yet")
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    received_signal = []
+
+    def on_signal(signum, _frame):
+        received_signal.append(signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = RecorderNode()
+    except BagError as exc:
+        print(f'recorder_node: error: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, name='executor', daemon=True)
+    spinner.start()
+    while not stop.wait(0.2):
+        if node._writer_error is not None:
+            break
+    executor.shutdown(timeout_sec=2.0)
+    spinner.join(timeout=2.0)
+    info = node.finish()['rosbag2_bagfile_information']
+    lost = sum(node.lost)
+    node.get_logger().info(
+        f'bag finalised ({received_signal[0] if received_signal else "writer error"}): '
+        f'{node.writer.path}: {info["message_count"]} messages on {len(node.topics)} topics, '
+        f'{lost} lost')
+    node.destroy_node()
+    rclpy.try_shutdown()
+    sys.exit(1 if node._writer_error is not None else 0)
+
+
+if __name__ == '__main__':
+    main()

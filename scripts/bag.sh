@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Inspect and repair MCAP bags (rosbag2 layout) of affine_nh or any ROS 2 Jazzy mcap recording.
+#   scripts/bag.sh info BAG [--json]      topics, types, counts, duration, rates, lost messages
+#   scripts/bag.sh repair BAG [--out DIR] complete a killed/truncated recording (summary, index,
+#                                         metadata.yaml); in place unless --out; reports recovered counts
+# Exit 0 ok, 2 the bag cannot be read (the message names the file and the problem). No ROS needed.
+set -uo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PY="$REPO/.venv/bin/python"
+if [ ! -x "$PY" ]; then
+    bash "$REPO/scripts/setup.sh" >&2 || { echo "[bag] scripts/setup.sh failed" >&2; exit 1; }
+fi
+export PYTHONPATH="$REPO/src/affine_nh_bag:$REPO/src/affine_nh_core${PYTHONPATH:+:$PYTHONPATH}"
+exec "$PY" -m affine_nh_bag.cli "$@"
