@@ -1,6 +1,6 @@
 """Shared fixtures of the affine_nh test suite.
 
-- `ros_domain`: a ROS_DOMAIN_ID in 100-199 that no other running test process holds (an fcntl
+- `ros_domain`: a ROS_DOMAIN_ID in 50-101 that no other running test process holds (an fcntl
   lock on /tmp/affine_nh_domains/<id>.lock for the duration of the test), set in this process's
   environment (so an in-process rclpy.init() uses it) and in every process started through
   `ros_process`. Discovery is limited to localhost.
@@ -25,7 +25,7 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 TEST_DIR = Path(__file__).resolve().parent
 DOMAIN_LOCK_DIR = Path("/tmp/affine_nh_domains")
-DOMAIN_RANGE = range(100, 200)
+DOMAIN_RANGE = range(50, 102)  # Fast DDS ports of domains above 101 fall into Linux's ephemeral port range
 
 if str(TEST_DIR) not in sys.path:
     sys.path.insert(0, str(TEST_DIR))  # `from helpers import RosProcess` from any test directory
@@ -76,7 +76,7 @@ def _acquire_domain() -> tuple[int, int]:
 
 @pytest.fixture
 def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
-    """A ROS_DOMAIN_ID (100-199) held by this test alone; also set in os.environ for the test."""
+    """A ROS_DOMAIN_ID (50-101) held by this test alone; also set in os.environ for the test."""
     domain_id, fd = _acquire_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
