@@ -461,7 +461,8 @@ def format_info(info: dict) -> str:
                      f'{t["rate_hz"]:>9.2f} Hz  lost {t["lost"]}  qos {qtxt}{schema}')
     for key, value in sorted(info['custom_data'].items()):
         if key != 'affine_nh.lost':
-            lines.append(f'custom_data {key}: {value}')
+            text = str(value).replace('\n', ' ')
+            lines.append(f'custom_data {key}: {text[:150]}{"..." if len(text) > 150 else ""}')
     return '\n'.join(lines)
 
 

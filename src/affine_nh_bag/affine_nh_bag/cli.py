@@ -2,6 +2,7 @@
 
     python -m affine_nh_bag.cli info BAG [--json]
     python -m affine_nh_bag.cli repair BAG [--out DIR]
+    python -m affine_nh_bag.cli analyze BAG [BAG_B] [--out DIR] [--scenario NAME] [--config FILE]
 
 Exit codes: 0 ok, 2 the bag cannot be read or repaired (the message names the file and problem).
 """
@@ -56,6 +57,24 @@ def cmd_repair(args) -> int:
     return 0
 
 
+def cmd_analyze(args) -> int:
+    from pathlib import Path
+    from affine_nh_bag.analysis import analyze
+    bags = [args.bag] + ([args.bag_b] if args.bag_b else [])
+    out = Path(args.out) if args.out else Path(args.bag).resolve().parent / f'{Path(args.bag).resolve().name}_analysis'
+    labels = args.labels.split(',') if args.labels else None
+    result = analyze(bags, out, labels=labels, scenario=args.scenario, config_path=args.config,
+                     log=lambda text: print(text, file=sys.stderr))
+    for summary, bag in zip(result['summaries'], bags):
+        print(f'[analyze] {bag}: {summary["samples"]} rows, |e1| {summary["e1_norm_initial"]} -> '
+              f'{summary["e1_norm_final"]}, theta_hat_max {summary["theta_hat_max"]}', file=sys.stderr)
+    print(f'[analyze] wrote into {out}:', file=sys.stderr)
+    for path in result['paths'].values():
+        print(f'  {path.name}', file=sys.stderr)
+    print(out)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog='bag.sh', description='Inspect and repair affine_nh / rosbag2 MCAP bags.')
     sub = p.add_subparsers(dest='command', required=True)
@@ -65,12 +84,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     pr = sub.add_parser('repair', help='rewrite a killed/truncated recording into a complete bag')
     pr.add_argument('bag')
     pr.add_argument('--out', help='write the repaired bag to this new directory instead of in place')
+    pa = sub.add_parser('analyze', help="paper figures, trajectory and summary.json of one bag or two (overlaid)")
+    pa.add_argument('bag')
+    pa.add_argument('bag_b', nargs='?')
+    pa.add_argument('--out', help='output directory (default: <BAG>_analysis next to the bag)')
+    pa.add_argument('--scenario', help='scenario name for summary.json and the model (default: from the bag, else paper)')
+    pa.add_argument('--config', help='run configuration YAML (for the model drawn in the trajectory plot)')
+    pa.add_argument('--labels', help='comma-separated legend labels for the runs')
     args = p.parse_args(argv)
     try:
-        return {'info': cmd_info, 'repair': cmd_repair}[args.command](args)
+        return {'info': cmd_info, 'repair': cmd_repair, 'analyze': cmd_analyze}[args.command](args)
     except BagError as exc:
-        print(f'bag.sh {args.command}: error: {exc}', file=sys.stderr)
+        print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
         return 2
+    except (ValueError, OSError) as exc:  # ConfigError (bad --scenario/--config) is a ValueError
+        print(f'{_prog(args)}: error: {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 2
+
+
+def _prog(args) -> str:
+    return 'analyze.sh' if args.command == 'analyze' else f'bag.sh {args.command}'
 
 
 if __name__ == '__main__':

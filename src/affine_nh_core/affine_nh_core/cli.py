@@ -49,7 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="override one key, e.g. --set controller.ks=2 --set plant.q0=[0,0,0.6] (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    # (--bag FILE, writing the run as an MCAP bag, is added by affine_nh_bag: see write_outputs().)
+    p.add_argument("--bag", nargs="?", const="bag", metavar="DIR",
+                   help="also write the run as an MCAP bag (rosbag2 layout) via affine_nh_bag; DIR relative to "
+                        "--out, default <out>/bag")
     return p
 
 
@@ -183,7 +185,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_RUN_FAILED
     wall = time.perf_counter() - t0
     paths, summary = write_outputs(ts, cfg, out_dir, wall)
-    # (--bag: write `ts` as an MCAP bag here, via affine_nh_bag.)
+    if args.bag:
+        try:  # affine_nh_bag (mcap + mcap-ros2-support only; no ROS import)
+            from affine_nh_bag.offline import write_timeseries_bag
+            from affine_nh_bag.bagfile import BagError
+        except ImportError as exc:
+            print(f"simulate: error: --bag needs affine_nh_bag (src/affine_nh_bag on PYTHONPATH): {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        try:
+            paths["bag"] = write_timeseries_bag(ts, out_dir / args.bag, run_info={
+                "scenario": cfg.scenario, "control_rate_hz": cfg.run.control_rate_hz,
+                "duration_s": cfg.run.duration, "config": cfg.to_yaml()})
+        except BagError as exc:
+            print(f"simulate: error: --bag: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
         f"(at 10 s {summary['e1_norm_at_10s']:.4g}), theta_hat_max {summary['theta_hat_max']:.4g}, "
         f"max|tau| {[round(v, 4) for v in summary['tau_max_abs']]}, "

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Figures and summary of a recorded (ROS) or offline (simulate.sh --bag) bag; no ROS needed.
+#   scripts/analyze.sh BAG [BAG_B] [--out DIR] [--scenario NAME] [--config FILE] [--labels A,B]
+# Writes fig2_e1.png, fig3_e1_dot.png, fig4_theta_hat_e_lambda.png, fig5_tau.png, trajectory.png
+# and summary.json (same keys as the offline summary; summary_2.json for BAG_B, whose run is
+# overlaid on the figures) into DIR (default: <BAG>_analysis next to the bag); prints DIR.
+# A topic missing from a bag is named on stderr and left out. Exit 0 ok, 2 unreadable bag/bad input.
+set -uo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PY="$REPO/.venv/bin/python"
+if [ ! -x "$PY" ]; then
+    bash "$REPO/scripts/setup.sh" >&2 || { echo "[analyze] scripts/setup.sh failed" >&2; exit 1; }
+fi
+export PYTHONPATH="$REPO/src/affine_nh_bag:$REPO/src/affine_nh_core${PYTHONPATH:+:$PYTHONPATH}"
+export MPLBACKEND=Agg
+exec "$PY" -m affine_nh_bag.cli analyze "$@"

@@ -1,0 +1,264 @@
+"""Analysis of any bag of ours: rows of an affine_nh_core Timeseries, then the offline loop's own
+figures (``affine_nh_core.plots``) and summary (``closed_loop.summarize``): one implementation.
+
+Rows are joined as docs/architecture.md says: each ControllerStatus (status OK) is one row k; its
+``state_stamp`` picks the ConstrainedState with that header stamp and the Reference with that stamp
+(or the latest one before it, for free-running runs). Topics are found by message type, so any
+namespace works. A missing topic is reported by name and its fields are NaN; what can still be
+computed is written. Needs mcap + mcap-ros2-support, numpy, matplotlib; no rclpy.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from affine_nh_bag.bagfile import BagError, BagReader
+
+STATE = 'affine_nh_msgs/msg/ConstrainedState'
+REFERENCE = 'affine_nh_msgs/msg/Reference'
+STATUS = 'affine_nh_msgs/msg/ControllerStatus'
+CONTROL = 'affine_nh_msgs/msg/ControlInput'
+STATUS_OK = 0
+
+
+@dataclass
+class BagRows:
+    """What a bag yielded: the Timeseries, and what was missing or skipped (for the user)."""
+    timeseries: object
+    missing_topics: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    run_info: dict = field(default_factory=dict)
+    duration_s: float = 0.0
+
+
+def _ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _pick_topic(reader: BagReader, type_name: str) -> str | None:
+    topics = sorted(t.name for t in reader.topics.values() if t.type == type_name)
+    if not topics:
+        return None
+    preferred = [t for t in topics if t.startswith('/affine_nh/')]
+    return (preferred or topics)[0]
+
+
+def _vec(values) -> list[float]:
+    return [float(v) for v in values]
+
+
+def read_rows(path) -> BagRows:
+    """Read a bag into a Timeseries (see the module docstring for the join)."""
+    from affine_nh_core.closed_loop import Timeseries
+
+    reader = BagReader(path)
+    topics = {kind: _pick_topic(reader, type_name) for kind, type_name in
+              (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),
+               ('control_input', CONTROL))}
+    missing = [f'{kind} ({type_name})' for (kind, type_name) in
+               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS))
+               if topics[kind] is None]
+    notes: list[str] = []
+    wanted = [t for t in topics.values() if t is not None]
+    states: dict[int, object] = {}
+    references: dict[int, object] = {}
+    statuses: list[object] = []
+    controls: dict[int, object] = {}
+    skipped = 0
+    for topic, _, _, msg in reader.messages(topics=wanted, decode=True):
+        if topic == topics['state']:
+            states.setdefault(_ns(msg.header.stamp), msg)
+        elif topic == topics['reference']:
+            references.setdefault(_ns(msg.header.stamp), msg)
+        elif topic == topics['controller_status']:
+            if msg.status == STATUS_OK and len(msg.e1):
+                statuses.append(msg)
+            else:
+                skipped += 1
+        elif topic == topics['control_input']:
+            controls.setdefault(_ns(msg.state_stamp), msg)
+    if skipped:
+        notes.append(f'{skipped} controller_status messages with status != OK are not rows')
+
+    # Row stamps: one per controller output; without controller_status, one per state.
+    if statuses:
+        seen, rows = set(), []
+        for s in statuses:
+            stamp = _ns(s.state_stamp) or _ns(s.header.stamp)
+            if stamp not in seen:
+                seen.add(stamp)
+                rows.append((stamp, s))
+        rows.sort(key=lambda r: r[0])
+    elif states:
+        rows = [(stamp, None) for stamp in sorted(states)]
+    else:
+        raise BagError(f'{reader.path}: neither a ConstrainedState nor a ControllerStatus topic: '
+                       f'nothing to analyse (topics: {", ".join(sorted(reader.topics)) or "none"})')
+    ref_stamps = sorted(references)
+
+    def reference_at(stamp):
+        if stamp in references:
+            return references[stamp]
+        i = bisect.bisect_right(ref_stamps, stamp) - 1
+        return references[ref_stamps[i]] if i >= 0 else None
+
+    cols: dict[str, list] = {name: [] for name in (
+        't', 'q', 'q_dot', 'z', 'z_dot', 'multiplier', 'constraint_residual', 'z_d', 'q_d',
+        'multiplier_d', 'e1', 'e1_dot', 'e2', 'mu', 'theta_hat', 'multiplier_error',
+        'multiplier_command', 'tau')}
+    no_state = no_ref = 0
+    for stamp, status in rows:
+        state = states.get(stamp)
+        ref = reference_at(stamp)
+        no_state += state is None
+        no_ref += ref is None
+        cols['t'].append(stamp * 1e-9)
+        for name in ('q', 'q_dot', 'z', 'z_dot', 'multiplier', 'constraint_residual'):
+            cols[name].append(_vec(getattr(state, name)) if state is not None else None)
+        for name in ('z_d', 'q_d', 'multiplier_d'):
+            cols[name].append(_vec(getattr(ref, name)) if ref is not None else None)
+        if status is not None:
+            for name in ('e1', 'e1_dot', 'e2', 'mu', 'multiplier_error', 'multiplier_command', 'tau'):
+                cols[name].append(_vec(getattr(status, name)))
+            cols['theta_hat'].append(float(status.theta_hat))
+        else:
+            control = controls.get(stamp)
+            e1 = (np.subtract(cols['z_d'][-1], cols['z'][-1]).tolist()
+                  if cols['z_d'][-1] is not None and cols['z'][-1] is not None else None)
+            for name in ('e1_dot', 'e2', 'mu', 'multiplier_command'):
+                cols[name].append(None)
+            cols['e1'].append(e1)
+            lam, lam_d = cols['multiplier'][-1], cols['multiplier_d'][-1]
+            cols['multiplier_error'].append(np.subtract(lam, lam_d).tolist()
+                                            if lam is not None and lam_d is not None and len(lam) == len(lam_d) else None)
+            cols['tau'].append(_vec(control.tau) if control is not None else None)
+            cols['theta_hat'].append(math.nan)
+    if topics['state'] is not None and no_state:
+        notes.append(f'{no_state} of {len(rows)} rows have no state with the same stamp')
+    if topics['reference'] is not None and no_ref:
+        notes.append(f'{no_ref} of {len(rows)} rows have no reference at or before their stamp')
+
+    def matrix(name: str, width_hint: int = 1) -> np.ndarray | None:
+        values = cols[name]
+        widths = {len(v) for v in values if v is not None}
+        if not widths or widths == {0}:
+            return None
+        width = max(widths)
+        out = np.full((len(values), width), np.nan)
+        for i, v in enumerate(values):
+            if v is not None and len(v) == width:
+                out[i] = v
+        return out
+
+    K = len(rows)
+    meta = {}
+    try:
+        meta = json.loads(reader.custom_data.get('affine_nh.meta', '{}'))
+    except ValueError:
+        pass
+    if not meta and states:
+        meta = {'system': next(iter(states.values())).system}
+    arrays = {name: matrix(name) for name in cols if name not in ('t', 'theta_hat')}
+    z_width = next((a.shape[1] for n in ('e1', 'z', 'z_d') if (a := arrays[n]) is not None), 1)
+    q_width = next((a.shape[1] for n in ('q', 'q_d') if (a := arrays[n]) is not None), 1)
+    m_width = next((a.shape[1] for n in ('multiplier', 'multiplier_error', 'multiplier_d')
+                    if (a := arrays[n]) is not None), 1)
+    r_width = arrays['tau'].shape[1] if arrays['tau'] is not None else 1
+    width = {'q': q_width, 'q_d': q_width, 'z': z_width, 'z_d': z_width, 'e1': z_width,
+             'e1_dot': z_width, 'tau': r_width, 'multiplier': m_width,
+             'multiplier_error': m_width, 'constraint_residual': m_width}
+    for name, w in width.items():
+        if arrays[name] is None:
+            arrays[name] = np.full((K, w), np.nan)
+    ts = Timeseries(t=np.array(cols['t']), theta_hat=np.array(cols['theta_hat'], dtype=float),
+                    meta=meta, **{k: v for k, v in arrays.items()})
+    run_info = {}
+    try:
+        run_info = json.loads(reader.custom_data.get('affine_nh.run', '{}'))
+    except ValueError:
+        pass
+    return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9)
+
+
+def _clean(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_clean(v) for v in value]
+    return value
+
+
+def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: float | None = None) -> dict:
+    """summarize() of the bag's rows; rate and duration from the run info the bag carries, else
+    from the configuration's rate when the stamps agree with it, else from the stamps."""
+    from affine_nh_core.closed_loop import summarize
+    ts = rows.timeseries
+    info = rows.run_info
+    scenario = scenario or info.get('scenario') or 'unknown'
+    rate = info.get('control_rate_hz')
+    duration = info.get('duration_s')
+    if rate is None and control_rate_hz and len(ts) > 1:
+        measured = (len(ts) - 1) / float(ts.t[-1] - ts.t[0])
+        if abs(measured - control_rate_hz) <= 1e-6 * control_rate_hz:
+            rate = control_rate_hz
+    if rate is not None and duration is None:
+        duration = len(ts) / float(rate)
+    summary = summarize(ts, scenario, rows.duration_s, rate, duration)
+    return {k: _clean(v) for k, v in summary.items()}
+
+
+def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
+            config_path: str | None = None, log=print) -> dict:
+    """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
+    from affine_nh_core.config import build_model, load_config
+    from affine_nh_core.plots import plot_paper_figures, plot_trajectory
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    all_rows = []
+    for bag in bags:
+        rows = read_rows(bag)
+        for topic in rows.missing_topics:
+            log(f'[analyze] {bag}: topic missing: {topic}; its quantities are left out (NaN)')
+        for note in rows.notes:
+            log(f'[analyze] {bag}: {note}')
+        all_rows.append(rows)
+    first_info = all_rows[0].run_info
+    if config_path is None and first_info.get('config'):  # the offline run's own configuration
+        config_path = out_dir / 'config_from_bag.yaml'
+        config_path.write_text(first_info['config'])
+    cfg = load_config(config_path, scenario=scenario or first_info.get('scenario') or
+                      (None if config_path else 'paper'))
+    model = build_model(cfg)
+    paths: dict[str, Path] = {}
+    labels = labels or ([None] if len(bags) == 1 else [Path(b).name for b in bags])
+    runs = []
+    for label, rows in zip(labels, all_rows):
+        ts = rows.timeseries
+        for key, value in (('coordinate_names', list(model.coordinate_names)),
+                           ('z_names', list(model.z_names)), ('input_names', list(model.input_names))):
+            ts.meta.setdefault(key, value)
+        runs.append(ts)
+    named = runs if len(runs) == 1 else list(zip(labels, runs))
+    for path in plot_paper_figures(named, out_dir=out_dir):
+        paths[Path(path).stem] = Path(path)
+    if all(not np.all(np.isnan(ts.q)) for ts in runs):
+        paths['trajectory'] = Path(plot_trajectory(named, out_dir / 'trajectory.png',
+                                                   stream=getattr(model, 'stream', None)))
+    else:
+        log('[analyze] no state positions q in the bag: trajectory.png not written')
+    summaries = []
+    for i, rows in enumerate(all_rows):
+        summary = summary_of(rows, scenario or rows.run_info.get('scenario') or cfg.scenario,
+                             cfg.run.control_rate_hz)
+        name = 'summary.json' if i == 0 else f'summary_{i + 1}.json'
+        (out_dir / name).write_text(json.dumps(summary, indent=2) + '\n')
+        paths[name.removesuffix('.json')] = out_dir / name
+        summaries.append(summary)
+    return {'paths': paths, 'summaries': summaries, 'rows': all_rows}
