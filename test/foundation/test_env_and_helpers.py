@@ -96,7 +96,7 @@ def test_every_declared_executable_is_where_ros2_run_finds_it(package, executabl
 
 
 def test_ros_domain_is_exclusive_across_processes(ros_domain):
-    assert 100 <= ros_domain <= 199 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
+    assert 50 <= ros_domain <= 101 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
     probe = textwrap.dedent(f"""\
         import fcntl, os, sys
         fd = os.open('{conftest.DOMAIN_LOCK_DIR}/{ros_domain}.lock', os.O_RDWR)
