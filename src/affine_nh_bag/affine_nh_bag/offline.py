@@ -41,8 +41,12 @@ def _row(array, k) -> list:
 
 
 def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
-                         namespace: str = NAMESPACE, run_info: dict | None = None) -> Path:
+                         namespace: str = NAMESPACE, run_info: dict | None = None,
+                         reference=None) -> Path:
     """Write `ts` as a bag directory at `path` (must not exist); returns the bag path.
+
+    With `reference` (the run's affine_nh_core reference object), each Reference message carries
+    the full sample at t_k (z_d and its derivatives), so the bag can drive a controller (replay).
 
     `run_info` (e.g. scenario, control_rate_hz, duration_s, config YAML) goes into custom_data
     as JSON under ``affine_nh.run`` so that analysis reproduces the offline summary.
@@ -63,8 +67,13 @@ def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
                      'z': _row(ts.z, k), 'z_dot': _row(ts.z_dot, k), 'multiplier': _row(ts.multiplier, k),
                      'constraint_residual': _row(ts.constraint_residual, k),
                      'multiplier_is_estimate': False}
-            reference = {'header': header, 'z_d': _row(ts.z_d, k), 'z_d_dot': [], 'z_d_ddot': [],
-                         'z_d_dddot': [], 'multiplier_d': _row(ts.multiplier_d, k), 'q_d': _row(ts.q_d, k)}
+            derivatives = {'z_d_dot': [], 'z_d_ddot': [], 'z_d_dddot': []}
+            if reference is not None:
+                sample = reference.sample(float(ts.t[k]))
+                derivatives = {name: [float(v) for v in np.atleast_1d(getattr(sample, name))]
+                               for name in derivatives}
+            reference_msg = {'header': header, 'z_d': _row(ts.z_d, k), **derivatives,
+                             'multiplier_d': _row(ts.multiplier_d, k), 'q_d': _row(ts.q_d, k)}
             control = {'header': header, 'tau': tau, 'state_stamp': _stamp(ns), 'sequence': k}
             status = {'header': header, 'state_stamp': _stamp(ns), 'sequence': k, 'e1': _row(ts.e1, k),
                       'e1_dot': _row(ts.e1_dot, k), 'e2': _row(ts.e2, k), 'mu': _row(ts.mu, k),
@@ -72,7 +81,7 @@ def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
                       'multiplier_command': _row(ts.multiplier_command, k), 'tau': tau,
                       'compute_time': 0.0, 'state_age': 0.0, 'reference_age': 0.0, 'status': 0,
                       'detail': ''}
-            for suffix, msg in (('state', state), ('reference', reference),
+            for suffix, msg in (('state', state), ('reference', reference_msg),
                                 ('controller_status', status), ('control_input', control)):
                 writer.write(channels[suffix], enc[suffix](msg), ns, ns, sequence=k)
     except BaseException:

@@ -35,6 +35,12 @@ from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagWriter
 from affine_nh_bag.ros_qos import profile_to_dict, request_for_offers
 
+def _declare(node: Node, name: str, default):
+    """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    return node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
+
+
 DEFAULT_REGEX = r'^(/affine_nh/.*|/clock)$'
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
@@ -55,21 +61,21 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__('recorder')
         default_name = 'rosbag2_' + datetime.now(timezone.utc).strftime('%Y_%m_%d-%H_%M_%S')
-        self.output = self.declare_parameter('output', default_name).value
-        self.topic_list = list(self.declare_parameter('topics', ['']).value or [])
+        self.output = _declare(self, 'output', default_name).value
+        self.topic_list = list(_declare(self, 'topics', ['']).value or [])
         self.topic_list = [t for t in self.topic_list if t]
-        regex = self.declare_parameter('regex', '').value
+        regex = _declare(self, 'regex', '').value
         if not regex and not self.topic_list:
             regex = DEFAULT_REGEX
         self.regex = re.compile(regex) if regex else None
-        self.queue_size = int(self.declare_parameter('queue_size', 200000).value)
-        self.qos_depth = int(self.declare_parameter('qos_depth', 1000).value)
-        discovery_period = float(self.declare_parameter('discovery_period', 0.25).value)
-        status_period = float(self.declare_parameter('status_period', 1.0).value)
-        status_topic = self.declare_parameter('status_topic', '/affine_nh/recorder_status').value
-        chunk_size = int(self.declare_parameter('chunk_size', 512 * 1024).value)
-        compression = self.declare_parameter('compression', 'zstd').value
-        max_chunk_interval = float(self.declare_parameter('max_chunk_interval', 1.0).value)
+        self.queue_size = int(_declare(self, 'queue_size', 200000).value)
+        self.qos_depth = int(_declare(self, 'qos_depth', 1000).value)
+        discovery_period = float(_declare(self, 'discovery_period', 0.25).value)
+        status_period = float(_declare(self, 'status_period', 1.0).value)
+        status_topic = _declare(self, 'status_topic', '/affine_nh/recorder_status').value
+        chunk_size = int(_declare(self, 'chunk_size', 512 * 1024).value)
+        compression = _declare(self, 'compression', 'zstd').value
+        max_chunk_interval = float(_declare(self, 'max_chunk_interval', 1.0).value)
 
         self.writer = BagWriter(self.output, chunk_size=chunk_size, compression=compression,
                                 max_chunk_interval_s=max_chunk_interval)
@@ -227,7 +233,7 @@ def main(args=None) -> None:
     signal.signal(signal.SIGTERM, on_signal)
     try:
         node = RecorderNode()
-    except BagError as exc:
+    except (BagError, ValueError, re.error) as exc:  # ValueError: a parameter of the wrong type
         print(f'recorder_node: error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)

@@ -1,5 +1,306 @@
-"""replay_node: not implemented yet (work in progress, see the open issues)."""
+"""replay_node: publish a bag's messages again, with their recorded timing and QoS.
+
+Parameters: bag (path), rate (playback speed factor, default 1.0), topics (subset; default all),
+loop (bool), clock (bool: publish rosgraph_msgs/Clock with the bag's time at clock_rate Hz; a
+recorded /clock topic is then not replayed), clock_rate (Hz), start_delay (s to wait for
+subscribers to match before the first message).
+
+Messages go out as the recorded CDR bytes (publish_raw), so what a subscriber receives is
+bit-for-bit what was recorded. Message i is published at wall time start + (log_time_i -
+log_time_0) / rate. ``python -m affine_nh_bag.replay_node --controller BAG`` is the lock-step
+controller regression check of ``scripts/replay.sh --controller`` (see replay_controller()).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from affine_nh_bag.bagfile import BagError, BagReader
+from affine_nh_bag.recorder_node import _import_type
+from affine_nh_bag.ros_qos import dict_to_profile
+
+def _declare(node: Node, name: str, default):
+    """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    return node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
+
+
+
+class ReplayNode(Node):
+    """Timed playback of a bag's topics."""
+
+    def __init__(self) -> None:
+        super().__init__('replay')
+        self.bag_path = _declare(self, 'bag', '').value
+        self.rate = float(_declare(self, 'rate', 1.0).value)
+        topics = [t for t in (_declare(self, 'topics', ['']).value or []) if t]
+        self.loop = bool(_declare(self, 'loop', False).value)
+        self.clock = bool(_declare(self, 'clock', False).value)
+        self.clock_rate = float(_declare(self, 'clock_rate', 100.0).value)
+        self.start_delay = float(_declare(self, 'start_delay', 1.0).value)
+        if not self.bag_path:
+            raise BagError('parameter bag: no bag given (-p bag:=PATH)')
+        if not self.rate > 0:
+            raise BagError(f'parameter rate: must be > 0, got {self.rate}')
+        self.reader = BagReader(self.bag_path)
+        unknown = [t for t in topics if t not in self.reader.topics]
+        if unknown:
+            raise BagError(f'{self.bag_path}: no topic {", ".join(unknown)} in the bag '
+                           f'(it has {", ".join(sorted(self.reader.topics))})')
+        self.topics = topics or sorted(self.reader.topics)
+        if self.clock and '/clock' in self.topics:
+            self.topics.remove('/clock')
+        self.publishers_ = {}
+        for name in self.topics:
+            info = self.reader.topics[name]
+            try:
+                msg_type = _import_type(info.type)
+            except (ImportError, AttributeError, ValueError) as exc:
+                raise BagError(f'{self.bag_path}: topic {name}: type {info.type} is not installed ({exc})') from exc
+            self.publishers_[name] = self.create_publisher(msg_type, name, dict_to_profile(info.qos_profiles))
+        if self.clock:
+            from rosgraph_msgs.msg import Clock
+            self._clock_type = Clock
+            self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.published = 0
+        self.stopped = threading.Event()
+
+    def _publish_clock(self, bag_ns: int) -> None:
+        msg = self._clock_type()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(bag_ns), 1_000_000_000)
+        self.clock_pub.publish(msg)
+
+    def play(self) -> int:
+        """Play once (or loop until stopped); returns the number of messages published."""
+        self.get_logger().info(f'replaying {self.reader.path}: {len(self.topics)} topics at rate {self.rate:g}'
+                               + (', looping' if self.loop else '') + (', publishing /clock' if self.clock else ''))
+        time.sleep(self.start_delay)
+        while not self.stopped.is_set():
+            first = None
+            start = time.monotonic()
+            next_clock = 0.0
+            for topic, log_time, _, data in self.reader.messages(topics=self.topics):
+                if self.stopped.is_set():
+                    break
+                if first is None:
+                    first = log_time
+                offset = (log_time - first) * 1e-9 / self.rate
+                while True:
+                    now = time.monotonic() - start
+                    if self.clock and now >= next_clock:
+                        self._publish_clock(first + int(now * self.rate * 1e9))
+                        next_clock += 1.0 / self.clock_rate
+                    wait = offset - now
+                    if wait <= 0:
+                        break
+                    wait = min(wait, next_clock - now) if self.clock else wait
+                    if self.stopped.wait(max(wait, 0.0)):
+                        break
+                if self.stopped.is_set():
+                    break
+                self.publishers_[topic].publish(data)
+                self.published += 1
+            if not self.loop:
+                break
+        return self.published
 
 
 def main(args=None) -> None:
-    raise SystemExit("replay_node is not implemented yet")
+    argv = sys.argv[1:] if args is None else args
+    if argv and argv[0] == '--controller':
+        sys.exit(replay_controller_main(argv[1:]))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = ReplayNode()
+    except (BagError, ValueError) as exc:  # ValueError: a parameter of the wrong type
+        print(f'replay_node: error: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+
+    def on_signal(*_):
+        node.stopped.set()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        count = node.play()
+    except BagError as exc:
+        print(f'replay_node: error: {exc}', file=sys.stderr)
+        sys.exit(2)
+    node.get_logger().info(f'replay done: {count} messages published')
+    time.sleep(0.5)   # let reliable samples reach late readers before the publishers go away
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+# ------------------------------------------------------------------------ controller regression
+
+def _executable(package: str, executable: str) -> Path:
+    from ament_index_python.packages import get_package_prefix
+    return Path(get_package_prefix(package)) / 'lib' / package / executable
+
+
+def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 10.0, log=print) -> dict:
+    """Lock-step replay of a bag's state/reference into a fresh controller_node; compare tau.
+
+    For each recorded state (header stamp t_k) that has a recorded control_input, publish the
+    recorded reference stamped t_k, then the state (the recorded bytes), and wait for the new
+    controller's control_input with state_stamp t_k before the next pair: the controller sees
+    every pair once, in order, whatever the machine's speed.
+    """
+    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, _pick_topic
+    from mcap_ros2._dynamic import generate_dynamic
+
+    reader = BagReader(bag)
+    names = {kind: _pick_topic(reader, t) for kind, t in
+             (('state', STATE), ('reference', REFERENCE), ('control', CONTROL))}
+    missing = [k for k, v in names.items() if v is None]
+    if missing:
+        raise BagError(f'{bag}: no {", ".join(missing)} topic: a controller replay needs the recorded '
+                       'state, reference and control_input')
+    states, references, recorded = {}, {}, {}
+    decoders = {}
+    for topic, _, _, raw in reader.messages(topics=list(names.values())):
+        kind = next(k for k, v in names.items() if v == topic)
+        if kind not in decoders:
+            t = reader.topics[topic]
+            from affine_nh_bag import definitions
+            schema_text = definitions.full_definition(t.type)
+            decoders[kind] = generate_dynamic(t.type, schema_text)[t.type]
+        msg = decoders[kind](raw)
+        if kind == 'control':
+            recorded.setdefault(_stamp(msg.state_stamp), [float(v) for v in msg.tau])
+        else:
+            (states if kind == 'state' else references).setdefault(_stamp(msg.header.stamp), raw)
+    steps = [s for s in sorted(states) if s in recorded and s in references]
+    if not steps:
+        raise BagError(f'{bag}: no state with both a reference and a recorded control_input of the same stamp '
+                       '(is this a lock-step bag?)')
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('replay_controller_check')
+    from affine_nh_msgs.msg import ConstrainedState, ControlInput, Reference
+    qos = {k: dict_to_profile(reader.topics[names[k]].qos_profiles) for k in names}
+    pub_state = node.create_publisher(ConstrainedState, names['state'], qos['state'])
+    pub_ref = node.create_publisher(Reference, names['reference'], qos['reference'])
+    replies: dict[int, list[float]] = {}
+    arrived = threading.Event()
+
+    def on_control(msg):
+        replies.setdefault(_stamp(msg.state_stamp), [float(v) for v in msg.tau])
+        arrived.set()
+    node.create_subscription(ControlInput, names['control'], on_control, qos['control'])
+    namespace = names['state'].rsplit('/', 1)[0] or '/'
+    argv = [str(_executable('affine_nh_controller', 'controller_node')), '--ros-args',
+            '-r', f'__ns:={namespace}', '-p', 'mode:=lockstep', *controller_args]
+    log(f'[replay] starting a fresh controller: {" ".join(argv)}')
+    controller = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  start_new_session=True)
+    output: list[str] = []
+    threading.Thread(target=lambda: output.extend(controller.stdout), daemon=True).start()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        deadline = time.monotonic() + 60
+        while (pub_state.get_subscription_count() == 0 or pub_ref.get_subscription_count() == 0
+               or node.count_publishers(names['control']) == 0):
+            if controller.poll() is not None:
+                raise BagError(f'controller_node exited with {controller.returncode} before matching:\n'
+                               + ''.join(output))
+            if time.monotonic() > deadline:
+                raise BagError('controller_node did not subscribe to state/reference within 60 s:\n' + ''.join(output))
+            time.sleep(0.05)
+        time.sleep(0.3)
+        for i, stamp in enumerate(steps):
+            arrived.clear()
+            pub_ref.publish(references[stamp])
+            pub_state.publish(states[stamp])
+            wait_until = time.monotonic() + timeout_s
+            while stamp not in replies:
+                if controller.poll() is not None:
+                    raise BagError(f'controller_node exited with {controller.returncode} at step {i}:\n'
+                                   + ''.join(output[-30:]))
+                if time.monotonic() > wait_until:
+                    raise BagError(f'no control_input for the state stamped {stamp * 1e-9:.9f} s (step {i}) '
+                                   f'within {timeout_s} s')
+                arrived.wait(0.05)
+                arrived.clear()
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        os.killpg(controller.pid, signal.SIGINT)
+        try:
+            controller.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(controller.pid, signal.SIGKILL)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    max_diff, first_diff, differing = 0.0, None, 0
+    for i, stamp in enumerate(steps):
+        a, b = recorded[stamp], replies[stamp]
+        if len(a) != len(b):
+            d = float('inf')
+        else:
+            d = max((abs(x - y) for x, y in zip(a, b)), default=0.0)
+        if a != b:
+            differing += 1
+            if first_diff is None:
+                first_diff = (i, stamp, a, b)
+        max_diff = max(max_diff, d)
+    return {'steps': len(steps), 'max_abs_diff': max_diff, 'differing': differing, 'first_difference': first_diff}
+
+
+def _stamp(t) -> int:
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def replay_controller_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog='replay.sh --controller',
+                                description='Replay a lock-step bag into a fresh controller_node and compare tau.')
+    p.add_argument('bag')
+    p.add_argument('--config', help='config_file parameter for the controller (the recorded run\'s configuration)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='controller parameter override, e.g. --set controller.ks=2 (repeatable)')
+    p.add_argument('--timeout', type=float, default=10.0, help='s to wait for each control_input')
+    a = p.parse_args(argv)
+    controller_args = []
+    if a.config:
+        controller_args += ['-p', f'config_file:={Path(a.config).resolve()}']
+    for item in a.set:
+        if '=' not in item:
+            print(f'replay.sh --controller: error: --set {item}: expected KEY=VALUE', file=sys.stderr)
+            return 2
+        key, value = item.split('=', 1)
+        controller_args += ['-p', f'{key}:={value}']
+    try:
+        result = replay_controller(a.bag, controller_args, a.timeout,
+                                   log=lambda s: print(s, file=sys.stderr))
+    except BagError as exc:
+        print(f'replay.sh --controller: error: {exc}', file=sys.stderr)
+        return 2
+    print(f'[replay] {result["steps"]} lock-step periods replayed into a fresh controller: '
+          f'max |tau_replayed - tau_recorded| = {result["max_abs_diff"]:.3e}, '
+          f'{result["differing"]} periods differ')
+    if result['differing']:
+        i, stamp, a_tau, b_tau = result['first_difference']
+        print(f'[replay] first difference at period {i} (t = {stamp * 1e-9:.9f} s): recorded {a_tau}, '
+              f'replayed {b_tau}')
+        return 1
+    print('[replay] tau reproduced bit for bit')
+    return 0
+
+
+if __name__ == '__main__':
+    main()

@@ -189,13 +189,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:  # affine_nh_bag (mcap + mcap-ros2-support only; no ROS import)
             from affine_nh_bag.offline import write_timeseries_bag
             from affine_nh_bag.bagfile import BagError
+            from .config import build_reference
         except ImportError as exc:
             print(f"simulate: error: --bag needs affine_nh_bag (src/affine_nh_bag on PYTHONPATH): {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
         try:
             paths["bag"] = write_timeseries_bag(ts, out_dir / args.bag, run_info={
                 "scenario": cfg.scenario, "control_rate_hz": cfg.run.control_rate_hz,
-                "duration_s": cfg.run.duration, "config": cfg.to_yaml()})
+                "duration_s": cfg.run.duration, "config": cfg.to_yaml()}, reference=build_reference(cfg))
         except BagError as exc:
             print(f"simulate: error: --bag: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Replay a bag (ours or any rosbag2 mcap bag) onto the ROS graph of ROS_DOMAIN_ID.
+#   scripts/replay.sh BAG [--rate R] [--topics T1 T2 ...] [--loop] [--clock]
+#       publishes the recorded messages (bit-exact CDR) with their recorded timing scaled by R
+#       and their recorded QoS; --clock also publishes /clock with the bag's time.
+#   scripts/replay.sh BAG --controller [--config FILE] [--set KEY=VALUE ...]
+#       replays the recorded state and reference, lock-step, into a fresh controller_node and
+#       compares its tau with the recorded control_input: prints the max |difference|;
+#       exit 0 when reproduced bit for bit, 1 when any period differs.
+# Exit 2 on an unreadable bag or bad arguments. Needs the built workspace (scripts/setup.sh).
+set -uo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+usage() { sed -n '2,11p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+[ $# -ge 1 ] || { usage >&2; exit 2; }
+case "$1" in -h|--help) usage; exit 0 ;; esac
+# shellcheck disable=SC1091
+source "$REPO/scripts/env.sh" >/dev/null || { bash "$REPO/scripts/setup.sh" >&2 && source "$REPO/scripts/env.sh"; } \
+    || { echo "[replay] environment not set up (scripts/setup.sh failed)" >&2; exit 1; }
+EXE="$(python -c 'from ament_index_python.packages import get_package_prefix as p; print(p("affine_nh_bag"))' 2>/dev/null)/lib/affine_nh_bag/replay_node"
+[ -x "$EXE" ] || { echo "[replay] replay_node is not built: run scripts/setup.sh" >&2; exit 1; }
+
+BAG="$1"; shift
+CONTROLLER=0; CONTROLLER_ARGS=(); PARAMS=(); TOPICS=()
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --controller) CONTROLLER=1 ;;
+        --config) CONTROLLER_ARGS+=(--config "${2:?--config needs a file}"); shift ;;
+        --set) CONTROLLER_ARGS+=(--set "${2:?--set needs KEY=VALUE}"); shift ;;
+        --timeout) CONTROLLER_ARGS+=(--timeout "${2:?}"); shift ;;
+        --rate) PARAMS+=(-p "rate:=${2:?--rate needs a factor}"); shift ;;
+        --loop) PARAMS+=(-p loop:=true) ;;
+        --clock) PARAMS+=(-p clock:=true) ;;
+        --topics) shift; while [ $# -gt 0 ] && [ "${1#--}" = "$1" ]; do TOPICS+=("$1"); shift; done; continue ;;
+        *) echo "[replay] unknown argument '$1'" >&2; usage >&2; exit 2 ;;
+    esac
+    shift
+done
+if [ "$CONTROLLER" = 1 ]; then
+    exec "$EXE" --controller "$BAG" "${CONTROLLER_ARGS[@]}"
+fi
+if [ ${#TOPICS[@]} -gt 0 ]; then
+    LIST="$(printf "'%s'," "${TOPICS[@]}")"
+    PARAMS+=(-p "topics:=[${LIST%,}]")
+fi
+exec "$EXE" --ros-args -p "bag:=$BAG" "${PARAMS[@]}"
