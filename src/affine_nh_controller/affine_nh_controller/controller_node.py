@@ -1,5 +1,298 @@
-"""controller_node: not implemented yet (work in progress, see the open issues)."""
+"""controller_node: affine_nh_core's AdaptiveController (paper eq. 15, 19, 20) behind ROS topics.
+
+Subscribes `state` (ConstrainedState) and `reference` (Reference); publishes `control_input`
+(ControlInput, with the stamp of the state it used) and `controller_status` (ControllerStatus:
+every signal the paper plots, tau, compute time, ages, status).
+
+mode:=lockstep (default)  computes exactly once per state stamp t_k, when it holds the state and
+    the reference stamped t_k; a re-published state gets the same answer again.
+mode:=realtime  a wall-clock timer at run.control_rate_hz uses the latest state and reference;
+    a state (reference) older than state_timeout (reference_timeout) gives tau = 0 and the stale
+    status, and control resumes when fresh data returns.
+Rejected input (NaN, inf, wrong length) is reported with a throttled warning naming the field;
+the last good input is kept and no non-finite tau is ever published. `~/reset` (std_srvs/Trigger)
+re-initialises the integrators. Gains are parameters (`controller.*`) changeable at run time:
+a change is validated by the core and rejected with its reason, or applied between two periods.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from affine_nh_core.config import build_controller, build_gains, build_nominal_model
+from affine_nh_core.errors import AffineNHError, ConfigError, InvalidInputError, SingularInputMatrixError
+from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from .conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg, state_from_msg,
+                          to_msg_array)
+from .node_support import (CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, MODES,
+                           REFERENCE_TOPIC, STATE_TOPIC, run_node, sleep_until_phase)
+from .parameters import ConfigParameters, declare_node_parameter
+
+#: the parameters that may change while running (everything else is read-only after start-up)
+GAIN_KEYS = ("controller.alpha1", "controller.alpha2", "controller.ks", "controller.k_lambda",
+             "controller.gamma", "controller.theta_hat0")
+
+_EMPTY = to_msg_array(())
 
 
-def main(args=None) -> None:
-    raise SystemExit("controller_node is not implemented yet")
+class ControllerNode(Node):
+    NODE_NAME = "controller_node"
+
+    def __init__(self):
+        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+        self.params = ConfigParameters(self, writable=GAIN_KEYS)
+        config = self.params.config
+        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        self.state_timeout = declare_node_parameter(
+            self, "state_timeout", 0.05, "s, realtime: a state older than this gives tau = 0, status stale", low=0.0)
+        self.reference_timeout = declare_node_parameter(
+            self, "reference_timeout", 0.05, "s, realtime: a reference older than this gives tau = 0, status stale",
+            low=0.0)
+        self.timer_phase = declare_node_parameter(
+            self, "timer_phase", 0.5, "realtime: timer offset from the wall-clock grid of the period, "
+            "as a fraction of it (the plant samples at phase 0)", low=0.0, high=1.0)
+        self.log_period = declare_node_parameter(
+            self, "log_period", 1.0, "s of controller time between progress lines (0 = off)", low=0.0)
+
+        self.model = build_nominal_model(config)
+        self.controller = build_controller(config, self.model)
+        self.control_rate_hz = float(config.run.control_rate_hz)
+        self.r = self.model.r
+
+        self.control_pub = self.create_publisher(ControlInput, CONTROL_INPUT_TOPIC, DATA_QOS)
+        self.status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS_TOPIC, DATA_QOS)
+        self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_state, DATA_QOS)
+        self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, DATA_QOS)
+        self.create_service(Trigger, "~/reset", self.on_reset)
+        self.add_on_set_parameters_callback(self.validate_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
+
+        self.state = None                 # last good PlantState
+        self.state_ns = None
+        self.reference = None             # realtime: last good ReferenceSample
+        self.reference_ns = None
+        self.references = {}              # lockstep: stamp ns -> ReferenceSample
+        self.invalid = {}                 # "state"/"reference" -> detail of the last rejected message
+        self.last_output = None
+        self.last_computed_ns = None      # lockstep: the state stamp already answered
+        self.sequence = 0
+        self.next_log_ns = 0
+        self.first_log_ns = 0 if self.mode == "lockstep" else None
+        self.pending_gains = None
+        self.control_msg = ControlInput()
+        self.zero_tau = np.zeros(self.r)
+        self.last_waiting_status = 0.0
+
+        self.timer = None
+        if self.mode == "realtime":
+            period_ns = int(round(NS_PER_S / self.control_rate_hz))
+            sleep_until_phase(period_ns, int(self.timer_phase * period_ns))
+            self.timer = self.create_timer(1.0 / self.control_rate_hz, self.on_timer)
+        self.get_logger().info(
+            f"adaptive controller on {self.model.describe()} (nominal model), mode={self.mode}, "
+            f"{self.control_rate_hz:g} Hz, gains {self._gains_text(self.controller.gains)}")
+
+    # ---- inputs -----------------------------------------------------------------------------
+    def _reject(self, kind: str, exc: Exception) -> None:
+        self.invalid[kind] = str(exc)
+        self.get_logger().warning(f"{kind} rejected: {exc}; keeping the last good {kind}", throttle_duration_sec=1.0)
+
+    def on_state(self, msg: ConstrainedState) -> None:
+        try:
+            stamp_ns, state = state_from_msg(msg, self.model)
+        except InvalidInputError as exc:
+            self._reject("state", exc)
+            if self.mode == "lockstep":
+                self.publish_status(ControllerStatus.STATUS_INVALID_INPUT, self.invalid["state"],
+                                    stamp_ns=self._stamp_of(msg), state_stamp_ns=self.state_ns or 0)
+            return
+        self.invalid.pop("state", None)
+        repeated = stamp_ns == self.state_ns
+        self.state, self.state_ns = state, stamp_ns
+        if self.mode == "lockstep":
+            if repeated and stamp_ns == self.last_computed_ns:
+                self.control_pub.publish(self.control_msg)   # the plant re-published: answer again
+            else:
+                self.lockstep_step()
+
+    def on_reference(self, msg: Reference) -> None:
+        try:
+            stamp_ns, sample = reference_from_msg(msg, self.model)
+        except InvalidInputError as exc:
+            self._reject("reference", exc)
+            return
+        self.invalid.pop("reference", None)
+        if self.mode == "lockstep":
+            self.references[stamp_ns] = sample
+            if len(self.references) > 64:           # no state is coming for these: keep the newest
+                del self.references[min(self.references)]
+            self.lockstep_step()
+        else:
+            self.reference, self.reference_ns = sample, stamp_ns
+
+    @staticmethod
+    def _stamp_of(msg) -> int:
+        return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+
+    # ---- lockstep ---------------------------------------------------------------------------
+    def lockstep_step(self) -> None:
+        """Compute once for the state stamp t_k as soon as the reference for t_k is there too."""
+        if self.state is None or self.state_ns == self.last_computed_ns:
+            return
+        reference = self.references.get(self.state_ns)
+        if reference is None:
+            return
+        for stamp in [s for s in self.references if s < self.state_ns]:
+            del self.references[stamp]
+        self.last_computed_ns = self.state_ns
+        self.compute(self.state, reference, now_ns=self.state_ns, reference_ns=self.state_ns)
+
+    # ---- realtime ---------------------------------------------------------------------------
+    def on_timer(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if self.state is None or self.reference is None:
+            if time.monotonic() - self.last_waiting_status > 0.1:
+                self.last_waiting_status = time.monotonic()
+                missing = " and ".join(n for n, v in (("state", self.state), ("reference", self.reference)) if v is None)
+                self.publish_status(ControllerStatus.STATUS_WAITING, f"no {missing} received yet",
+                                    stamp_ns=now_ns, state_stamp_ns=self.state_ns or 0)
+            return
+        state_age = (now_ns - self.state_ns) / NS_PER_S
+        reference_age = (now_ns - self.reference_ns) / NS_PER_S
+        if state_age > self.state_timeout:
+            self.publish_zero(ControllerStatus.STATUS_STALE_STATE,
+                              f"state is {state_age * 1e3:.1f} ms old (state_timeout {self.state_timeout * 1e3:g} ms)",
+                              now_ns, state_age, reference_age)
+            return
+        if reference_age > self.reference_timeout:
+            self.publish_zero(ControllerStatus.STATUS_STALE_REFERENCE,
+                              f"reference is {reference_age * 1e3:.1f} ms old "
+                              f"(reference_timeout {self.reference_timeout * 1e3:g} ms)",
+                              now_ns, state_age, reference_age)
+            return
+        self.compute(self.state, self.reference, now_ns, self.reference_ns)
+
+    # ---- one control period -----------------------------------------------------------------
+    def compute(self, state, reference, now_ns: int, reference_ns: int) -> None:
+        """controller.update on the given state and reference; publish tau and the status."""
+        state_age = (now_ns - self.state_ns) / NS_PER_S
+        reference_age = (now_ns - reference_ns) / NS_PER_S
+        start = time.perf_counter()
+        try:
+            output = self.controller.update(state.q, state.q_dot, state.z, state.z_dot, state.multiplier, reference)
+        except SingularInputMatrixError as exc:
+            self.publish_zero(ControllerStatus.STATUS_SINGULAR_INPUT_MATRIX, str(exc), now_ns, state_age,
+                              reference_age, time.perf_counter() - start)
+            return
+        except AffineNHError as exc:      # InvalidInputError, or a non-finite tau caught by the core
+            self.publish_zero(ControllerStatus.STATUS_INVALID_INPUT, str(exc), now_ns, state_age,
+                              reference_age, time.perf_counter() - start)
+            return
+        compute_time = time.perf_counter() - start
+        tau = output.tau
+        if not np.all(np.isfinite(tau)):  # the core guarantees this; never publish a non-finite tau
+            self.publish_zero(ControllerStatus.STATUS_INVALID_INPUT, f"non-finite tau {tau}", now_ns,
+                              state_age, reference_age, compute_time)
+            return
+        self.last_output = output
+        self.publish_control(tau, now_ns)
+        status, detail = ControllerStatus.STATUS_OK, ""
+        if self.invalid:
+            status = ControllerStatus.STATUS_INVALID_INPUT
+            detail = "; ".join(f"{kind} rejected ({text}): using the last good {kind}"
+                               for kind, text in self.invalid.items())
+        self.publish_status(status, detail, now_ns, self.state_ns, output, tau, compute_time, state_age, reference_age)
+        if self.log_period > 0 and now_ns >= self.next_log_ns:
+            if self.first_log_ns is None:
+                self.first_log_ns = self.state_ns
+            self.next_log_ns = now_ns + int(self.log_period * NS_PER_S)
+            t = (self.state_ns - self.first_log_ns) / NS_PER_S
+            self.get_logger().info(f"t = {t:.3f} s  |e1| = {np.linalg.norm(output.e1):.3e}  "
+                                   f"theta_hat = {output.theta_hat:.4f}  tau = {np.array2string(tau, precision=4)}")
+
+    def publish_control(self, tau, now_ns: int) -> None:
+        fill_control_input_msg(self.control_msg, tau, now_ns, self.state_ns, self.sequence)
+        self.sequence += 1
+        self.control_pub.publish(self.control_msg)
+
+    def publish_zero(self, status: int, detail: str, now_ns: int, state_age: float, reference_age: float,
+                     compute_time: float = 0.0) -> None:
+        """tau = 0 with a non-OK status (stale, singular, invalid); the integrators are untouched."""
+        self.get_logger().warning(f"tau = 0: {detail}", throttle_duration_sec=1.0)
+        self.publish_control(self.zero_tau, now_ns)
+        self.publish_status(status, detail, now_ns, self.state_ns, None, self.zero_tau, compute_time,
+                            state_age, reference_age)
+
+    def publish_status(self, status: int, detail: str, stamp_ns: int, state_stamp_ns: int, output=None,
+                       tau=None, compute_time: float = 0.0, state_age: float = 0.0,
+                       reference_age: float = 0.0) -> None:
+        """ControllerStatus; the signal arrays are empty in a period where the controller did not run."""
+        msg = ControllerStatus()
+        ns_to_stamp(stamp_ns, msg.header.stamp)
+        ns_to_stamp(state_stamp_ns, msg.state_stamp)
+        msg.sequence = max(self.sequence - 1, 0)
+        if output is not None:
+            msg.e1 = to_msg_array(output.e1)
+            msg.e1_dot = to_msg_array(output.e1_dot)
+            msg.e2 = to_msg_array(output.e2)
+            msg.mu = to_msg_array(output.mu)
+            msg.multiplier_error = to_msg_array(output.multiplier_error)
+            msg.multiplier_command = to_msg_array(output.multiplier_command)
+        msg.theta_hat = float(self.controller.theta_hat)
+        msg.tau = _EMPTY if tau is None else to_msg_array(tau)
+        msg.compute_time = float(compute_time)
+        msg.state_age = float(state_age)
+        msg.reference_age = float(reference_age)
+        msg.status = int(status)
+        msg.detail = detail
+        self.status_pub.publish(msg)
+
+    # ---- reset and gains --------------------------------------------------------------------
+    def on_reset(self, request, response):
+        self.controller.reset()
+        self.sequence = 0
+        self.last_computed_ns = None
+        self.last_output = None
+        response.success = True
+        response.message = (f"integrators reset: the next period is t = 0 of eq. (19) (mu = 0, "
+                            f"theta_hat = {self.controller.gains.theta_hat0:g})")
+        self.get_logger().info(response.message)
+        return response
+
+    def validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Accept a gain change only if the core validates the whole new gain set (Theorem 1's conditions)."""
+        if not any(p.name in GAIN_KEYS for p in parameters):
+            return SetParametersResult(successful=True)
+        try:
+            gains = build_gains(self.params.candidate(parameters))
+        except ConfigError as exc:
+            self.get_logger().warning(f"gain change rejected: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.pending_gains = gains
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Called once the parameters are set: switch all gains at once, between two periods."""
+        if self.pending_gains is None:
+            return
+        gains, self.pending_gains = self.pending_gains, None
+        self.controller.set_gains(gains)
+        self.get_logger().info(f"gains changed: {self._gains_text(gains)}")
+
+    @staticmethod
+    def _gains_text(gains) -> str:
+        return ", ".join(f"{k}={getattr(gains, k):g}" for k in ("alpha1", "alpha2", "ks", "k_lambda", "gamma",
+                                                              "theta_hat0"))
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,5 +1,145 @@
-"""trajectory_node: not implemented yet (work in progress, see the open issues)."""
+"""trajectory_node: streams the desired motion z_d(t) of affine_nh_core's references as `reference`.
+
+Also publishes the desired configuration path q_d (eq. 7 integrated along z_d, from
+reference.q_d0) once as nav_msgs/Path on `desired_path` (transient local, for viewers), and
+fills Reference.q_d with it.
+
+mode:=lockstep (default)  on /clock at t_k publishes the Reference for t_k (if not sent yet) and
+    the one for t_{k+1}, so that the controller already holds it when the state t_{k+1} comes.
+mode:=realtime  a timer at publish_rate_hz samples z_d at t = now - t0, where t0 is the stamp of
+    the first state received (so the reference starts with the plant; start_on_first_state:=false
+    starts it when the node starts).
+"""
+from __future__ import annotations
+
+import numpy as np
+from affine_nh_core.config import build_model, build_reference
+from affine_nh_core.reference import ReferenceSample, desired_path
+from affine_nh_msgs.msg import ConstrainedState, Reference
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from .conversions import (NS_PER_S, fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
+                          step_index, step_time_ns, yaw_to_quaternion)
+from .node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
+                           REFERENCE_TOPIC, STATE_TOPIC, run_node)
+from .parameters import ConfigParameters, declare_node_parameter
 
 
-def main(args=None) -> None:
-    raise SystemExit("trajectory_node is not implemented yet")
+class TrajectoryNode(Node):
+    NODE_NAME = "trajectory_node"
+
+    def __init__(self):
+        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+        self.params = ConfigParameters(self)
+        config = self.params.config
+        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        self.rate_hz = float(config.run.control_rate_hz)
+        self.publish_rate_hz = declare_node_parameter(
+            self, "publish_rate_hz", self.rate_hz, "Hz, realtime: Reference publication rate", low=1e-3)
+        self.path_rate_hz = declare_node_parameter(
+            self, "path_rate_hz", 20.0, "Hz of trajectory time, pose density of the desired_path", low=1e-3)
+        self.start_on_first_state = declare_node_parameter(
+            self, "start_on_first_state", True, "realtime: t = 0 of the reference is the stamp of the first state")
+        self.frame_id = declare_node_parameter(self, "frame_id", "world", "frame of desired_path and references")
+
+        self.model = build_model(config)
+        self.reference = build_reference(config)
+        self.samples = config.samples
+        self.times = np.arange(self.samples) / self.rate_hz            # t_k = k Ts, k = 0 .. K-1
+        # all K samples of the run at once (the core's vectorised evaluation), and q_d on the same grid
+        self.table = self.reference.evaluate(self.times)
+        self.q_d = desired_path(self.model, self.reference, config.reference.q_d0, self.times)
+
+        self.reference_pub = self.create_publisher(Reference, REFERENCE_TOPIC, DATA_QOS)
+        self.path_pub = self.create_publisher(Path, DESIRED_PATH_TOPIC, LATCHED_QOS)
+        self.msg = Reference()
+        self.published_k = -1             # lockstep: highest k sent
+        self.last_clock_k = -1
+        self.t0_ns = None                 # realtime: stamp of t = 0
+        if self.mode == "lockstep":
+            self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, DATA_QOS)
+        else:
+            if self.start_on_first_state:
+                self.state_sub = self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_first_state,
+                                                          DATA_QOS)
+            else:
+                self.t0_ns = self.get_clock().now().nanoseconds
+            self.timer = self.create_timer(1.0 / self.publish_rate_hz, self.on_timer)
+        self.publish_path()
+        self.get_logger().info(f"reference {type(self.reference).__name__} ({config.reference.type}), "
+                               f"mode={self.mode}, {self.samples} samples over {config.run.duration:g} s")
+
+    # ---- samples ----------------------------------------------------------------------------
+    def sample_k(self, k: int) -> tuple[ReferenceSample, np.ndarray | None]:
+        """The reference at t_k = k Ts (from the table within the run, evaluated beyond it)."""
+        if 0 <= k < self.samples:
+            zd, zd1, zd2, zd3, lam = self.table
+            return ReferenceSample(zd[k], zd1[k], zd2[k], zd3[k], lam[k]), self.q_d[k]
+        return self.reference.sample(k / self.rate_hz), None
+
+    def publish_k(self, k: int, stamp_ns: int) -> None:
+        sample, q_d = self.sample_k(k)
+        self.reference_pub.publish(fill_reference_msg(self.msg, sample, stamp_ns, self.frame_id, q_d))
+
+    # ---- lockstep ---------------------------------------------------------------------------
+    def on_clock(self, msg: Clock) -> None:
+        k = step_index(stamp_to_ns(msg.clock), self.rate_hz)
+        repeated = k <= self.last_clock_k          # the plant re-published: send again
+        self.last_clock_k = max(k, self.last_clock_k)
+        if repeated or k > self.published_k:
+            self.publish_k(k, step_time_ns(k, self.rate_hz))
+        if k + 1 < self.samples and (repeated or k + 1 > self.published_k):
+            self.publish_k(k + 1, step_time_ns(k + 1, self.rate_hz))
+        self.published_k = max(self.published_k, k + 1 if k + 1 < self.samples else k)
+
+    # ---- realtime ---------------------------------------------------------------------------
+    def on_first_state(self, msg: ConstrainedState) -> None:
+        if self.t0_ns is None:
+            self.t0_ns = stamp_to_ns(msg.header.stamp)
+            self.get_logger().info("first state received: the reference starts at its stamp")
+            self.destroy_subscription(self.state_sub)
+
+    def on_timer(self) -> None:
+        if self.t0_ns is None:
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        t = (now_ns - self.t0_ns) / NS_PER_S
+        k = int(round(t * self.rate_hz))
+        if 0 <= k < self.samples and abs(k / self.rate_hz - t) < 1e-9:
+            sample, q_d = self.sample_k(k)
+        else:
+            sample = self.reference.sample(max(t, 0.0))
+            q_d = self.q_d[k] if 0 <= k < self.samples else None   # nearest sample of the path
+        self.reference_pub.publish(fill_reference_msg(self.msg, sample, now_ns, self.frame_id, q_d))
+
+    # ---- path -------------------------------------------------------------------------------
+    def publish_path(self) -> None:
+        try:
+            ix, iy, ih = planar_pose_indices(self.model)
+        except Exception as exc:  # noqa: BLE001 - a model without x, y: no path to show
+            self.get_logger().warning(f"no desired_path: {exc}")
+            return
+        stride = max(1, int(round(self.rate_hz / self.path_rate_hz)))
+        path = Path()
+        path.header.frame_id = self.frame_id
+        for k in list(range(0, self.samples, stride)) + ([self.samples - 1] if (self.samples - 1) % stride else []):
+            pose = PoseStamped()
+            pose.header.frame_id = self.frame_id
+            ns_to_stamp(step_time_ns(k, self.rate_hz), pose.header.stamp)
+            q = self.q_d[k]
+            pose.pose.position.x = float(q[ix])
+            pose.pose.position.y = float(q[iy])
+            yaw_to_quaternion(float(q[ih]) if ih is not None else 0.0, pose.pose.orientation)
+            path.poses.append(pose)
+        self.path_pub.publish(path)
+
+
+def main(args=None) -> int:
+    return run_node(TrajectoryNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,5 +1,272 @@
-"""plant_node: not implemented yet (work in progress, see the open issues)."""
+"""plant_node: the simulated system, affine_nh_core's exact ConstrainedPlant behind ROS topics.
+
+Subscribes `control_input` (affine_nh_msgs/ControlInput), holds tau (zero-order hold) and
+publishes `state` (affine_nh_msgs/ConstrainedState, with the multiplier and the constraint
+residual), `pose` (geometry_msgs/PoseStamped) and `odom` (nav_msgs/Odometry).
+
+mode:=lockstep (default)  simulated time: publishes /clock and the state at t_k, waits for the
+    ControlInput whose state_stamp is t_k, advances one control period and publishes t_{k+1};
+    exits 0 after the last period of run.duration. Deterministic: the tau sequence equals
+    affine_nh_core.closed_loop.run_closed_loop for the same configuration.
+mode:=realtime  wall clock: integrates at plant_rate_hz on a timer, publishes the state at
+    state_rate_hz, applies zero tau when no command came for command_timeout s.
+See docs/interfaces.md for the protocol.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from affine_nh_controller.conversions import NS_PER_S, ns_to_stamp, step_time_ns, tau_from_msg
+from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
+                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, run_node,
+                                               sleep_until_phase)
+from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
+from affine_nh_core.config import build_model, build_plant
+from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
+from affine_nh_msgs.msg import ConstrainedState, ControlInput
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+
+from .state_conversions import StateMessages
 
 
-def main(args=None) -> None:
-    raise SystemExit("plant_node is not implemented yet")
+class PlantNode(Node):
+    NODE_NAME = "plant_node"
+    MAX_CATCH_UP = 20        # realtime: at most this many plant periods integrated in one late tick
+
+    def __init__(self):
+        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+        self.params = ConfigParameters(self)
+        config = self.params.config
+        flat = config.to_flat_dict()
+        self.control_rate_hz = float(flat["run.control_rate_hz"])
+        self.samples = config.samples                         # K = round(duration * rate)
+        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        self.plant_rate_hz = declare_node_parameter(
+            self, "plant_rate_hz", self.control_rate_hz,
+            "Hz, realtime: integration timer (each tick advances 1/plant_rate_hz s)", low=1e-3)
+        self.state_rate_hz = declare_node_parameter(
+            self, "state_rate_hz", self.plant_rate_hz,
+            "Hz, realtime: state publication rate (plant_rate_hz / state_rate_hz must be an integer)", low=1e-3)
+        self.pose_rate_hz = declare_node_parameter(
+            self, "pose_rate_hz", 50.0, "Hz of simulated time, pose and odom publication rate (0 = off)", low=0.0)
+        self.command_timeout = declare_node_parameter(
+            self, "command_timeout", 0.1, "s, realtime: zero tau when no ControlInput came for this long", low=0.0)
+        self.retry_period = declare_node_parameter(
+            self, "lockstep_retry_period", 0.5,
+            "s, lockstep: re-publish /clock and the state when no ControlInput answered for this long", low=1e-3)
+        self.stop_at_duration = declare_node_parameter(
+            self, "stop_at_duration", True, "exit 0 when run.duration of simulated time has passed")
+        frame_id = declare_node_parameter(self, "frame_id", "world", "world frame of state, pose and odom")
+        child_frame_id = declare_node_parameter(self, "child_frame_id", "base_link", "body frame of odom")
+
+        self.Ts = 1.0 / self.control_rate_hz
+        plant_period = 1.0 / (self.plant_rate_hz if self.mode == "realtime" else self.control_rate_hz)
+        self.publish_every = self._ratio(self.plant_rate_hz, self.state_rate_hz, "state_rate_hz") \
+            if self.mode == "realtime" else 1
+        sample_rate = self.plant_rate_hz if self.mode == "realtime" else self.control_rate_hz
+        self.pose_every = 0 if self.pose_rate_hz == 0.0 else max(1, int(round(sample_rate / self.pose_rate_hz)))
+        self.plant_period = plant_period
+        self.step_rate_hz = 1.0 / plant_period
+        self.total_steps = int(round(float(flat["run.duration"]) * self.step_rate_hz))
+
+        self.model = build_model(config)
+        try:
+            self.plant = build_plant(config, self.model)
+        except AffineNHError as exc:
+            raise StartupError(str(exc)) from exc
+        self.messages = StateMessages(self.model, frame_id, child_frame_id)
+        self.clock_msg = Clock()
+        self.tau = np.zeros(self.model.r)
+        self.k = 0                       # steps done; the current state is at t_k = k * plant_period
+        self.last_pose_k = None
+        self.exit_code = 0
+        self.done = Future()
+
+        self.state_pub = self.create_publisher(ConstrainedState, STATE_TOPIC, DATA_QOS)
+        self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, DATA_QOS)
+        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, DATA_QOS)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, DATA_QOS) if self.mode == "lockstep" else None
+        self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, DATA_QOS)
+
+        self.t0_ns = 0                   # stamp of t = 0 (0 in lockstep, wall time in realtime)
+        self.last_publish_wall = 0.0
+        self.last_command_wall = None
+        self.command_timed_out = False
+        self.rejected = 0
+        self.wall_start = None
+        self.next_progress = 1.0
+        self.started = False
+        self.step_timer = None
+        self.retry_timer = None
+        self.startup_timer = self.create_timer(0.02, self.check_startup)
+        self.waiting_since = time.monotonic()
+        self.get_logger().info(
+            f"{self.model.describe()} mode={self.mode} duration={flat['run.duration']} s "
+            f"rate={self.control_rate_hz:g} Hz integrator_dt={flat['run.integrator_dt']} s "
+            f"config={self.params.config_path or 'built-in defaults'}; waiting for controller_node")
+
+    @staticmethod
+    def _ratio(rate: float, sub_rate: float, name: str) -> int:
+        ratio = rate / sub_rate
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise StartupError(f"parameter {name}: {sub_rate} Hz must divide plant_rate_hz = {rate} Hz")
+        return int(round(ratio))
+
+    # ---- start-up ---------------------------------------------------------------------------
+    def check_startup(self) -> None:
+        """Start once a controller subscribes to the state and publishes control_input (discovery done)."""
+        controller_up = (self.state_pub.get_subscription_count() >= 1
+                         and self.count_publishers(self.resolve_topic_name(CONTROL_INPUT_TOPIC)) >= 1)
+        if self.mode == "lockstep":   # and the trajectory node (it answers /clock with the reference)
+            controller_up = controller_up and self.count_publishers(self.resolve_topic_name(REFERENCE_TOPIC)) >= 1
+        if not controller_up:
+            if time.monotonic() - self.waiting_since > 10.0:
+                self.get_logger().warning("still waiting for the controller (a subscriber on state and a publisher "
+                                          "on control_input) and, in lockstep, for a publisher on reference",
+                                          throttle_duration_sec=10.0)
+            return
+        self.startup_timer.cancel()
+        self.destroy_timer(self.startup_timer)
+        self.started = True
+        self.wall_start = time.monotonic()
+        if self.mode == "lockstep":
+            self.t0_ns = 0
+            self.publish_state()
+            self.retry_timer = self.create_timer(self.retry_period / 4.0, self.check_retry)
+        else:
+            period_ns = int(round(self.plant_period * NS_PER_S))
+            self.t0_ns = sleep_until_phase(period_ns, 0)   # samples on the wall-clock grid of the period
+            self.last_command_wall = time.monotonic()
+            self.publish_state()
+            self.step_timer = self.create_timer(self.plant_period, self.realtime_tick)
+        self.get_logger().info(f"controller found: running ({self.mode})")
+
+    # ---- publishing -------------------------------------------------------------------------
+    def stamp_ns(self) -> int:
+        return self.t0_ns + step_time_ns(self.k, self.step_rate_hz)
+
+    def publish_state(self) -> None:
+        state = self.plant.state
+        stamp = self.stamp_ns()
+        if self.clock_pub is not None:
+            ns_to_stamp(stamp, self.clock_msg.clock)
+            self.clock_pub.publish(self.clock_msg)
+        self.state_pub.publish(self.messages.fill_state(state, stamp))
+        self.last_publish_wall = time.monotonic()
+        if self.pose_every and (self.last_pose_k is None or self.k - self.last_pose_k >= self.pose_every):
+            self.last_pose_k = self.k
+            self.pose_pub.publish(self.messages.fill_pose(state.q, stamp))
+            self.odom_pub.publish(self.messages.fill_odometry(state.q, state.q_dot, stamp))
+
+    def log_progress(self) -> None:
+        t = self.k * self.plant_period
+        if t + 1e-12 >= self.next_progress:
+            wall = time.monotonic() - self.wall_start
+            self.get_logger().info(f"t = {t:.3f} s of {self.total_steps * self.plant_period:g} s "
+                                   f"({t / wall if wall > 0 else 0.0:.2f} simulated s per wall s)")
+            self.next_progress = (int(t) + 1) if t < 10 else (int(t / 5) + 1) * 5.0
+
+    # ---- commands ---------------------------------------------------------------------------
+    def on_control_input(self, msg: ControlInput) -> None:
+        try:
+            state_stamp_ns, tau = tau_from_msg(msg, self.model.r)
+        except InvalidInputError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"control_input rejected ({exc}); holding the previous tau",
+                                      throttle_duration_sec=1.0)
+            return
+        if self.mode == "lockstep":
+            if not self.started or self.done.done() or state_stamp_ns != self.stamp_ns():
+                return          # an answer to an earlier (re-published) state: already applied
+            self.step(tau)
+        else:
+            self.tau = tau
+            self.last_command_wall = time.monotonic()
+            if self.command_timed_out:
+                self.command_timed_out = False
+                self.get_logger().info("control_input resumed")
+
+    def step(self, tau: np.ndarray) -> None:
+        """Lockstep: advance one control period with tau held, then publish t_{k+1} (or finish)."""
+        if self.k + 1 >= self.total_steps and self.stop_at_duration:
+            self.k += 1
+            self.finish()
+            return
+        try:
+            self.plant.advance(tau, self.Ts)
+        except SimulationDivergedError as exc:
+            self.get_logger().error(f"simulation diverged: {exc}")
+            self.exit_code = 1
+            self.done.set_result(True)
+            return
+        self.k += 1
+        self.publish_state()
+        self.log_progress()
+
+    def check_retry(self) -> None:
+        """Lockstep: re-publish the current state when nobody answered (a message lost at start-up)."""
+        if self.done.done() or time.monotonic() - self.last_publish_wall < self.retry_period:
+            return
+        self.get_logger().warning(f"no control_input for t = {self.k * self.Ts:.6f} s after "
+                                  f"{self.retry_period:g} s; re-publishing /clock and the state",
+                                  throttle_duration_sec=5.0)
+        self.publish_state()
+
+    # ---- realtime ---------------------------------------------------------------------------
+    def realtime_tick(self) -> None:
+        period_ns = int(round(self.plant_period * NS_PER_S))
+        if self.last_command_wall is not None and time.monotonic() - self.last_command_wall > self.command_timeout:
+            if not self.command_timed_out:
+                self.command_timed_out = True
+                self.get_logger().warning(f"no control_input for {self.command_timeout:g} s: applying zero tau")
+            self.tau = np.zeros(self.model.r)
+        steps = int((time.time_ns() - self.t0_ns) // period_ns - self.k)
+        if steps > self.MAX_CATCH_UP:
+            # the machine could not keep up: pause simulated time rather than jump without integrating
+            self.t0_ns += (steps - self.MAX_CATCH_UP) * period_ns
+            self.get_logger().warning(f"plant fell {steps} periods behind the wall clock; simulated time paused "
+                                      f"for {(steps - self.MAX_CATCH_UP) * self.plant_period * 1e3:.1f} ms",
+                                      throttle_duration_sec=5.0)
+            steps = self.MAX_CATCH_UP
+        publish = False
+        for _ in range(steps):
+            try:
+                self.plant.advance(self.tau, self.plant_period)
+            except SimulationDivergedError as exc:
+                self.get_logger().error(f"simulation diverged: {exc}")
+                self.exit_code = 1
+                self.done.set_result(True)
+                return
+            self.k += 1
+            publish = publish or self.k % self.publish_every == 0
+            if self.stop_at_duration and self.k >= self.total_steps:
+                self.publish_state()
+                self.finish()
+                return
+        if publish:
+            self.publish_state()
+            self.log_progress()
+
+    # ---- end --------------------------------------------------------------------------------
+    def finish(self) -> None:
+        wall = time.monotonic() - self.wall_start
+        t = self.k * self.plant_period
+        self.get_logger().info(f"run complete: {t:.3f} s simulated in {wall:.2f} s wall "
+                               f"({t / wall if wall > 0 else 0.0:.2f} simulated s per wall s), "
+                               f"{self.rejected} command(s) rejected")
+        self.exit_code = 0
+        if not self.done.done():
+            self.done.set_result(True)
+
+
+def main(args=None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,222 @@
+#!/usr/bin/env bash
+# The paper's scenario through three ROS 2 processes: plant_node, trajectory_node, controller_node.
+#
+#   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
+#                      [--set KEY=VALUE ...]
+#
+#   --mode      lockstep (default): simulated time, every control period completes
+#               plant -> controller -> plant before time advances (deterministic, as fast as the
+#               loop allows); realtime: wall clock, controller timer at run.control_rate_hz.
+#   --duration  seconds of simulated time (run.duration; default: the configuration's, 20 s)
+#   --config    YAML configuration (default config/paper.yaml)
+#   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
+#   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
+#
+# Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
+# command exists, otherwise with the same executable resolved the way ros2 run does (ament index
+# prefix + lib/<package>/). Uses its own ROS_DOMAIN_ID (a free one in 1-49, locked under
+# /tmp/affine_nh_domains) unless ROS_DOMAIN_ID is set. Every node it started is stopped on exit,
+# Ctrl-C or SIGTERM; if a node dies the script stops the others and exits 1 naming it.
+# Exit status: 0 run complete, 1 a node failed, 2 bad arguments, 130/143 interrupted.
+set -uo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+die_usage() { echo "run_sim.sh: $*" >&2; echo "try: scripts/run_sim.sh --help" >&2; exit 2; }
+say() { echo "[run_sim] $*"; }
+
+# ---- arguments --------------------------------------------------------------------------------
+MODE=lockstep
+DURATION=""
+CONFIG=""
+OUT=""
+SETS=()
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; shift 2 ;;
+        --mode=*) MODE="${1#*=}"; shift ;;
+        --duration) [ $# -ge 2 ] || die_usage "--duration needs a value"; DURATION="$2"; shift 2 ;;
+        --duration=*) DURATION="${1#*=}"; shift ;;
+        --config) [ $# -ge 2 ] || die_usage "--config needs a file"; CONFIG="$2"; shift 2 ;;
+        --config=*) CONFIG="${1#*=}"; shift ;;
+        --out) [ $# -ge 2 ] || die_usage "--out needs a directory"; OUT="$2"; shift 2 ;;
+        --out=*) OUT="${1#*=}"; shift ;;
+        --set) [ $# -ge 2 ] || die_usage "--set needs KEY=VALUE"; SETS+=("$2"); shift 2 ;;
+        --set=*) SETS+=("${1#*=}"); shift ;;
+        -h|--help) usage; exit 0 ;;
+        *) die_usage "unknown argument '$1'" ;;
+    esac
+done
+case "$MODE" in lockstep|realtime) ;; *) die_usage "--mode must be lockstep or realtime, got '$MODE'" ;; esac
+if [ -n "$DURATION" ] && ! [[ "$DURATION" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]]; then
+    die_usage "--duration must be a positive number of seconds, got '$DURATION'"
+fi
+if [ -n "$CONFIG" ]; then
+    [ -f "$CONFIG" ] || die_usage "--config: no such file '$CONFIG'"
+    CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
+fi
+for kv in "${SETS[@]+"${SETS[@]}"}"; do
+    [[ "$kv" =~ ^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+=.+$ ]] \
+        || die_usage "--set expects section.key=value, got '$kv'"
+done
+[ -n "$OUT" ] || OUT="$REPO/runs/$(date -u +%Y%m%dT%H%M%SZ)-$MODE"
+mkdir -p "$OUT/logs" || { echo "run_sim.sh: cannot create $OUT" >&2; exit 2; }
+OUT="$(cd "$OUT" && pwd)"
+LOG_DIR="$OUT/logs"
+
+# ---- environment ------------------------------------------------------------------------------
+env_ok() {
+    # shellcheck disable=SC1091
+    source "$REPO/scripts/env.sh" >/dev/null 2>&1 \
+        && python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_controller, affine_nh_sim' >/dev/null 2>&1
+}
+if ! env_ok; then
+    say "environment not built yet: running scripts/setup.sh"
+    bash "$REPO/scripts/setup.sh" || { echo "run_sim.sh: scripts/setup.sh failed" >&2; exit 1; }
+    env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; exit 1; }
+fi
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export PYTHONUNBUFFERED=1
+export RCUTILS_LOGGING_BUFFERED_STREAM=0
+export ROS_LOG_DIR="$LOG_DIR/ros"   # rcl's own per-process log files
+
+DOMAIN_LOCK_FD=""
+pick_domain() {  # a ROS_DOMAIN_ID in 1-49 that no other run_sim.sh holds (flock), kept until exit
+    local dir=/tmp/affine_nh_domains id start i fd
+    mkdir -p "$dir" 2>/dev/null && chmod 1777 "$dir" 2>/dev/null
+    start=$(( RANDOM % 49 ))
+    for i in $(seq 0 48); do
+        id=$(( (start + i) % 49 + 1 ))
+        exec {fd}>>"$dir/run_sim-$id.lock" 2>/dev/null || continue
+        if flock -n "$fd"; then DOMAIN_LOCK_FD=$fd; echo "$id"; return 0; fi
+        exec {fd}>&-
+    done
+    echo $(( RANDOM % 49 + 1 ))
+}
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+    ROS_DOMAIN_ID="$(pick_domain)"
+fi
+export ROS_DOMAIN_ID
+
+# ---- starting and stopping nodes --------------------------------------------------------------
+NODE_PIDS=()      # one process group per node (setsid), group id = pid
+NODE_LABELS=()
+STOPPING=0
+TICKER=""
+
+node_command() {  # node_command PACKAGE EXECUTABLE: fill CMD with what `ros2 run` would run
+    local pkg="$1" exe="$2" prefix
+    if command -v ros2 >/dev/null 2>&1; then
+        CMD=(ros2 run "$pkg" "$exe")
+        return 0
+    fi
+    prefix="$(python -c 'import sys; from ament_index_python.packages import get_package_prefix; print(get_package_prefix(sys.argv[1]))' "$pkg" 2>/dev/null)" \
+        || { echo "run_sim.sh: package $pkg is not in the ament index (run scripts/setup.sh)" >&2; return 1; }
+    [ -x "$prefix/lib/$pkg/$exe" ] || { echo "run_sim.sh: no executable $prefix/lib/$pkg/$exe" >&2; return 1; }
+    CMD=("$prefix/lib/$pkg/$exe")
+}
+
+start_node() {  # start_node LABEL PACKAGE EXECUTABLE [ARG ...]: own process group, log in $LOG_DIR
+    local label="$1" pkg="$2" exe="$3"
+    shift 3
+    node_command "$pkg" "$exe" || return 1
+    setsid "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
+    NODE_PIDS+=("$!")
+    NODE_LABELS+=("$label")
+    say "started $label (pid $!): ${CMD[*]} $*"
+}
+
+group_alive() {  # any live (non-zombie) process in process group $1
+    ps -o stat= -g "$1" 2>/dev/null | grep -qv '^Z'
+}
+
+stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, then SIGKILL
+    local sig pid i alive
+    STOPPING=1
+    [ -n "$TICKER" ] && { kill "$TICKER" 2>/dev/null; wait "$TICKER" 2>/dev/null; }
+    for sig in INT TERM KILL; do
+        alive=0
+        for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do
+            if group_alive "$pid"; then kill "-$sig" -- "-$pid" 2>/dev/null; alive=1; fi
+        done
+        [ "$alive" = 1 ] || break
+        for i in $(seq 1 50); do   # up to 5 s per signal
+            alive=0
+            for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do group_alive "$pid" && alive=1; done
+            [ "$alive" = 1 ] || break
+            sleep 0.1
+        done
+        [ "$alive" = 1 ] || break
+        [ "$sig" = KILL ] || say "nodes still running after SIG$sig; escalating"
+    done
+    for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$pid" 2>/dev/null; done
+}
+
+on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; }
+on_signal() {
+    trap - INT TERM HUP
+    say "interrupted (SIG$1): stopping the nodes"
+    stop_nodes
+    say "stopped; logs in $LOG_DIR"
+    [ "$1" = INT ] && exit 130
+    exit 143
+}
+trap on_exit EXIT
+trap 'on_signal INT' INT
+trap 'on_signal TERM' TERM
+trap 'on_signal HUP' HUP
+
+label_of() { local i; for i in "${!NODE_PIDS[@]}"; do [ "${NODE_PIDS[$i]}" = "$1" ] && echo "${NODE_LABELS[$i]}"; done; }
+
+# ---- the run ----------------------------------------------------------------------------------
+PARAMS=(-p "mode:=$MODE")
+[ -n "$CONFIG" ] && PARAMS+=(-p "config_file:=$CONFIG")
+[ -n "$DURATION" ] && PARAMS+=(-p "run.duration:=$DURATION")
+for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
+
+say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
+start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" || exit 1
+start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" || exit 1
+start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}"; }
+start_plant || exit 1
+PLANT_PID="${NODE_PIDS[-1]}"
+
+# Wait for the plant to finish the run (it exits 0 at run.duration); any other exit is a failure.
+shown=0
+show_progress() {  # the plant's new progress lines
+    local n
+    n=$(wc -l <"$LOG_DIR/plant_node.log" 2>/dev/null || echo 0)
+    if [ "$n" -gt "$shown" ]; then
+        sed -n "$((shown + 1)),${n}p" "$LOG_DIR/plant_node.log" | grep -E 't = |run complete|WARN|ERROR' \
+            | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  plant: /'
+        shown=$n
+    fi
+}
+RESULT=""
+while [ -z "$RESULT" ]; do
+    sleep 1 &
+    TICKER=$!
+    wait -n -p DONE_PID "${NODE_PIDS[@]}" "$TICKER"
+    rc=$?
+    if [ "${DONE_PID:-}" = "$TICKER" ]; then
+        show_progress
+        continue
+    fi
+    kill "$TICKER" 2>/dev/null; wait "$TICKER" 2>/dev/null; TICKER=""
+    label="$(label_of "${DONE_PID:-}")"
+    show_progress
+    if [ "${DONE_PID:-}" = "$PLANT_PID" ] && [ "$rc" = 0 ]; then
+        RESULT=ok
+    else
+        echo "run_sim.sh: $label (pid ${DONE_PID:-?}) exited with status $rc; last lines of $LOG_DIR/$label.log:" >&2
+        tail -n 15 "$LOG_DIR/$label.log" | sed 's/^/  | /' >&2
+        RESULT=failed
+    fi
+done
+stop_nodes
+if [ "$RESULT" != ok ]; then
+    say "failed; the other nodes were stopped; logs in $LOG_DIR"
+    exit 1
+fi
+say "run complete; logs in $LOG_DIR"
+exit 0

@@ -1,0 +1,199 @@
+"""ROS parameters <-> affine_nh_core RunConfig, shared by every node of the suite.
+
+Each key of `RunConfig.to_flat_dict()` becomes one ROS parameter with the same dotted name
+(`plant.m`, `controller.alpha1`, `run.control_rate_hz`, ...). The YAML named by the
+`config_file` parameter (default: the core's config/paper.yaml) gives the defaults;
+`--ros-args -p KEY:=VALUE` and `--params-file` override them. The assembled dictionary is
+validated by `RunConfig.from_flat_dict`, whose errors name the key.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Iterable
+
+from affine_nh_core.config import RunConfig, load_config
+from affine_nh_core.errors import ConfigError
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+class StartupError(Exception):
+    """A node cannot start: the message names the parameter (or resource) at fault."""
+
+
+# What each key means, and the range the core's validation enforces (an open bound at the lower
+# end is shown as the closed FloatingPointRange nearest to it; the core rejects the bound itself).
+# Keys not listed get a generic description and no range.
+_INF = math.inf
+KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
+    "plant.system": ("system model: boat_on_river | wheeled_robot", None, None),
+    "plant.m": ("kg, mass m of the vehicle (true plant: m + m0)", 0.0, _INF),
+    "plant.I": ("kg m^2, yaw inertia I of the vehicle (true plant: I + I0)", 0.0, _INF),
+    "plant.m0": ("kg, payload mass m0, unknown to the controller", 0.0, _INF),
+    "plant.I0": ("kg m^2, payload inertia I0, unknown to the controller", 0.0, _INF),
+    "plant.stream": ("boat: stream profile C(x): linear (c x) | uniform (c) | parabolic (peak c)", None, None),
+    "plant.stream_c": ("boat: stream constant c (linear: 1/s; uniform, parabolic: m/s)", None, None),
+    "plant.river_width": ("m, parabolic stream: banks at x = 0 and x = river_width", 0.0, _INF),
+    "plant.input_matrix": ("B: boat paper | heading (B = S); wheeled_robot differential_drive | heading", None, None),
+    "plant.wheel_radius": ("m, wheeled_robot wheel radius", 0.0, _INF),
+    "plant.axle_half_width": ("m, wheeled_robot half axle width", 0.0, _INF),
+    "plant.q0": ("initial configuration q(0), n values (boat: [y m, x m, theta rad])", None, None),
+    "plant.z0": ("initial internal state z(0), n - m values (boat: [s m, theta rad]); z0[1] = q0[2]", None, None),
+    "plant.z_dot0": ("initial z'(0), n - m values", None, None),
+    "plant.integrator": ("plant integrator: rk4 (fixed step, zero-order hold tau) | scipy", None, None),
+    "controller.alpha1": ("alpha1 of e2 = e1' + alpha1 e1, eq. (13); Theorem 1 needs > 0.5", 0.5, _INF),
+    "controller.alpha2": ("alpha2 of rho = e2' + alpha2 e2, eq. (13); Theorem 1 needs > 1", 1.0, _INF),
+    "controller.ks": ("ks of eq. (15), (19); Theorem 1 needs > 0", 0.0, _INF),
+    "controller.k_lambda": ("k_lambda of lambda_c = lambda_d - k_lambda e_lambda, eq. (15); >= 0", 0.0, _INF),
+    "controller.gamma": ("gamma, adaptation gain of eq. (20); Theorem 1 needs > 0", 0.0, _INF),
+    "controller.theta_hat0": ("Theta_hat(0) of eq. (20), >= 0; takes effect at the next ~/reset", 0.0, _INF),
+    "controller.nominal_m": ("kg, mass of the controller's nominal model", 0.0, _INF),
+    "controller.nominal_I": ("kg m^2, inertia of the controller's nominal model", 0.0, _INF),
+    "controller.singularity_condition_max": ("cond(S^T B) above which tau = 0 and status singular; > 1", 1.0, _INF),
+    "reference.type": ("reference z_d(t): paper_sinusoid | sinusoid | constant | quintic", None, None),
+    "reference.multiplier_d": ("desired multiplier lambda_d, m values (boat: N)", None, None),
+    "reference.q_d0": ("start of the desired path q_d of eq. (7), n values", None, None),
+    "run.duration": ("s, length of a run (the plant stops there)", 0.0, _INF),
+    "run.control_rate_hz": ("Hz, control rate 1/Ts (controller timer; lock-step period)", 0.0, _INF),
+    "run.integrator_dt": ("s, fixed RK4 substep of the plant; must divide 1/control_rate_hz", 0.0, _INF),
+}
+
+
+def default_config_path() -> str | None:
+    """The repository's config/paper.yaml: under $AFFINE_NH_ROOT (set by scripts/env.sh), or next to
+    the sources of this package (symlink install). None: the core's built-in defaults, which are
+    the same Section 4 values."""
+    candidates = []
+    if os.environ.get("AFFINE_NH_ROOT"):
+        candidates.append(Path(os.environ["AFFINE_NH_ROOT"]) / "config" / "paper.yaml")
+    here = Path(__file__).resolve()
+    candidates += [parent / "config" / "paper.yaml" for parent in here.parents]
+    for path in candidates:
+        if path.is_file():
+            return str(path)
+    return None
+
+
+def _descriptor(key: str, default: Any, read_only: bool) -> ParameterDescriptor:
+    text, low, high = KEY_INFO.get(key, (f"configuration key {key} (see config/paper.yaml)", None, None))
+    descriptor = ParameterDescriptor(
+        name=key,
+        description=text,
+        read_only=read_only,
+        # ints where floats are meant (-p controller.ks:=2) are accepted and converted; the
+        # core's validation decides what a value may be.
+        dynamic_typing=True,
+    )
+    if low is not None and isinstance(default, float):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+    return descriptor
+
+
+def coerce_like(default: Any, value: Any, key: str) -> Any:
+    """Convert a ROS parameter value to the type of the YAML default (int -> float, tuple -> list)."""
+    if value is None:
+        return default
+    if isinstance(default, bool) or default is None:
+        return value
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(default, (list, tuple)):
+        if isinstance(value, (bytes, bytearray)):
+            value = list(value)
+        if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+            items = list(value.tolist() if hasattr(value, "tolist") else value)
+            if default and all(isinstance(v, float) for v in default):
+                return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in items]
+            return items
+    return value
+
+
+def _ros_value(value: Any) -> Any:
+    """A YAML value as something a ROS parameter can hold."""
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, list) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        # a mixed [1, 0.5] list would be rejected by rclpy: make it all floats
+        if any(isinstance(v, float) for v in value):
+            return [float(v) for v in value]
+    return value
+
+
+def declare_node_parameter(node: Node, name: str, default: Any, description: str,
+                           low: float | None = None, high: float | None = None,
+                           read_only: bool = True, choices: Iterable[str] | None = None) -> Any:
+    """Declare a node-specific parameter with a descriptor, check its range or choices, return its value."""
+    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
+                                     dynamic_typing=isinstance(default, float))
+    if low is not None and isinstance(default, float):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=low, to_value=_INF if high is None else high, step=0.0)]
+    elif low is not None and isinstance(default, int) and not isinstance(default, bool):
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(low), to_value=2**63 - 1 if high is None else int(high), step=1)]
+    try:
+        value = node.declare_parameter(name, default, descriptor).value
+    except (InvalidParameterTypeException, InvalidParameterValueException, TypeError) as exc:
+        raise StartupError(f"parameter {name}: {exc}") from exc
+    value = coerce_like(default, value, name)
+    if isinstance(default, float):
+        if not isinstance(value, float) or not math.isfinite(value):
+            raise StartupError(f"parameter {name}: must be a finite number, got {value!r}")
+        if low is not None and not (value >= low and (high is None or value <= high)):
+            raise StartupError(f"parameter {name}: must be in [{low}, {high if high is not None else 'inf'}], got {value!r}")
+    if choices is not None and value not in tuple(choices):
+        raise StartupError(f"parameter {name}: must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+class ConfigParameters:
+    """The RunConfig of a node, declared as one ROS parameter per flat key.
+
+    `writable` lists the keys that may change at run time (the controller's gains); every other
+    key is read-only after start-up (changing the plant or the rate means restarting the run).
+    """
+
+    def __init__(self, node: Node, writable: Iterable[str] = ()):
+        self.node = node
+        self.writable = frozenset(writable)
+        self.config_file = declare_node_parameter(
+            node, "config_file", "", "YAML configuration of affine_nh_core ('' = the repository's config/paper.yaml)")
+        self.scenario = declare_node_parameter(
+            node, "scenario", "", "named scenario of affine_nh_core (paper, wheeled_robot, ...); "
+            "with no config_file it replaces config/paper.yaml, with one the file applies on top of it")
+        path = self.config_file or (None if self.scenario else default_config_path())
+        self.config_path = path
+        try:
+            base = load_config(path, scenario=self.scenario or None)
+        except ConfigError as exc:
+            raise StartupError(f"parameter config_file ({path}): {exc}") from exc
+        self.defaults: dict[str, Any] = base.to_flat_dict()
+        for key, default in self.defaults.items():
+            try:
+                node.declare_parameter(key, _ros_value(default), _descriptor(key, default, key not in self.writable))
+            except (InvalidParameterTypeException, InvalidParameterValueException, TypeError) as exc:
+                raise StartupError(f"parameter {key}: {exc}") from exc
+        try:
+            self.config: RunConfig = RunConfig.from_flat_dict(self.flat_values(), scenario=base.scenario)
+        except ConfigError as exc:
+            raise StartupError(f"parameter {exc}") from exc
+
+    def flat_values(self, changes: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The flat configuration as the node's parameters hold it, with `changes` applied on top."""
+        values = {}
+        for key, default in self.defaults.items():
+            if changes is not None and key in changes:
+                value = changes[key]
+            else:
+                value = self.node.get_parameter(key).value
+            values[key] = coerce_like(default, value, key)
+        return values
+
+    def candidate(self, parameters: list[Parameter]) -> RunConfig:
+        """The RunConfig that the given parameter changes would produce (raises ConfigError naming the key)."""
+        changes = {p.name: p.value for p in parameters if p.name in self.defaults}
+        return RunConfig.from_flat_dict(self.flat_values(changes), scenario=self.config.scenario)
