@@ -330,7 +330,7 @@ class BagReader:
                            f'file was cut); run `scripts/bag.sh repair {self.path}` to recover its complete chunks')
         try:
             with open(self.mcap_path, 'rb') as f:
-                reader = make_reader(f)
+                reader = make_reader(f, validate_crcs=True)
                 self.header = reader.get_header()
                 self.summary = reader.get_summary()
                 self._metadata_records = {m.name: m.metadata for m in reader.iter_metadata()}
@@ -397,7 +397,7 @@ class BagReader:
         wanted = None if topics is None else set(topics)
         try:
             with open(self.mcap_path, 'rb') as f:
-                reader = make_reader(f)
+                reader = make_reader(f, validate_crcs=True)
                 for schema, channel, message in reader.iter_messages(
                         topics=None if wanted is None else list(wanted), log_time_order=True):
                     if decode:

@@ -1,0 +1,208 @@
+"""Bag files without ROS: the offline writer, analysis == offline summary, and every bad-input case.
+
+The offline bag (simulate.sh --bag) is read by the independent readers too; each damaged or
+foreign file gives exit code 2 and a message naming the file and the problem, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap.writer import Writer
+
+from bag_helpers import REPO, bag_sh, metadata, read_with_mcap, read_with_rosbags
+
+SIMULATE = REPO / 'scripts' / 'simulate.sh'
+ANALYZE = REPO / 'scripts' / 'analyze.sh'
+SUMMARY_NUMBERS = ('e1_norm_initial', 'e1_norm_at_10s', 'e1_norm_final', 'e1_dot_norm_final',
+                   'theta_hat_final', 'theta_hat_max', 'e_lambda_max_abs', 'constraint_residual_max_abs')
+
+
+@pytest.fixture(scope='module')
+def offline_run(tmp_path_factory) -> Path:
+    """A 12 s offline paper run at 200 Hz with --bag (covers e1_norm_at_10s)."""
+    out = tmp_path_factory.mktemp('offline') / 'run'
+    result = subprocess.run([str(SIMULATE), '--duration', '12', '--rate', '200', '--out', str(out), '--bag',
+                             '--quiet'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def _same_numbers(a: dict, b: dict, tol: float = 1e-9) -> None:
+    assert a['samples'] == b['samples'] and a['scenario'] == b['scenario']
+    assert a['control_rate_hz'] == pytest.approx(b['control_rate_hz'], abs=tol)
+    assert a['duration_s'] == pytest.approx(b['duration_s'], abs=tol)
+    for key in SUMMARY_NUMBERS:
+        assert a[key] == pytest.approx(b[key], abs=tol, rel=0), key
+    assert a['tau_max_abs'] == pytest.approx(b['tau_max_abs'], abs=tol, rel=0)
+
+
+def test_offline_bag_is_a_rosbag2_bag_read_by_independent_readers(offline_run):
+    bag = offline_run / 'bag'
+    meta = metadata(bag)
+    counts = {t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']}
+    assert counts == {f'/affine_nh/{t}': 2400 for t in ('state', 'reference', 'control_input', 'controller_status')}
+    by_rosbags = read_with_rosbags(bag)
+    by_mcap = read_with_mcap(bag / 'bag_0.mcap')
+    for topic, count in counts.items():
+        assert len(by_rosbags[topic]) == count and len(by_mcap[topic]) == count
+    import numpy as np
+    ts = np.load(offline_run / 'timeseries.npz')
+    tau = np.array([list(m[2].tau) for m in by_mcap['/affine_nh/control_input']])
+    assert np.array_equal(tau, ts['tau'])  # bit-exact float64 through the CDR encoder
+    q = np.array([list(m[1].q) for m in by_rosbags['/affine_nh/state']])
+    assert np.array_equal(q, ts['q'])
+    ref = by_mcap['/affine_nh/reference'][5][2]
+    assert len(ref.z_d_dot) == 2 and len(ref.z_d_dddot) == 2  # full reference sample: replayable
+
+
+def test_analysis_of_offline_bag_equals_offline_summary(offline_run, tmp_path):
+    out = tmp_path / 'analysis'
+    result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    for name in ('fig2_e1.png', 'fig3_e1_dot.png', 'fig4_theta_hat_e_lambda.png', 'fig5_tau.png',
+                 'trajectory.png', 'summary.json'):
+        assert (out / name).stat().st_size > 300, name
+    from_bag = json.loads((out / 'summary.json').read_text())
+    offline = json.loads((offline_run / 'summary.json').read_text())
+    assert set(from_bag) == set(offline)
+    _same_numbers(from_bag, offline)
+
+
+def test_analysis_overlays_two_bags(offline_run, tmp_path):
+    out = tmp_path / 'two'
+    result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), str(offline_run / 'bag'), '--out', str(out),
+                             '--labels', 'A,B'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (out / 'summary.json').is_file() and (out / 'summary_2.json').is_file()
+    assert (out / 'fig2_e1.png').stat().st_size > 1000
+
+
+def _copy_without_topic(src: Path, dst: Path, drop: str) -> None:
+    from affine_nh_bag.bagfile import BagReader, BagWriter
+    reader = BagReader(src)
+    writer = BagWriter(dst)
+    ids = {name: writer.add_topic(name, t.type, t.qos_profiles) for name, t in reader.topics.items() if name != drop}
+    for topic, log_time, publish_time, data in reader.messages():
+        if topic in ids:
+            writer.write(ids[topic], data, log_time, publish_time)
+    writer.close({'affine_nh.run': reader.custom_data.get('affine_nh.run', '{}')})
+
+
+def test_analysis_of_bag_missing_a_topic_names_it_and_still_writes(offline_run, tmp_path):
+    bag = tmp_path / 'partial'
+    _copy_without_topic(offline_run / 'bag', bag, '/affine_nh/reference')
+    out = tmp_path / 'out'
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(out)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert 'topic missing: reference' in result.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    offline = json.loads((offline_run / 'summary.json').read_text())
+    assert summary['e1_norm_final'] == pytest.approx(offline['e1_norm_final'], abs=1e-12)  # from controller_status
+    assert (out / 'fig2_e1.png').is_file() and (out / 'fig5_tau.png').is_file()
+
+
+# ------------------------------------------------------------------------------------ bad input
+
+def _assert_clean_error(result, *fragments):
+    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
+    assert 'Traceback' not in result.stderr and 'Traceback' not in result.stdout
+    for fragment in fragments:
+        assert fragment in result.stderr, (fragment, result.stderr)
+
+
+def test_truncated_mcap(offline_run, tmp_path):
+    bag = tmp_path / 'cut'
+    shutil.copytree(offline_run / 'bag', bag)
+    mcap = bag / 'bag_0.mcap'
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 2])
+    _assert_clean_error(bag_sh('info', bag), str(mcap), 'truncated', 'repair')
+    _assert_clean_error(subprocess.run([str(ANALYZE), str(bag)], capture_output=True, text=True), str(mcap),
+                        'truncated')
+    repaired = bag_sh('repair', bag)
+    assert repaired.returncode == 0, repaired.stderr
+    assert 'recovered' in repaired.stdout
+    assert bag_sh('info', bag).returncode == 0
+
+
+def test_corrupt_chunk(offline_run, tmp_path):
+    bag = tmp_path / 'corrupt'
+    shutil.copytree(offline_run / 'bag', bag)
+    mcap = bag / 'bag_0.mcap'
+    data = bytearray(mcap.read_bytes())
+    for i in range(2000, 2400):
+        data[i] ^= 0x5A  # inside the first chunk's compressed data
+    mcap.write_bytes(bytes(data))
+    _assert_clean_error(subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'o')],
+                                       capture_output=True, text=True), str(mcap), 'corrupt')
+
+
+def test_foreign_files(tmp_path):
+    not_mcap = tmp_path / 'notes.mcap'
+    not_mcap.write_text('this is not an mcap file at all\n' * 10)
+    _assert_clean_error(bag_sh('info', not_mcap), str(not_mcap), 'not an MCAP file')
+    empty = tmp_path / 'empty.mcap'
+    empty.write_bytes(b'')
+    _assert_clean_error(bag_sh('info', empty), str(empty), 'empty or truncated')
+    foreign = tmp_path / 'foreign.mcap'
+    with open(foreign, 'wb') as f:  # a valid MCAP, but JSON messages with no ROS 2 profile
+        w = Writer(f)
+        w.start(profile='', library='test')
+        schema = w.register_schema('Point', 'jsonschema', b'{"type": "object"}')
+        channel = w.register_channel('/points', 'json', schema)
+        w.add_message(channel, log_time=1, data=b'{"x": 1}', publish_time=1)
+        w.finish()
+    _assert_clean_error(bag_sh('info', foreign), str(foreign), 'foreign MCAP', "profile ''")
+
+
+def test_directory_without_metadata(offline_run, tmp_path):
+    bag = tmp_path / 'nometa'
+    shutil.copytree(offline_run / 'bag', bag)
+    (bag / 'metadata.yaml').unlink()
+    _assert_clean_error(bag_sh('info', bag), str(bag), 'missing metadata.yaml', 'repair')
+    nothing = tmp_path / 'nothing'
+    nothing.mkdir()
+    _assert_clean_error(bag_sh('info', nothing), str(nothing), 'missing metadata.yaml', 'not a bag')
+    bad_yaml = tmp_path / 'badyaml'
+    shutil.copytree(offline_run / 'bag', bad_yaml)
+    (bad_yaml / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed\n')
+    _assert_clean_error(bag_sh('info', bad_yaml), str(bad_yaml / 'metadata.yaml'), 'not a rosbag2 metadata file')
+
+
+def test_unknown_schema(tmp_path):
+    from affine_nh_bag.bagfile import BagWriter
+    bag = tmp_path / 'unknown'
+    writer = BagWriter(bag)
+    cid = writer.add_topic('/affine_nh/mystery', 'nonexistent_msgs/msg/Mystery')  # no .msg: empty schema
+    writer.write(cid, b'\x00\x01\x00\x00\x01\x00\x00\x00', 1, 1)
+    sid = writer.add_topic('/affine_nh/controller_status', 'affine_nh_msgs/msg/ControllerStatus',
+                           definition='this is not ros2msg ### [[[')
+    writer.write(sid, b'\x00\x01\x00\x00', 2, 2)
+    writer.close()
+    info = bag_sh('info', bag)
+    assert info.returncode == 0 and 'schema: unknown' in info.stdout  # info still lists it
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'o')], capture_output=True, text=True)
+    _assert_clean_error(result, str(bag / 'unknown_0.mcap'), '/affine_nh/controller_status')
+    from affine_nh_bag.bagfile import BagError, BagReader
+    with pytest.raises(BagError, match=r'topic /affine_nh/mystery: unknown schema'):
+        list(BagReader(bag).messages(topics=['/affine_nh/mystery'], decode=True))
+
+
+def test_metadata_yaml_matches_rosbag2_v9_layout(offline_run):
+    text = (offline_run / 'bag' / 'metadata.yaml').read_text()
+    info = yaml.safe_load(text)['rosbag2_bagfile_information']
+    assert list(info) == ['version', 'storage_identifier', 'duration', 'starting_time', 'message_count',
+                          'topics_with_message_count', 'compression_format', 'compression_mode',
+                          'relative_file_paths', 'files', 'custom_data', 'ros_distro']
+    qos = info['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles']
+    assert isinstance(qos, list) and qos[0]['history'] == 'keep_last' and qos[0]['deadline'] == {
+        'sec': 9223372036, 'nsec': 854775807}
+    assert info['files'][0]['path'] == 'bag_0.mcap' and info['files'][0]['message_count'] == info['message_count']
+    assert all(isinstance(v, str) for v in info['custom_data'].values())  # rosbag2 reads a str->str map
