@@ -129,3 +129,15 @@ def test_yaml_dump_reloads(tmp_path):
     cfg = load_config(scenario="parabolic_river", overrides={"controller.gamma": 7.5})
     cfg.save(tmp_path / "c.yaml")
     assert load_config(tmp_path / "c.yaml").to_flat_dict() == cfg.to_flat_dict()
+
+
+def test_exponent_notation_is_a_number_in_files_and_overrides(tmp_path):
+    # YAML 1.1 (PyYAML's safe_load) reads 1e-4 as the string '1e-4'; a config must read it as a number
+    cfg = load_config(overrides={"run.integrator_dt": "1e-4", "controller.ks": "2E0", "plant.q0": "[-1e0, 0, 0.5]"})
+    assert cfg.run.integrator_dt == 1e-4 and cfg.controller.ks == 2.0 and cfg.plant.q0 == [-1.0, 0.0, 0.5]
+    f = tmp_path / "exp.yaml"
+    f.write_text("run:\n  integrator_dt: 5e-4\ncontroller:\n  gamma: 1e1\n")
+    cfg = load_config(f)
+    assert cfg.run.integrator_dt == 5e-4 and cfg.controller.gamma == 10.0
+    with pytest.raises(ConfigError, match=r"^controller.ks: must be finite"):
+        load_config(overrides={"controller.ks": "1e400"})

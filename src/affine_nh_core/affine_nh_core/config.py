@@ -7,6 +7,7 @@ file < overrides.  Unknown keys and out-of-range values raise ConfigError naming
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields, asdict
 from pathlib import Path
 from typing import Any, Mapping
@@ -14,6 +15,27 @@ from typing import Any, Mapping
 import yaml
 
 from .errors import ConfigError, AffineNHError
+
+class _YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats: `1e-4` is a number (YAML 1.1 wants `1.0e-4`
+    and PyYAML reads `1e-4` as a string)."""
+
+
+_YamlLoader.yaml_implicit_resolvers = {
+    first: [r for r in resolvers if r[0] != "tag:yaml.org,2002:float"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_YamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"""^(?:
+     [-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X), list("-+0123456789."))
+
+
+def yaml_load(text: str):
+    """Parse YAML text as the configuration reads it (safe loader, YAML 1.2 floats such as 1e-4)."""
+    return yaml.load(text, Loader=_YamlLoader)
+
 
 SYSTEMS = ("boat_on_river", "wheeled_robot")
 STREAMS = ("linear", "uniform", "parabolic")
@@ -126,7 +148,7 @@ def _coerce(key: str, kind, value, from_string: bool = False):
     """Convert a YAML/parameter value to the field's type, or raise ConfigError naming `key`."""
     if from_string and isinstance(value, str) and kind is not str:
         try:
-            value = yaml.safe_load(value)
+            value = yaml_load(value)
         except yaml.YAMLError as exc:
             raise ConfigError(key, f"cannot parse {value!r}: {exc}") from None
     if kind is str:
@@ -334,7 +356,7 @@ def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario:
         except OSError as exc:
             raise ConfigError("config", f"cannot read {path}: {exc.strerror or exc}") from None
         try:
-            nested = yaml.safe_load(text)
+            nested = yaml_load(text)
         except yaml.YAMLError as exc:
             raise ConfigError("config", f"{path} is not valid YAML: {exc}") from None
         cfg = RunConfig.from_dict(nested or {}, base=cfg)
