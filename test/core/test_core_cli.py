@@ -51,7 +51,8 @@ def test_simulate_bad_input_exit_2_without_traceback(tmp_path, args, text):
 
 def test_simulate_singular_run_exit_1_keeps_partial(tmp_path):
     out = tmp_path / "sing"
-    proc = _run("--set", "reference.type=constant", "--set", "reference.z_d=[2.0, 0.0]", "--duration", "30",
+    proc = _run("--set", "reference.type=constant", "--set", "reference.z_d=[2.0, 0.0]", "--set", "reference.q_d0=[-1, 0, 0]",
+                "--duration", "30",
                 "--out", str(out), "--quiet")
     assert proc.returncode == 1, proc.stderr
     assert "SingularInputMatrixError" in proc.stderr and "Traceback" not in proc.stderr

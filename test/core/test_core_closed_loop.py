@@ -85,7 +85,7 @@ def test_other_scenarios_converge(scenario):
 
 def test_paper_b_driven_to_theta_zero_raises_singularity_error():
     cfg = load_config(scenario="paper", overrides={"reference.type": "constant", "reference.z_d": [2.0, 0.0],
-                                                   "run.duration": 30.0})
+                                                   "reference.q_d0": [-1.0, 0.0, 0.0], "run.duration": 30.0})
     with pytest.raises(SingularInputMatrixError) as err:
         run_closed_loop(cfg)
     exc = err.value
@@ -97,7 +97,8 @@ def test_paper_b_driven_to_theta_zero_raises_singularity_error():
     assert np.all(np.isfinite(partial.tau)) and np.max(np.abs(partial.tau)) < 100.0
     # the same reference with the heading-aligned B is fine
     ts = run_closed_loop(load_config(overrides={"plant.input_matrix": "heading", "reference.type": "constant",
-                                                "reference.z_d": [2.0, 0.0], "run.duration": 10.0}))
+                                                "reference.z_d": [2.0, 0.0], "reference.q_d0": [-1.0, 0.0, 0.0],
+                                                "run.duration": 10.0}))
     assert abs(ts.z[-1, 1]) < 1e-3
 
 

@@ -141,3 +141,17 @@ def test_exponent_notation_is_a_number_in_files_and_overrides(tmp_path):
     assert cfg.run.integrator_dt == 5e-4 and cfg.controller.gamma == 10.0
     with pytest.raises(ConfigError, match=r"^controller.ks: must be finite"):
         load_config(overrides={"controller.ks": "1e400"})
+
+
+def test_desired_path_must_start_on_the_reference_heading():
+    # q_d of eq. (7) integrates theta_d' = z_d2' from q_d0: a q_d0 heading off z_d2(0) gives a q_d that
+    # never matches z_d (a silently wrong desired path in plots and on /desired_path)
+    with pytest.raises(ConfigError, match=r"^reference.q_d0: .*z_d\(0\)"):
+        load_config(overrides={"reference.q_d0": [0.0, 0.0, 2.0]})
+    with pytest.raises(ConfigError, match=r"^reference.q_d0:"):
+        load_config(overrides={"reference.type": "constant", "reference.z_d": [1.0, 0.3]})
+    cfg = load_config(overrides={"reference.type": "constant", "reference.z_d": [1.0, 0.3],
+                                 "reference.q_d0": [0.0, 0.0, 0.3]})
+    assert cfg.reference.q_d0[2] == 0.3
+    for name in SCENARIOS:
+        load_config(scenario=name)

@@ -306,6 +306,11 @@ class RunConfig:
                 raise ConfigError(f"reference.{key}", f"must have {k} components, got {len(getattr(r, key))}")
         if r.type == "quintic" and not r.t_end > r.t_start:
             raise ConfigError("reference.t_end", f"must be > reference.t_start={r.t_start!r}, got {r.t_end!r}")
+        # z2 = theta: the q_d path of eq. (7) must start on the reference's heading, or it never matches z_d
+        heading_d0 = float(build_reference(self).evaluate([0.0])[0][0, 1])
+        if abs(r.q_d0[2] - heading_d0) > 1e-9 * (1.0 + abs(heading_d0)):
+            raise ConfigError("reference.q_d0", f"q_d0[2] is the desired heading and must equal z_d(0)[1]="
+                                                f"{heading_d0!r} of the reference, got {r.q_d0[2]!r}")
         # run
         if not run.duration > 0:
             raise ConfigError("run.duration", f"must be > 0, got {run.duration!r}")
