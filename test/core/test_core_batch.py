@@ -5,7 +5,7 @@ import pytest
 from affine_nh_core.batch import run_batch, sample_parameters
 from affine_nh_core.closed_loop import SUMMARY_KEYS, run_closed_loop, summarize
 from affine_nh_core.config import load_config
-from affine_nh_core.errors import InvalidInputError
+from affine_nh_core.errors import AffineNHError, InvalidInputError
 
 
 @pytest.mark.parametrize("scenario", ["paper", "wheeled_robot", "parabolic_river"])
@@ -48,3 +48,24 @@ def test_batch_bad_parameters():
         run_batch(cfg, {"mass": [1.0]})
     with pytest.raises(InvalidInputError, match="non-finite"):
         run_batch(cfg, {"m0": [0.1, np.nan]})
+
+
+def test_batch_rejects_a_heading_of_z0_that_is_not_q0s():
+    cfg = load_config(overrides={"run.duration": 0.1})
+    with pytest.raises(InvalidInputError, match=r"parameters.z0.*run 1"):
+        run_batch(cfg, {"q0": [[-1.0, 0.0, 0.5], [-1.0, 0.0, 0.6]]})  # z0 of the config: heading 0.5
+
+
+def test_batch_summary_of_a_run_stopped_before_10s_matches_the_single_run():
+    over = {"reference.type": "constant", "reference.z_d": [2.0, 0.0], "reference.q_d0": [-1.0, 0.0, 0.0],
+            "run.duration": 10.5}
+    cfg = load_config(overrides=over)
+    res = run_batch(cfg)[0]
+    assert res["error"].startswith("SingularInputMatrixError")
+    with pytest.raises(AffineNHError) as err:
+        run_closed_loop(cfg)
+    single = summarize(err.value.partial, "paper", 0.0, cfg.run.control_rate_hz, cfg.run.duration)
+    assert res["samples"] == single["samples"] < 10000
+    for key in SUMMARY_KEYS:
+        if key not in ("wall_time_s", "scenario", "samples"):
+            assert res[key] == pytest.approx(single[key], rel=1e-9, abs=1e-15), key

@@ -120,3 +120,16 @@ def test_reset_and_wheeled_robot_rolls_without_slip():
     assert s.multiplier[0] == pytest.approx(-5.5, rel=1e-12)
     p.reset([1.0, 2.0, 0.3], [0.0, 0.3], [0.0, 0.0])
     assert p.state.t == 0.0 and np.allclose(p.state.q, [1.0, 2.0, 0.3])
+
+
+@pytest.mark.parametrize("model", [BoatOnRiver(), WheeledMobileRobot()])
+def test_initial_z_heading_must_equal_q_heading(model):
+    # z2 = theta for both models (z_from_q): a plant started with z0[1] != q0[2] would make the controller
+    # track a heading that is not the vehicle's
+    with pytest.raises(InvalidInputError, match=r"z0\[1\].*q0\[2\]"):
+        ConstrainedPlant(model, [0.0, 0.0, 0.5], [0.5, 0.7], [0.5, 0.5], 1e-3)
+    p = ConstrainedPlant(model, [0.0, 0.0, 0.5], [0.5, 0.5], [0.5, 0.5], 1e-3)
+    before = p.state
+    with pytest.raises(InvalidInputError, match=r"z0\[1\]"):
+        p.reset([0.0, 0.0, 0.2], [0.0, 0.3], [0.0, 0.0])
+    assert p.state is before and p.t == 0.0

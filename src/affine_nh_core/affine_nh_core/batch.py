@@ -16,6 +16,7 @@ import numpy as np
 from .closed_loop import SUMMARY_KEYS
 from .config import RunConfig, build_model, build_nominal_model, build_reference
 from .errors import InvalidInputError, format_vector
+from .plant import check_z_from_q
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
 
@@ -67,6 +68,8 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
         out[key] = arr
     if np.any(out["m0"] < 0) or np.any(out["I0"] < 0):
         raise InvalidInputError("parameters.m0/I0: must be >= 0")
+    for j in range(N):
+        check_z_from_q("parameters.", out["q0"][j].tolist(), out["z0"][j].tolist(), model, f" (run {j})")
     return N, out
 
 
@@ -168,7 +171,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
                 e1_norm10 = e1n.copy()
                 e1_norm_last, e1d_norm_last = e1n.copy(), e1dn.copy()
             upd = active
-            if kk == i10:
+            if kk <= i10:  # a run stopped before 10 s reports its last row, as summarize() of its rows does
                 e1_norm10 = np.where(upd, e1n, e1_norm10)
             e1_norm_last = np.where(upd, e1n, e1_norm_last)
             e1d_norm_last = np.where(upd, e1dn, e1d_norm_last)

@@ -19,6 +19,15 @@ from .errors import InvalidInputError, SimulationDivergedError, format_vector
 from .model import ConstrainedModel
 
 
+def check_z_from_q(where: str, q0, z0, model: ConstrainedModel, which: str = "") -> None:
+    """Raise InvalidInputError when a z component that equals a q component (model.z_from_q, e.g. the
+    heading z2 = theta) starts at another value: the controller would track a z that is not the vehicle's."""
+    for i, j in model.z_from_q.items():
+        if abs(z0[i] - q0[j]) > 1e-9 * (1.0 + abs(q0[j])):
+            raise InvalidInputError(f"{where}z0[{i}]{which}: is {model.z_names[i]} and must equal {where}q0[{j}]="
+                                    f"{q0[j]!r}, got {z0[i]!r}")
+
+
 @dataclass(frozen=True)
 class PlantState:
     """State of the plant at time t (numpy arrays; multiplier uses the tau held before t)."""
@@ -56,6 +65,7 @@ class ConstrainedPlant:
         q = as_list("q0", q0, model.n)
         z = as_list("z0", z0, model.k)
         z_dot = as_list("z_dot0", z_dot0, model.k)
+        check_z_from_q("", q, z, model)
         self._t = as_scalar("t0", t0)
         self._q, self._z, self._z_dot = q, z, z_dot
         self._tau = [0.0] * model.r
