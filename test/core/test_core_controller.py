@@ -169,7 +169,8 @@ def test_singularity_threshold_is_configurable():
 
 @pytest.mark.parametrize("key, value", [("alpha1", 0.5), ("alpha2", 1.0), ("ks", 0.0), ("gamma", 0.0),
                                         ("gamma", -1.0), ("k_lambda", -0.1), ("alpha1", float("nan")),
-                                        ("theta_hat0", float("inf"))])
+                                        ("theta_hat0", float("inf")), ("ks", "2"), ("gamma", True),
+                                        ("alpha2", [3.0])])
 def test_gain_validation_names_the_key(key, value):
     with pytest.raises(ConfigError) as err:
         ControllerGains(**{key: value}).validate()

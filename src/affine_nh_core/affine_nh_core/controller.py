@@ -58,6 +58,8 @@ class ControllerGains:
         for key, (ok, text) in rules.items():
             value = getattr(self, key)
             try:
+                if isinstance(value, (str, bytes, bool)):  # float("2") and float(True) would pass, then
+                    raise TypeError                        # update() fails on "2" + 1.0
                 v = float(value)
             except (TypeError, ValueError):
                 raise ConfigError(f"controller.{key}", f"must be a number, got {value!r}") from None
