@@ -2,7 +2,7 @@
 # The paper's scenario through three ROS 2 processes: plant_node, trajectory_node, controller_node.
 #
 #   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
-#                      [--set KEY=VALUE ...]
+#                      [--set KEY=VALUE ...] [--no-record]
 #
 #   --mode      lockstep (default): simulated time, every control period completes
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
@@ -11,6 +11,9 @@
 #   --config    YAML configuration (default config/paper.yaml)
 #   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
 #   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
+#   --no-record do not record; by default recorder_node (started before the nodes, stopped after
+#               them) writes every topic to DIR/bag/ (MCAP, rosbag2 layout), and scripts/analyze.sh
+#               then writes DIR/fig2..fig5 PNGs, DIR/trajectory.png and DIR/summary.json
 #
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
@@ -21,7 +24,7 @@
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_sim.sh: $*" >&2; echo "try: scripts/run_sim.sh --help" >&2; exit 2; }
 say() { echo "[run_sim] $*"; }
 
@@ -31,6 +34,7 @@ DURATION=""
 CONFIG=""
 OUT=""
 SETS=()
+RECORD=1
 while [ $# -gt 0 ]; do
     case "$1" in
         --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; shift 2 ;;
@@ -43,6 +47,7 @@ while [ $# -gt 0 ]; do
         --out=*) OUT="${1#*=}"; shift ;;
         --set) [ $# -ge 2 ] || die_usage "--set needs KEY=VALUE"; SETS+=("$2"); shift 2 ;;
         --set=*) SETS+=("${1#*=}"); shift ;;
+        --no-record) RECORD=0; shift ;;
         -h|--help) usage; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
     esac
@@ -152,11 +157,23 @@ stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, 
     for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$pid" 2>/dev/null; done
 }
 
-on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; }
+RECORDER_PID=""
+stop_recorder() {  # after the nodes: SIGINT finalises the bag (summary, index, metadata.yaml)
+    local i
+    [ -n "$RECORDER_PID" ] || return 0
+    kill -INT -- "-$RECORDER_PID" 2>/dev/null
+    for i in $(seq 1 300); do group_alive "$RECORDER_PID" || break; sleep 0.1; done
+    group_alive "$RECORDER_PID" && { say "recorder still running after 30 s; SIGKILL (scripts/bag.sh repair can complete the bag)"; kill -KILL -- "-$RECORDER_PID" 2>/dev/null; }
+    wait "$RECORDER_PID" 2>/dev/null
+    RECORDER_RC=$?
+    RECORDER_PID=""
+}
+on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; }
 on_signal() {
     trap - INT TERM HUP
     say "interrupted (SIG$1): stopping the nodes"
     stop_nodes
+    stop_recorder
     say "stopped; logs in $LOG_DIR"
     [ "$1" = INT ] && exit 130
     exit 143
@@ -175,8 +192,31 @@ PARAMS=(-p "mode:=$MODE")
 for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
 say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
+if [ "$RECORD" = 1 ]; then
+    [ -e "$OUT/bag" ] && { echo "run_sim.sh: $OUT/bag already exists; a recording never overwrites a bag (use another --out)" >&2; exit 2; }
+    node_command affine_nh_bag recorder_node || exit 1
+    setsid "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
+    RECORDER_PID=$!
+    say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
+    for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break
+        group_alive "$RECORDER_PID" || break; sleep 0.1; done
+    grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null \
+        || { echo "run_sim.sh: recorder_node did not start; last lines of $LOG_DIR/recorder_node.log:" >&2
+             tail -n 15 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&2; exit 1; }
+fi
 start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" || exit 1
 start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" || exit 1
+if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
+    for i in $(seq 1 600); do
+        n=0; for t in control_input controller_status reference; do
+            grep -q "matched /affine_nh/$t: [1-9]" "$LOG_DIR/recorder_node.log" 2>/dev/null && n=$((n + 1)); done
+        [ "$n" = 3 ] && break
+        [ "$MODE" = realtime ] && grep -q "matched /affine_nh/control_input: [1-9]" "$LOG_DIR/recorder_node.log" && break
+        sleep 0.1
+    done
+    [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
+    PARAMS+=(-p wait_for_recorder:=true)
+fi
 start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}"; }
 start_plant || exit 1
 PLANT_PID="${NODE_PIDS[-1]}"
@@ -214,9 +254,25 @@ while [ -z "$RESULT" ]; do
     fi
 done
 stop_nodes
+stop_recorder
 if [ "$RESULT" != ok ]; then
     say "failed; the other nodes were stopped; logs in $LOG_DIR"
+    [ "$RECORD" = 1 ] && say "bag of the run so far: $OUT/bag"
     exit 1
 fi
 say "run complete; logs in $LOG_DIR"
+if [ "$RECORD" = 1 ]; then
+    if [ "${RECORDER_RC:-1}" != 0 ]; then
+        echo "run_sim.sh: recorder_node exited with status ${RECORDER_RC:-?}; see $LOG_DIR/recorder_node.log" >&2
+        exit 1
+    fi
+    grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
+    say "analysing the bag (scripts/analyze.sh)"
+    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} >/dev/null 2>"$LOG_DIR/analyze.log" \
+        || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&2; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&2; exit 1; }
+    grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
+    say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"
+    say "figures: $OUT/fig2_e1.png $OUT/fig3_e1_dot.png $OUT/fig4_theta_hat_e_lambda.png $OUT/fig5_tau.png $OUT/trajectory.png"
+    say "summary: $OUT/summary.json"
+fi
 exit 0

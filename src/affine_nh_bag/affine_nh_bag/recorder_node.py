@@ -9,7 +9,9 @@ recorded. Lost messages (queue overflow, DDS message-lost events) are counted, p
 SIGINT or SIGTERM finalise the bag (summary, index, metadata.yaml) and exit 0.
 
 Parameters: output (bag directory; default rosbag2_<UTC time>), topics (string list), regex
-(default: every topic of the suite, ``^/affine_nh/.*`` and ``/clock``), discovery_period,
+(default: every topic of the suite, ``^/affine_nh/.*`` and ``/clock``), suite (subscribe at once to
+the topics of docs/architecture.md under ``namespace``, before their publishers exist, so that a
+run started after the recorder is recorded from its first message), discovery_period,
 queue_size, qos_depth, chunk_size, compression, max_chunk_interval, status_period, status_topic.
 """
 
@@ -29,6 +31,7 @@ import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from affine_nh_bag import definitions
@@ -42,6 +45,17 @@ def _declare(node: Node, name: str, default):
 
 
 DEFAULT_REGEX = r'^(/affine_nh/.*|/clock)$'
+# The ROS graph of docs/architecture.md: topic (relative to `namespace`): (type, latched)
+SUITE_TOPICS = {
+    'state': ('affine_nh_msgs/msg/ConstrainedState', False),
+    'reference': ('affine_nh_msgs/msg/Reference', False),
+    'control_input': ('affine_nh_msgs/msg/ControlInput', False),
+    'controller_status': ('affine_nh_msgs/msg/ControllerStatus', False),
+    'pose': ('geometry_msgs/msg/PoseStamped', False),
+    'odom': ('nav_msgs/msg/Odometry', False),
+    'desired_path': ('nav_msgs/msg/Path', True),
+    '/clock': ('rosgraph_msgs/msg/Clock', False),
+}
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
 _STOP = object()
@@ -65,6 +79,8 @@ class RecorderNode(Node):
         self.topic_list = list(_declare(self, 'topics', ['']).value or [])
         self.topic_list = [t for t in self.topic_list if t]
         regex = _declare(self, 'regex', '').value
+        suite = bool(_declare(self, 'suite', False).value)
+        namespace = str(_declare(self, 'namespace', '/affine_nh').value).rstrip('/')
         if not regex and not self.topic_list:
             regex = DEFAULT_REGEX
         self.regex = re.compile(regex) if regex else None
@@ -87,6 +103,7 @@ class RecorderNode(Node):
         self._has_header: list[bool] = []
         self._channel: list[int] = []
         self._subs = {}
+        self._registered: list[bool] = []
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._writer_error: BaseException | None = None
         self._thread = threading.Thread(target=self._write_loop, name='bag-writer', daemon=True)
@@ -99,6 +116,10 @@ class RecorderNode(Node):
         self.create_timer(status_period, self._publish_status)
         self.get_logger().info(f'recording to {self.writer.path} '
                                f'(topics {self.topic_list or "-"}, regex {regex or "-"})')
+        if suite:  # subscribe now, before the nodes start: nothing they publish is missed
+            for suffix, (type_name, latched) in SUITE_TOPICS.items():
+                name = suffix if suffix.startswith('/') else f'{namespace}/{suffix}'
+                self._subscribe(name, type_name, None, latched)
         self._discover()
 
     # -- discovery (executor thread) -----------------------------------------------------------
@@ -114,7 +135,9 @@ class RecorderNode(Node):
                 continue  # no publisher yet: its QoS is unknown; try again at the next scan
             self._subscribe(name, types[0], offers)
 
-    def _subscribe(self, name: str, type_name: str, offers) -> None:
+    def _subscribe(self, name: str, type_name: str, offers, latched: bool = False) -> None:
+        """Subscribe raw. With offers (publishers seen) the channel is registered now, with their QoS;
+        without (a suite topic subscribed before its publisher exists) at its first message."""
         try:
             msg_class = _import_type(type_name)
         except (ImportError, AttributeError, ValueError) as exc:
@@ -122,9 +145,6 @@ class RecorderNode(Node):
             self._subs[name] = None
             return
         index = len(self.topics)
-        profiles = [profile_to_dict(o.qos_profile) for o in offers]
-        type_hash = getattr(offers[0], 'topic_type_hash', None)
-        type_hash = str(type_hash) if type_hash else definitions.type_hash(type_name)
         self.topics.append(name)
         self.types.append(type_name)
         self.received.append(0)
@@ -132,11 +152,15 @@ class RecorderNode(Node):
         self.lost.append(0)
         self._has_header.append(definitions.starts_with_stamp(type_name))
         self._channel.append(-1)
-        # Registration goes through the queue, so it reaches the writer before any message.
-        self._queue.put(('topic', index, name, type_name, profiles, type_hash))
-        q, limit, received, lost = self._queue, self.queue_size, self.received, self.lost
+        self._registered.append(False)
+        if offers:
+            self._register(index, offers)
+        q, limit, received, lost, registered = (self._queue, self.queue_size, self.received, self.lost,
+                                                self._registered)
 
         def on_message(data, info, index=index):
+            if not registered[index]:  # first message of a pre-subscribed topic: its QoS is known now
+                self._register(index, self.get_publishers_info_by_topic(name))
             received[index] += 1
             if q.qsize() >= limit:
                 lost[index] += 1
@@ -146,16 +170,35 @@ class RecorderNode(Node):
         def on_lost(event, index=index):
             lost[index] += event.total_count_change
 
+        def on_matched(event, name=name):
+            self.get_logger().info(f'matched {name}: {event.current_count} publisher(s)')
+
         try:
-            events = SubscriptionEventCallbacks(message_lost=on_lost)
+            events = SubscriptionEventCallbacks(message_lost=on_lost, matched=on_matched)
         except TypeError:
             events = None
-        qos = request_for_offers([o.qos_profile for o in offers], self.qos_depth)
+        if offers:
+            qos = request_for_offers([o.qos_profile for o in offers], self.qos_depth)
+        else:
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else self.qos_depth,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         self._subs[name] = self.create_subscription(
             msg_class, name, on_message, qos, raw=True, event_callbacks=events)
         self.get_logger().info(
             f'subscribed to {name} [{type_name}] ({qos.reliability.name.lower()}, '
-            f'{qos.durability.name.lower()}, {len(offers)} publisher(s))')
+            f'{qos.durability.name.lower()}, {len(offers) if offers else "no"} publisher(s) yet)')
+
+    def _register(self, index: int, offers) -> None:
+        """Queue the channel registration (it reaches the writer before any message of the topic)."""
+        if self._registered[index]:
+            return
+        self._registered[index] = True
+        type_name = self.types[index]
+        profiles = [profile_to_dict(o.qos_profile) for o in offers] or None
+        type_hash = getattr(offers[0], 'topic_type_hash', None) if offers else None
+        type_hash = str(type_hash) if type_hash else definitions.type_hash(type_name)
+        self._queue.put(('topic', index, self.topics[index], type_name, profiles, type_hash))
 
     # -- writer thread ---------------------------------------------------------------------------
     def _write_loop(self) -> None:
@@ -209,6 +252,9 @@ class RecorderNode(Node):
             if sub is not None:
                 self.destroy_subscription(sub)
         self._subs = {name: None for name in self._subs}
+        for index, name in enumerate(self.topics):  # subscribed, nothing came: list it with 0 messages
+            if not self._registered[index]:
+                self._register(index, self.get_publishers_info_by_topic(name))
         self._queue.put(_STOP)
         self._thread.join()
         return self.writer.close(self.custom_data())

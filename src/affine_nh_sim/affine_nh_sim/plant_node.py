@@ -61,6 +61,9 @@ class PlantNode(Node):
             "s, lockstep: re-publish /clock and the state when no ControlInput answered for this long", low=1e-3)
         self.stop_at_duration = declare_node_parameter(
             self, "stop_at_duration", True, "exit 0 when run.duration of simulated time has passed")
+        self.wait_for_recorder = declare_node_parameter(
+            self, "wait_for_recorder", False, "start only once a recorder (affine_nh_bag recorder_node) "
+            "also subscribes to state, pose, odom and /clock, so a bag holds the run from t = 0")
         frame_id = declare_node_parameter(self, "frame_id", "world", "world frame of state, pose and odom")
         child_frame_id = declare_node_parameter(self, "child_frame_id", "base_link", "body frame of odom")
 
@@ -124,6 +127,11 @@ class PlantNode(Node):
                          and self.count_publishers(self.resolve_topic_name(CONTROL_INPUT_TOPIC)) >= 1)
         if self.mode == "lockstep":   # and the trajectory node (it answers /clock with the reference)
             controller_up = controller_up and self.count_publishers(self.resolve_topic_name(REFERENCE_TOPIC)) >= 1
+        if self.wait_for_recorder:    # one more subscriber (the recorder) on every topic the plant publishes
+            controller_up = (controller_up and self.state_pub.get_subscription_count() >= 2
+                             and self.pose_pub.get_subscription_count() >= 1
+                             and self.odom_pub.get_subscription_count() >= 1
+                             and (self.clock_pub is None or self.clock_pub.get_subscription_count() >= 2))
         if not controller_up:
             if time.monotonic() - self.waiting_since > 10.0:
                 self.get_logger().warning("still waiting for the controller (a subscriber on state and a publisher "
