@@ -73,3 +73,18 @@ def test_plots_overlay_and_trajectory(tmp_path):
     assert traj.stat().st_size > 10000
     robot = run_closed_loop(load_config(scenario="wheeled_robot", overrides={"run.duration": 3.0}))
     assert plot_trajectory(robot, tmp_path / "robot.png").stat().st_size > 10000
+
+
+@pytest.mark.parametrize("args, text", [
+    (("--set", "reference.offset=[3, 0.785]"), "reference.offset: has no effect with reference.type=paper_sinusoid"),
+    (("--set", "plant.river_width=20"), "plant.river_width: has no effect with plant.stream=linear"),
+    (("--scenario", "wheeled_robot", "--set", "plant.stream_c=2"), "plant.stream_c: has no effect with plant.system"),
+    (("--set", "plant.wheel_radius=0.2"), "plant.wheel_radius: has no effect with plant.system=boat_on_river"),
+    (("--duration", "2", "--set", "run.duration=3"), "run.duration: given by both --duration and --set"),
+    (("--rate", "500", "--set", "run.control_rate_hz=250"), "run.control_rate_hz: given by both --rate and --set"),
+])
+def test_cli_rejects_a_set_that_would_be_silently_ignored(tmp_path, capsys, args, text):
+    from affine_nh_core.cli import main
+    assert main([*args, "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert text in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -47,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "divide the period unless set explicitly)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sim-<UTC timestamp>/)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
-                   help="override one key, e.g. --set controller.ks=2 --set plant.q0=[0,0,0.6] (repeatable)")
+                   help="override one key, e.g. --set controller.ks=2 --set run.integrator_dt=5e-4 (repeatable; "
+                        "a key this configuration does not read, e.g. reference.offset with "
+                        "reference.type=paper_sinusoid, is an error)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--bag", nargs="?", const="bag", metavar="DIR",
                    help="also write the run as an MCAP bag (rosbag2 layout) via affine_nh_bag; DIR relative to "
@@ -71,8 +73,12 @@ def parse_overrides(items: Sequence[str]) -> dict:
 
 def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
-    from .config import load_config
+    from .config import load_config, unused_keys
     overrides = parse_overrides(args.set)
+    for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
+        if getattr(args, option[2:]) is not None and key in overrides:
+            raise ConfigError(key, f"given by both {option} and --set; give it once")
+    set_keys = list(overrides)
     if args.duration is not None:
         overrides["run.duration"] = args.duration
     config_path = args.config
@@ -94,6 +100,10 @@ def resolve_config(args):
             period = 1.0 / args.rate
             overrides["run.integrator_dt"] = period / max(1, math.ceil(period / base.run.integrator_dt - 1e-9))
     cfg = load_config(config_path, overrides, scenario)
+    unused = unused_keys(cfg)
+    for key in set_keys:
+        if key in unused:
+            raise ConfigError(key, f"has no effect with {unused[key]}")
     if scenario is None and args.config is None:
         cfg.scenario = "paper"
     return cfg, config_path

@@ -299,9 +299,9 @@ class RunConfig:
             raise ConfigError("reference.multiplier_d", f"must have {m} components, got {len(r.multiplier_d)}")
         if len(r.q_d0) != n:
             raise ConfigError("reference.q_d0", f"must have {n} components, got {len(r.q_d0)}")
-        used = {"sinusoid": ("offset", "slope", "amplitude", "omega", "phase"), "constant": ("z_d",),
-                "quintic": ("z_start", "z_end"), "paper_sinusoid": ()}[r.type]
-        for key in used:
+        for key in REFERENCE_KEYS[r.type]:
+            if key in ("t_start", "t_end"):
+                continue
             if len(getattr(r, key)) != k:
                 raise ConfigError(f"reference.{key}", f"must have {k} components, got {len(getattr(r, key))}")
         if r.type == "quintic" and not r.t_end > r.t_start:
@@ -326,6 +326,30 @@ class RunConfig:
         if self.samples < 1:
             raise ConfigError("run.duration", f"gives no sample at {run.control_rate_hz} Hz: {run.duration!r}")
         return self
+
+
+REFERENCE_KEYS = {"paper_sinusoid": (), "sinusoid": ("offset", "slope", "amplitude", "omega", "phase"),
+                  "constant": ("z_d",), "quintic": ("z_start", "z_end", "t_start", "t_end")}
+
+
+def unused_keys(cfg: RunConfig) -> dict:
+    """{dotted key: why} for the keys this configuration does not read (e.g. reference.offset with
+    reference.type paper_sinusoid): a value given for one of them changes nothing."""
+    p, r = cfg.plant, cfg.reference
+    out = {}
+    if p.system == "boat_on_river":
+        for key in ("wheel_radius", "axle_half_width"):
+            out[f"plant.{key}"] = f"plant.system={p.system}"
+        if p.stream != "parabolic":
+            out["plant.river_width"] = f"plant.stream={p.stream}"
+    else:
+        for key in ("stream", "stream_c", "river_width"):
+            out[f"plant.{key}"] = f"plant.system={p.system}"
+    for kind, keys in REFERENCE_KEYS.items():
+        for key in keys:
+            if key not in REFERENCE_KEYS[r.type]:
+                out[f"reference.{key}"] = f"reference.type={r.type}"
+    return out
 
 
 def _apply_flat(cfg: RunConfig, flat: Mapping[str, Any], from_string: bool) -> RunConfig:
