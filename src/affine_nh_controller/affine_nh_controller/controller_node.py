@@ -100,7 +100,11 @@ class ControllerNode(Node):
     # ---- inputs -----------------------------------------------------------------------------
     def _reject(self, kind: str, exc: Exception) -> None:
         self.invalid[kind] = str(exc)
-        self.get_logger().warning(f"{kind} rejected: {exc}; keeping the last good {kind}", throttle_duration_sec=1.0)
+        text = f"{kind} rejected: {exc}; keeping the last good {kind}"
+        if kind == "state":      # one throttle per kind (rclpy throttles per call site)
+            self.get_logger().warning(text, throttle_duration_sec=1.0)
+        else:
+            self.get_logger().warning(text, throttle_duration_sec=1.0)
 
     def on_state(self, msg: ConstrainedState) -> None:
         try:
@@ -254,9 +258,8 @@ class ControllerNode(Node):
 
     # ---- reset and gains --------------------------------------------------------------------
     def on_reset(self, request, response):
-        self.controller.reset()
+        self.controller.reset()      # the state already answered stays answered: t = 0 is the next one
         self.sequence = 0
-        self.last_computed_ns = None
         self.last_output = None
         response.success = True
         response.message = (f"integrators reset: the next period is t = 0 of eq. (19) (mu = 0, "

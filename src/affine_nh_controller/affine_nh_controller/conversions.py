@@ -76,7 +76,7 @@ def field_array(msg, field: str, length: int | Sequence[int], where: str) -> np.
     finite = np.isfinite(values)
     if not finite.all():
         i = int(np.argmin(finite))
-        raise InvalidInputError(f"{where}.{field}[{i}] = {values[i]!r} is not finite")
+        raise InvalidInputError(f"{where}.{field}[{i}] = {float(values[i])!r} is not finite")
     return values
 
 
@@ -88,7 +88,7 @@ def check_finite_vector(values, name: str, length: int) -> np.ndarray:
     finite = np.isfinite(vec)
     if not finite.all():
         i = int(np.argmin(finite))
-        raise InvalidInputError(f"{name}[{i}] = {vec[i]!r} is not finite")
+        raise InvalidInputError(f"{name}[{i}] = {float(vec[i])!r} is not finite")
     return vec
 
 

@@ -176,11 +176,26 @@ class ConfigParameters:
             try:
                 node.declare_parameter(key, _ros_value(default), _descriptor(key, default, key not in self.writable))
             except (InvalidParameterTypeException, InvalidParameterValueException, TypeError) as exc:
-                raise StartupError(f"parameter {key}: {exc}") from exc
+                raise StartupError(self._explain(key, exc)) from exc
         try:
             self.config: RunConfig = RunConfig.from_flat_dict(self.flat_values(), scenario=base.scenario)
         except ConfigError as exc:
             raise StartupError(f"parameter {exc}") from exc
+
+    def _explain(self, key: str, exc: Exception) -> str:
+        """The core's reason for rejecting an override (rclpy's range check only says 'out of range')."""
+        override = getattr(self.node, "_parameter_overrides", {}).get(key)
+        if override is not None:
+            values = dict(self.defaults)
+            values[key] = coerce_like(self.defaults[key], override.value, key)
+            try:
+                RunConfig.from_flat_dict(values)
+            except ConfigError as core_exc:
+                return f"parameter {core_exc}"
+            except Exception:  # noqa: BLE001 - fall back to rclpy's message
+                pass
+            return f"parameter {key}: {override.value!r} rejected: {exc}"
+        return f"parameter {key}: {exc}"
 
     def flat_values(self, changes: dict[str, Any] | None = None) -> dict[str, Any]:
         """The flat configuration as the node's parameters hold it, with `changes` applied on top."""

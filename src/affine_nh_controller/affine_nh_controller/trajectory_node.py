@@ -48,7 +48,7 @@ class TrajectoryNode(Node):
         self.model = build_model(config)
         self.reference = build_reference(config)
         self.samples = config.samples
-        self.times = np.arange(self.samples) / self.rate_hz            # t_k = k Ts, k = 0 .. K-1
+        self.times = config.control_period * np.arange(self.samples)     # t_k = k Ts, as the offline loop
         # all K samples of the run at once (the core's vectorised evaluation), and q_d on the same grid
         self.table = self.reference.evaluate(self.times)
         self.q_d = desired_path(self.model, self.reference, config.reference.q_d0, self.times)
@@ -78,7 +78,7 @@ class TrajectoryNode(Node):
         if 0 <= k < self.samples:
             zd, zd1, zd2, zd3, lam = self.table
             return ReferenceSample(zd[k], zd1[k], zd2[k], zd3[k], lam[k]), self.q_d[k]
-        return self.reference.sample(k / self.rate_hz), None
+        return self.reference.sample(k * (1.0 / self.rate_hz)), None
 
     def publish_k(self, k: int, stamp_ns: int) -> None:
         sample, q_d = self.sample_k(k)

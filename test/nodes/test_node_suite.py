@@ -1,0 +1,416 @@
+"""The node suite over real DDS: plant_node, trajectory_node and controller_node as separate processes.
+
+- lock-step paper run: tau equals the offline closed loop of affine_nh_core to 1e-9, ||e1|| falls >= 1000x
+- real-time run at 1 kHz converges; the controller's measured periods are printed
+- stale state -> tau = 0 and the stale status, recovery when states return
+- NaN / inf / wrong-length messages rejected (field named), last good state kept, tau finite
+- a rejected gain change leaves the old gains in force; an accepted one applies; ~/reset
+- invalid start-up parameters stop the node with a message naming the parameter
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("affine_nh_msgs.msg")
+
+from affine_nh_core.closed_loop import run_closed_loop  # noqa: E402
+from affine_nh_core.config import build_controller, build_gains, build_reference, load_config  # noqa: E402
+from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from nodes_probe import NS, Probe  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+CONTROL = f"{NS}/control_input"
+STATUS = f"{NS}/controller_status"
+STATE = f"{NS}/state"
+REFERENCE = f"{NS}/reference"
+
+
+def ns_of(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def stamp_from_ns(ns: int, stamp) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+# ---------------------------------------------------------------------------------------------
+# lock-step: the three nodes equal the offline loop
+def test_lockstep_paper_run_equals_offline_loop(ros_process):
+    config = load_config()                       # config/paper.yaml == the built-in Section 4
+    K = config.samples
+    offline = run_closed_loop(config)
+    with Probe() as probe:
+        probe.record(CONTROL, ControlInput)
+        probe.record(STATUS, ControllerStatus)
+        probe.record(STATE, ConstrainedState)
+        probe.record(f"{NS}/pose", PoseStamped)
+        probe.record(f"{NS}/desired_path", Path, latched=True)
+        ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=lockstep")
+        ros_process("affine_nh_controller", "trajectory_node", "--ros-args", "-p", "mode:=lockstep")
+        probe.wait_for_publisher(CONTROL)
+        probe.wait_for_publisher(REFERENCE)
+        time.sleep(1.0)                          # let the controller's writer match the probe too
+        t0 = time.monotonic()
+        plant = ros_process("affine_nh_sim", "plant_node", "--ros-args", "-p", "mode:=lockstep")
+        assert plant.wait(timeout=240) == 0, plant.describe()
+        wall = time.monotonic() - t0
+        probe.wait_for(lambda: probe.count(STATUS) >= K and probe.count(STATE) >= K, 10.0, "the last messages")
+        controls = probe.messages(CONTROL)
+        statuses = probe.messages(STATUS)
+        states = probe.messages(STATE)
+        poses = probe.messages(f"{NS}/pose")
+        paths = probe.messages(f"{NS}/desired_path")
+
+    print(f"\nlock-step paper run: {K} periods in {wall:.1f} s wall incl. start-up "
+          f"({config.run.duration / wall:.2f} simulated s per wall s)")
+    # one answer per state stamp t_k = k Ts (a re-published state gets the same answer again)
+    tau_by_k = {}
+    for msg in controls:
+        k = round(ns_of(msg.state_stamp) * 1e-9 * config.run.control_rate_hz)
+        tau = np.array(msg.tau)
+        if k in tau_by_k:
+            assert np.array_equal(tau_by_k[k], tau), f"two different taus for t_{k}"
+        tau_by_k[k] = tau
+    assert sorted(tau_by_k) == list(range(K)), f"missing control periods: {K - len(tau_by_k)} of {K}"
+    tau = np.array([tau_by_k[k] for k in range(K)])
+    err = np.max(np.abs(tau - offline.tau))
+    print(f"max |tau_ros - tau_offline| = {err:.3g} over {K} periods")
+    assert err <= 1e-9
+
+    # the states are the offline rows too, stamped t_k
+    q = {round(ns_of(m.header.stamp) * 1e-9 * config.run.control_rate_hz): np.array(m.q) for m in states}
+    assert sorted(q) == list(range(K))
+    assert np.max(np.abs(np.array([q[k] for k in range(K)]) - offline.q)) <= 1e-9
+
+    # ||e1|| falls by >= 1000x (controller_status, stamped with the state's t_k)
+    e1 = {round(ns_of(m.state_stamp) * 1e-9 * config.run.control_rate_hz): np.array(m.e1) for m in statuses}
+    assert all(m.status == ControllerStatus.STATUS_OK for m in statuses)
+    assert all(ns_of(m.header.stamp) == ns_of(m.state_stamp) for m in statuses)
+    assert all(np.array_equal(np.array(m.tau), tau_by_k[k]) for m, k in
+               ((m, round(ns_of(m.state_stamp) * 1e-9 * config.run.control_rate_hz)) for m in statuses))
+    ratio = np.linalg.norm(e1[0]) / np.linalg.norm(e1[K - 1])
+    print(f"||e1||: {np.linalg.norm(e1[0]):.4g} at 0 s -> {np.linalg.norm(e1[K - 1]):.3g} at "
+          f"{(K - 1) / config.run.control_rate_hz:g} s ({ratio:.0f}x)")
+    assert ratio >= 1000.0
+
+    # standard-tool views: the pose is the state's planar pose (boat q = [y, x, theta])
+    assert poses, "no pose published"
+    last = poses[-1]
+    k = round(ns_of(last.header.stamp) * 1e-9 * config.run.control_rate_hz)
+    assert last.pose.position.x == pytest.approx(q[k][1], abs=1e-12)
+    assert last.pose.position.y == pytest.approx(q[k][0], abs=1e-12)
+    assert 2.0 * math.atan2(last.pose.orientation.z, last.pose.orientation.w) == pytest.approx(q[k][2], abs=1e-9)
+    assert paths and len(paths[-1].poses) > 100
+
+
+# ---------------------------------------------------------------------------------------------
+# real time at 1 kHz
+def test_realtime_run_converges_and_reports_periods(ros_process, capsys):
+    duration = 8.0
+    args = ["--ros-args", "-p", "mode:=realtime", "-p", f"run.duration:={duration}"]
+    with Probe() as probe:
+        probe.record(STATUS, ControllerStatus)
+        ros_process("affine_nh_controller", "controller_node", *args)
+        ros_process("affine_nh_controller", "trajectory_node", *args)
+        probe.wait_for_publisher(STATUS)
+        time.sleep(0.5)
+        plant = ros_process("affine_nh_sim", "plant_node", *args)
+        assert plant.wait(timeout=60) == 0, plant.describe()
+        time.sleep(0.2)
+        statuses = probe.messages(STATUS)
+
+    ok = [m for m in statuses if m.status == ControllerStatus.STATUS_OK]
+    assert len(ok) > 0.5 * duration * 1000, f"only {len(ok)} OK periods"
+    for m in statuses:
+        assert all(math.isfinite(v) for v in m.tau)
+    stamps = np.array([ns_of(m.header.stamp) for m in statuses if m.status != ControllerStatus.STATUS_WAITING])
+    periods = np.diff(stamps) * 1e-9
+    compute = np.array([m.compute_time for m in ok])
+    ages = np.array([m.state_age for m in ok])
+    e1 = np.array([np.linalg.norm(m.e1) for m in ok])
+    t_ok = (np.array([ns_of(m.state_stamp) for m in ok]) - ns_of(ok[0].state_stamp)) * 1e-9
+    with capsys.disabled():
+        print(f"\nreal-time controller at 1 kHz over {duration:g} s ({len(periods)} periods): period mean "
+              f"{periods.mean() * 1e3:.3f} ms, p50 {np.percentile(periods, 50) * 1e3:.3f} ms, p99 "
+              f"{np.percentile(periods, 99) * 1e3:.3f} ms, max {periods.max() * 1e3:.3f} ms, "
+              f"{100.0 * np.mean(periods > 1.5e-3):.2f}% longer than 1.5 ms; compute p50 "
+              f"{np.percentile(compute, 50) * 1e6:.0f} us; state age p50 {np.percentile(ages, 50) * 1e3:.3f} ms; "
+              f"||e1|| {e1[0]:.3g} -> {e1[-1]:.3g}")
+    # converges (a looser bound than lock-step: jitter, and the plant integrates on its own timer)
+    tail = e1[t_ok > t_ok[-1] - 0.5]
+    assert tail.max() < e1[0] / 20.0
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers: the test as plant and trajectory for a controller on its own
+def state_msg(q, q_dot, z, z_dot, stamp_ns: int) -> ConstrainedState:
+    msg = ConstrainedState()
+    stamp_from_ns(stamp_ns, msg.header.stamp)
+    msg.header.frame_id = "world"
+    msg.system = "boat_on_river"
+    msg.q, msg.q_dot, msg.z, msg.z_dot = list(q), list(q_dot), list(z), list(z_dot)
+    msg.multiplier, msg.constraint_residual = [0.0], [0.0]
+    return msg
+
+
+class FakePlant:
+    """Publishes a fixed valid paper state and the paper reference sample, stamped now, at `rate`."""
+
+    def __init__(self, probe: Probe, rate: float = 200.0):
+        config = load_config()
+        self.probe = probe
+        self.state_pub = probe.publisher(ConstrainedState, STATE)
+        self.ref_pub = probe.publisher(Reference, REFERENCE)
+        self.publish_state = True
+        self.publish_reference = True
+        self.mutate = None                     # callable(msg) that spoils the next states
+        sample = build_reference(config).sample(0.0)
+        self.ref = Reference()
+        self.ref.z_d, self.ref.z_d_dot = list(sample.z_d), list(sample.z_d_dot)
+        self.ref.z_d_ddot, self.ref.z_d_dddot = list(sample.z_d_ddot), list(sample.z_d_dddot)
+        self.ref.multiplier_d = list(sample.multiplier_d)
+        p = config.plant
+        self.q, self.q_dot = [-1.0, 0.0, 0.5], [0.5 * math.sin(0.5), 0.5 * math.cos(0.5), 0.5]
+        self.z, self.z_dot = list(p.z0), list(p.z_dot0)
+        self.good_stamps: list[int] = []
+        self.timer = probe.timer(1.0 / rate, self.tick)
+
+    def state_msg(self, stamp_ns: int) -> ConstrainedState:
+        return state_msg(self.q, self.q_dot, self.z, self.z_dot, stamp_ns)
+
+    def tick(self) -> None:
+        now = self.probe.now_ns()
+        if self.publish_reference:
+            stamp_from_ns(now, self.ref.header.stamp)
+            self.ref_pub.publish(self.ref)
+        if self.publish_state:
+            msg = self.state_msg(now)
+            if self.mutate is not None:
+                self.mutate(msg)
+            else:
+                self.good_stamps.append(now)
+            self.state_pub.publish(msg)
+
+
+def wait_statuses(probe: Probe, since: float, predicate, timeout: float, what: str) -> list:
+    deadline = time.monotonic() + timeout
+    while True:
+        msgs = [m for m in probe.messages(STATUS, since) if predicate(m)]
+        if msgs:
+            return msgs
+        if time.monotonic() > deadline:
+            got = probe.messages(STATUS, since)[-3:]
+            raise AssertionError(f"no status {what} within {timeout} s; last: "
+                                 f"{[(m.status, m.detail) for m in got]}")
+        time.sleep(0.05)
+
+
+# ---------------------------------------------------------------------------------------------
+def test_stale_state_gives_zero_tau_and_recovers(ros_process):
+    with Probe() as probe:
+        probe.record(STATUS, ControllerStatus)
+        probe.record(CONTROL, ControlInput)
+        ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=realtime",
+                    "-p", "state_timeout:=0.1", "-p", "reference_timeout:=0.1")
+        probe.wait_for_subscriber(STATE)
+        plant = FakePlant(probe)
+        wait_statuses(probe, time.monotonic(), lambda m: m.status == ControllerStatus.STATUS_OK, 20, "OK")
+        time.sleep(0.5)
+        ok_controls = probe.messages(CONTROL)
+        assert any(np.any(np.array(m.tau) != 0.0) for m in ok_controls)
+
+        plant.publish_state = False                         # the state stops; references keep coming
+        stop = time.monotonic()
+        stale = wait_statuses(probe, stop, lambda m: m.status == ControllerStatus.STATUS_STALE_STATE, 5, "stale")
+        assert "state" in stale[0].detail and stale[0].state_age > 0.1
+        assert np.all(np.array(stale[0].tau) == 0.0)
+        time.sleep(0.5)
+        window = time.monotonic()
+        time.sleep(0.3)
+        during = [m for m in probe.messages(CONTROL, window)]
+        assert during, "no ControlInput while the state is stale"
+        assert all(np.all(np.array(m.tau) == 0.0) for m in during), "tau must be zero while the state is stale"
+
+        plant.publish_state = True                          # the state returns
+        back = time.monotonic()
+        ok = wait_statuses(probe, back, lambda m: m.status == ControllerStatus.STATUS_OK, 5, "OK after recovery")
+        assert ok[0].state_age < 0.1 and len(ok[0].e1) == 2
+        time.sleep(0.3)
+        after = probe.messages(CONTROL, time.monotonic() - 0.2)
+        assert after and all(np.any(np.array(m.tau) != 0.0) and np.all(np.isfinite(m.tau)) for m in after)
+
+
+def test_bad_messages_rejected_last_good_state_kept(ros_process):
+    with Probe() as probe:
+        probe.record(STATUS, ControllerStatus)
+        probe.record(CONTROL, ControlInput)
+        controller = ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=realtime",
+                                 "-p", "state_timeout:=5.0", "-p", "reference_timeout:=5.0")
+        probe.wait_for_subscriber(STATE)
+        plant = FakePlant(probe)
+        wait_statuses(probe, time.monotonic(), lambda m: m.status == ControllerStatus.STATUS_OK, 20, "OK")
+
+        def set_q1_nan(msg):
+            msg.q = [msg.q[0], float("nan"), msg.q[2]]
+
+        def set_z_dot_inf(msg):
+            msg.z_dot = [float("inf"), msg.z_dot[1]]
+
+        def set_q_short(msg):
+            msg.q = [msg.q[0], msg.q[1]]
+
+        def set_multiplier_long(msg):
+            msg.multiplier = [0.0, 1.0]
+
+        cases = [(set_q1_nan, "state.q[1]"), (set_z_dot_inf, "state.z_dot[0]"), (set_q_short, "state.q"),
+                 (set_multiplier_long, "state.multiplier")]
+        for mutate, field in cases:
+            last_good = plant.good_stamps[-1]
+            plant.mutate = mutate
+            since = time.monotonic()
+            bad = wait_statuses(probe, since, lambda m, f=field: m.status == ControllerStatus.STATUS_INVALID_INPUT
+                                and f in m.detail, 5, f"invalid input naming {field}")
+            time.sleep(0.2)
+            last_good = plant.good_stamps[-1]
+            during = probe.messages(CONTROL, time.monotonic() - 0.15)
+            assert during, "the controller must keep running on the last good state"
+            for m in during:
+                assert ns_of(m.state_stamp) == last_good, "tau must come from the last good state"
+                assert all(math.isfinite(v) for v in m.tau)
+            assert bad[0].e1 and all(math.isfinite(v) for v in bad[0].tau)
+            plant.mutate = None
+            wait_statuses(probe, time.monotonic(), lambda m: m.status == ControllerStatus.STATUS_OK, 5, "OK again")
+            later = probe.messages(CONTROL, time.monotonic() - 0.05)
+            assert later and ns_of(later[-1].state_stamp) > last_good
+
+        # a reference with NaN: rejected, named, the last good reference kept
+        good_ref = list(plant.ref.z_d)
+        plant.ref.z_d = [float("nan"), good_ref[1]]
+        bad = wait_statuses(probe, time.monotonic(), lambda m: m.status == ControllerStatus.STATUS_INVALID_INPUT
+                            and "reference.z_d[0]" in m.detail, 5, "invalid reference")
+        assert all(math.isfinite(v) for v in bad[-1].tau)
+        plant.ref.z_d = good_ref
+        wait_statuses(probe, time.monotonic(), lambda m: m.status == ControllerStatus.STATUS_OK, 5, "OK again")
+        assert controller.running
+    log = controller.output()
+    assert "state rejected: state.q[1] = nan is not finite" in log
+    assert "reference rejected: reference.z_d[0] = nan" in log
+
+
+# ---------------------------------------------------------------------------------------------
+def _double(name: str, value: float) -> ParameterMsg:
+    return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+
+
+def test_gain_changes_validated_and_applied_atomically(ros_process):
+    """Lock-step controller fed by the test: tau equals an offline controller that gets the same gain changes."""
+    config = load_config()
+    offline = build_controller(config)
+    reference = build_reference(config)
+    rate = config.run.control_rate_hz
+    node = f"{NS}/controller_node"
+    with Probe() as probe:
+        probe.record(CONTROL, ControlInput)
+        probe.record(STATUS, ControllerStatus)
+        ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=lockstep")
+        q, q_dot = [-1.0, 0.0, 0.5], [0.5 * math.sin(0.5), 0.5 * math.cos(0.5), 0.5]
+        z_dot = [0.5, 0.5]
+        state_pub = probe.publisher(ConstrainedState, STATE)
+        ref_pub = probe.publisher(Reference, REFERENCE)
+        probe.wait_for_subscriber(STATE)
+        probe.wait_for_publisher(CONTROL)
+        time.sleep(1.0)
+        k = 0
+
+        def step(n_steps: int) -> None:
+            nonlocal k
+            for _ in range(n_steps):
+                t_ns = round(k * 1e9 / rate)
+                # a state that moves a little each period, so that the integrals matter
+                z = [0.5 + 0.01 * k, 0.5]
+                msg = state_msg(q, q_dot, z, z_dot, t_ns)
+                sample = reference.sample(k / rate)
+                ref = Reference()
+                stamp_from_ns(t_ns, ref.header.stamp)
+                ref.z_d, ref.z_d_dot = list(sample.z_d), list(sample.z_d_dot)
+                ref.z_d_ddot, ref.z_d_dddot = list(sample.z_d_ddot), list(sample.z_d_dddot)
+                ref.multiplier_d = list(sample.multiplier_d)
+                before = probe.count(CONTROL)
+                ref_pub.publish(ref)
+                state_pub.publish(msg)
+                probe.wait_for(lambda: probe.count(CONTROL) > before, 10.0, f"tau for t_{k}")
+                got = probe.messages(CONTROL)[-1]
+                assert ns_of(got.state_stamp) == t_ns
+                want = offline.update(q, q_dot, z, z_dot, [0.0], sample).tau
+                assert np.max(np.abs(np.array(got.tau) - want)) <= 1e-12, (
+                    f"t_{k}: {list(got.tau)} != {want}; received: "
+                    f"{[(ns_of(m.state_stamp), m.sequence, list(m.tau)) for m in probe.messages(CONTROL)]}")
+                k += 1
+
+        def get(name: str) -> float:
+            res = probe.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name]))
+            return res.values[0].double_value
+
+        step(5)
+        # out of the proof's range: rejected with the reason, the old gains stay in force
+        res = probe.call(SetParameters, f"{node}/set_parameters",
+                         SetParameters.Request(parameters=[_double("controller.alpha1", 0.3)]))
+        assert not res.results[0].successful
+        assert "controller.alpha1" in res.results[0].reason
+        assert get("controller.alpha1") == 1.0
+        step(5)
+        # the core's own condition at the edge of the descriptor range (alpha2 > 1, exactly 1 is rejected)
+        res = probe.call(SetParameters, f"{node}/set_parameters",
+                         SetParameters.Request(parameters=[_double("controller.alpha2", 1.0)]))
+        assert not res.results[0].successful and "controller.alpha2: must be > 1" in res.results[0].reason
+        # atomic: one bad value rejects the whole set
+        res = probe.call(SetParametersAtomically, f"{node}/set_parameters_atomically",
+                         SetParametersAtomically.Request(parameters=[_double("controller.alpha1", 1.5),
+                                                                     _double("controller.gamma", -1.0)]))
+        assert not res.result.successful and "controller.gamma" in res.result.reason
+        assert get("controller.alpha1") == 1.0
+        step(5)
+        # a valid change applies from the next period on
+        res = probe.call(SetParameters, f"{node}/set_parameters",
+                         SetParameters.Request(parameters=[_double("controller.alpha1", 2.0)]))
+        assert res.results[0].successful, res.results[0].reason
+        offline.set_gains(build_gains(load_config(overrides={"controller.alpha1": 2.0})))
+        step(5)
+        # read-only: the plant's model cannot change under a running controller
+        res = probe.call(SetParameters, f"{node}/set_parameters",
+                         SetParameters.Request(parameters=[_double("controller.nominal_m", 2.0)]))
+        assert not res.results[0].successful
+        # ~/reset: the next period is t = 0 of eq. (19) again
+        res = probe.call(Trigger, f"{node}/reset", Trigger.Request())
+        assert res.success
+        offline.reset()
+        step(3)
+        status = probe.messages(STATUS)[-3]
+        assert list(status.mu) == [0.0, 0.0] and status.theta_hat == 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("package, executable, parameter, name", [
+    ("affine_nh_controller", "controller_node", "controller.alpha1:=0.3", "controller.alpha1"),
+    ("affine_nh_sim", "plant_node", "run.integrator_dt:=0.0003", "run.integrator_dt"),
+    ("affine_nh_controller", "trajectory_node", "mode:=fast", "mode"),
+    ("affine_nh_sim", "plant_node", "plant.q0:=[0.0, 1.0]", "plant.q0"),
+])
+def test_invalid_startup_parameter_stops_node_naming_it(ros_process, package, executable, parameter, name):
+    proc = ros_process(package, executable, "--ros-args", "-p", parameter)
+    assert proc.wait(timeout=60) == 2, proc.describe()
+    out = proc.output()
+    assert f"{executable}: cannot start: parameter {name}" in out, out
+    assert "Traceback" not in out
