@@ -68,7 +68,7 @@ def baseline_run(cfg):
         t = k * Ts
         q, z, zd = y[:n], y[n:n + 2], y[n + 2:]
         q_dot, lam, res = outputs(y, tau)
-        r = ref.sample(t)
+        r = r_next if k > 0 else ref.sample(t)  # the sample at t_k was taken for q_d in the previous step
         e1 = r.z_d - z
         e1_dot = r.z_d_dot - zd
         e2 = e1_dot + g.alpha1 * e1
@@ -97,7 +97,8 @@ def baseline_run(cfg):
                          ("multiplier_error", e_lam), ("constraint_residual", res)):
             rows[key].append(val)
         # desired path, eq. (7), RK4 on the same grid
-        zd0, zdm, zd1 = r.z_d_dot, ref.sample(t + 0.5 * Ts).z_d_dot, ref.sample(t + Ts).z_d_dot
+        r_next = ref.sample((k + 1) * Ts)
+        zd0, zdm, zd1 = r.z_d_dot, ref.sample(t + 0.5 * Ts).z_d_dot, r_next.z_d_dot
         kin = lambda qq, v: model.S(qq) @ v + model.eta(qq)  # noqa: E731
         a = kin(q_d, zd0)
         b = kin(q_d + 0.5 * Ts * a, zdm)
