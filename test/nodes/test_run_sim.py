@@ -1,0 +1,127 @@
+"""scripts/run_sim.sh: completes a run, stops every node it started on SIGINT, and names a node that dies.
+
+Every process run_sim.sh starts inherits a marker in its environment; after the script has
+exited, no process carrying the marker may be left.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[2]
+RUN_SIM = REPO / "scripts" / "run_sim.sh"
+
+
+def marked_processes(marker: str) -> list[tuple[int, str]]:
+    """(pid, command line) of every live process whose environment holds `marker`."""
+    found = []
+    needle = f"AFFINE_NH_TEST_MARKER={marker}".encode()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if needle not in (entry / "environ").read_bytes():
+                continue
+            stat = (entry / "stat").read_text()
+            if stat.rsplit(")", 1)[1].split()[0] == "Z":
+                continue
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError):
+            continue
+        found.append((int(entry.name), cmdline))
+    return found
+
+
+def start_run_sim(tmp_path: Path, ros_domain: int, *args: str) -> tuple[subprocess.Popen, str, Path]:
+    marker = uuid.uuid4().hex
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), AFFINE_NH_TEST_MARKER=marker)
+    log = tmp_path / "run_sim.out"
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), *args], stdout=open(log, "wb"),
+                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+    return proc, marker, log
+
+
+def wait_until(condition, timeout: float, what: str, log: Path) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}:\n{log.read_text(errors='replace')}")
+        time.sleep(0.1)
+
+
+def assert_no_orphans(marker: str, log: Path) -> None:
+    deadline = time.monotonic() + 2.0          # processes being reaped right now
+    while marked_processes(marker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = marked_processes(marker)
+    for pid, _ in left:                        # never leave them running for the next test
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, f"processes left behind: {left}\n{log.read_text(errors='replace')}"
+
+
+def test_run_sim_completes_and_leaves_nothing_behind(tmp_path, ros_domain):
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--duration", "1.5")
+    try:
+        rc = proc.wait(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    out = log.read_text(errors="replace")
+    assert rc == 0, out
+    assert "run complete" in out
+    assert "plant: run complete: 1.500 s simulated" in out
+    for node in ("plant_node", "controller_node", "trajectory_node"):
+        assert (tmp_path / "run" / "logs" / f"{node}.log").is_file()
+    assert_no_orphans(marker, log)
+
+
+def test_run_sim_sigint_stops_every_node(tmp_path, ros_domain):
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--mode", "realtime", "--duration", "120",
+                                      "--no-record")
+    try:
+        wait_until(lambda: "started plant_node" in log.read_text(errors="replace")
+                   and len(marked_processes(marker)) >= 4, 60, "the three nodes", log)
+        plant_log = tmp_path / "run" / "logs" / "plant_node.log"
+        wait_until(lambda: plant_log.is_file() and "running (realtime)" in plant_log.read_text(errors="replace"),
+                   60, "the plant to run", log)
+        assert len(marked_processes(marker)) >= 4     # run_sim.sh + plant, controller, trajectory
+        os.kill(proc.pid, signal.SIGINT)              # what Ctrl-C sends
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert rc == 130, log.read_text(errors="replace")
+    assert "interrupted (SIGINT)" in log.read_text(errors="replace")
+    assert_no_orphans(marker, log)
+
+
+def test_run_sim_names_a_node_that_dies_and_stops_the_others(tmp_path, ros_domain):
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--mode", "realtime", "--duration", "120",
+                                      "--no-record")
+    try:
+        plant_log = tmp_path / "run" / "logs" / "plant_node.log"
+        wait_until(lambda: plant_log.is_file() and "running (realtime)" in plant_log.read_text(errors="replace"),
+                   60, "the plant to run", log)
+        controllers = [pid for pid, cmd in marked_processes(marker) if "controller_node" in cmd]
+        assert controllers, marked_processes(marker)
+        for pid in controllers:
+            os.kill(pid, signal.SIGKILL)
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    out = log.read_text(errors="replace")
+    assert rc == 1, out
+    assert "controller_node (pid" in out and "exited with status" in out
+    assert_no_orphans(marker, log)
