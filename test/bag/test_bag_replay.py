@@ -1,0 +1,81 @@
+"""replay_node over real DDS: recorded bytes, order, timing scaled by --rate, recorded QoS, /clock."""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+import time
+
+import pytest
+
+from bag_helpers import REPO
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope='module')
+def offline_bag(tmp_path_factory):
+    out = tmp_path_factory.mktemp('replay') / 'run'
+    result = subprocess.run([str(REPO / 'scripts' / 'simulate.sh'), '--duration', '1', '--rate', '200', '--out',
+                             str(out), '--bag', '--quiet'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return out / 'bag'
+
+
+def test_replay_publishes_recorded_bytes_with_scaled_timing_and_clock(offline_bag, ros_process):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from affine_nh_msgs.msg import ConstrainedState
+    from rosgraph_msgs.msg import Clock
+
+    from affine_nh_bag.bagfile import BagReader
+    recorded = [data for _, _, _, data in BagReader(offline_bag).messages(topics=['/affine_nh/state'])]
+    assert len(recorded) == 200
+
+    rclpy.init()
+    node = Node('replay_check')
+    got, clocks = [], []
+    node.create_subscription(ConstrainedState, '/affine_nh/state', lambda m: got.append((time.monotonic(), m)),
+                             QoSProfile(depth=1000), raw=True)
+    node.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                             QoSProfile(depth=1000))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        replay = ros_process('affine_nh_bag', 'replay_node', '--ros-args', '-p', f'bag:={offline_bag}',
+                             '-p', 'rate:=0.5', '-p', 'clock:=true', '-p', 'start_delay:=3.0',
+                             '-p', "topics:=['/affine_nh/state', '/affine_nh/reference']")
+        replay.wait_for_output(r'replaying', 30)
+        deadline = time.monotonic() + 20
+        qos = []
+        while not qos and time.monotonic() < deadline:
+            qos = node.get_publishers_info_by_topic('/affine_nh/state')
+            time.sleep(0.05)
+        assert replay.wait(timeout=60) == 0, replay.output()
+        assert 'replay done: 400 messages published' in replay.output()
+        time.sleep(0.5)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    assert len(got) == len(recorded)
+    for (_, data), original in zip(got, recorded):  # every message, in order, bit for bit (DDS may
+        assert data[4:len(original)] == original[4:]  # pad the payload to 4 bytes, noted in byte 3)
+        assert data[:2] == original[:2] and len(data) - len(original) < 4 and not any(data[len(original):])
+    span = got[-1][0] - got[0][0]
+    assert span >= 0.9 * (0.995 / 0.5), f'replay at rate 0.5 took {span:.3f} s for 0.995 s of bag time'
+    assert qos and qos[0].qos_profile.reliability.name == 'RELIABLE'
+    assert clocks and clocks == sorted(clocks) and 0 <= clocks[0] and clocks[-1] <= 1_000_000_000
+
+
+def test_replay_rejects_bad_input(tmp_path, ros_process):
+    missing = ros_process('affine_nh_bag', 'replay_node', '--ros-args', '-p', f'bag:={tmp_path / "nope"}')
+    assert missing.wait(timeout=30) == 2
+    assert f'{tmp_path / "nope"}: no such bag' in missing.output() and 'Traceback' not in missing.output()
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(tmp_path), '--controller'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'missing metadata.yaml' in result.stderr and 'Traceback' not in result.stderr
