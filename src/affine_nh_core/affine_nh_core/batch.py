@@ -14,9 +14,10 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .closed_loop import SUMMARY_KEYS
-from .config import RunConfig, build_model, build_nominal_model, build_reference
+from .config import RunConfig, build_gains, build_model, build_nominal_model, build_reference
 from .errors import InvalidInputError, format_vector
-from .plant import check_z_from_q
+from .controller import integrals_step
+from .plant import check_z_from_q, rk4_substeps
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
 
@@ -83,16 +84,15 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     reference = build_reference(config)
     N, par = _broadcast(config, parameters or {}, model)
     n, k, m, r = model.n, model.k, model.m, model.r
-    if r != k:
-        raise InvalidInputError("batch: S^T B must be square")
+    if not r == k == 2:  # the controller's S^T B solve below is the closed-form 2 x 2
+        raise InvalidInputError(f"batch: needs a model with r = n - m = 2, got r={r}, n-m={k}")
     pc, g = config.plant, config.controller
     p_true = {"mass": pc.m + par["m0"], "inertia": pc.I + par["I0"]}
     Ts = config.control_period
     K = config.samples
     n_sub = max(1, int(math.ceil(Ts / config.run.integrator_dt - 1e-9)))
     h = Ts / n_sub
-    h2, h6 = 0.5 * h, h / 6.0
-    a1, a2, ks1, gam, klam = g.alpha1, g.alpha2, g.ks + 1.0, g.gamma, g.k_lambda
+    a1 = g.alpha1
     cond_max = g.singularity_condition_max
     t = Ts * np.arange(K)
     i10 = int(np.argmin(np.abs(t - 10.0)))
@@ -109,10 +109,8 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     active = np.ones(N, dtype=bool)
     errors = [None] * N
     # controller state
-    theta_hat = np.full(N, float(g.theta_hat0))
-    mu = [np.zeros(N) for _ in range(k)]
-    e2_prev = f_prev = None
-    l1_prev = np.zeros(N)
+    gains = build_gains(config)
+    integrals = None
     # running statistics
     e1_norm0 = e1_norm10 = e1_norm_last = e1d_norm_last = None
     theta_max = np.full(N, -np.inf)
@@ -134,15 +132,8 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             e1 = [zdk[i] - z[i] for i in range(k)]
             e1d = [zd1k[i] - zd[i] for i in range(k)]
             e2 = [e1d[i] + a1 * e1[i] for i in range(k)]
-            l1 = sum(np.abs(v) for v in e2)
-            if kk == 0:
-                th = theta_hat
-                f = [ks1 * a2 * e2[i] + th * np.sign(e2[i]) for i in range(k)]
-                mu_new = [np.zeros(N) for _ in range(k)]
-            else:
-                th = theta_hat + (l1 - l1_prev) / gam + (a2 / gam) * 0.5 * Ts * (l1_prev + l1)
-                f = [ks1 * a2 * e2[i] + th * np.sign(e2[i]) for i in range(k)]
-                mu_new = [mu[i] + ks1 * (e2[i] - e2_prev[i]) + 0.5 * Ts * (f_prev[i] + f[i]) for i in range(k)]
+            integrals_new = integrals_step(gains, Ts, e2, integrals, sign=np.sign)  # (19), Remark 4
+            th, mu_new = integrals_new[0], integrals_new[1]
             M1, V1, G1, B1 = terms(q, q_dot, np)
             rhs_c = [sum(M1[i][j] * zd2k[j] + V1[i][j] * zd1k[j] for j in range(k)) + G1[i] + mu_new[i]
                      for i in range(k)]
@@ -186,23 +177,10 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             res_max = np.where(upd, np.maximum(res_max, res_abs), res_max)
             samples += upd
             # commit the controller state (stopped runs are frozen with tau = 0)
-            theta_hat, mu, f_prev, e2_prev, l1_prev = th, mu_new, f, e2, l1
+            integrals = integrals_new
             tau = [np.where(active, v, 0.0) for v in tau_new]
             # 3. plant: RK4 substeps with tau held
-            for _ in range(n_sub):
-                k1q, k1a = rhs(q, zd, tau, np, p_true)
-                q2 = [q[i] + h2 * k1q[i] for i in range(n)]
-                zd2 = [zd[i] + h2 * k1a[i] for i in range(k)]
-                k2q, k2a = rhs(q2, zd2, tau, np, p_true)
-                q3 = [q[i] + h2 * k2q[i] for i in range(n)]
-                zd3 = [zd[i] + h2 * k2a[i] for i in range(k)]
-                k3q, k3a = rhs(q3, zd3, tau, np, p_true)
-                q4 = [q[i] + h * k3q[i] for i in range(n)]
-                zd4 = [zd[i] + h * k3a[i] for i in range(k)]
-                k4q, k4a = rhs(q4, zd4, tau, np, p_true)
-                q = [q[i] + h6 * (k1q[i] + 2.0 * (k2q[i] + k3q[i]) + k4q[i]) for i in range(n)]
-                z = [z[i] + h6 * (zd[i] + 2.0 * (zd2[i] + zd3[i]) + zd4[i]) for i in range(k)]
-                zd = [zd[i] + h6 * (k1a[i] + 2.0 * (k2a[i] + k3a[i]) + k4a[i]) for i in range(k)]
+            q, z, zd = rk4_substeps(lambda qq, vv: rhs(qq, vv, tau, np, p_true), q, z, zd, h, n_sub)
             if progress is not None and (kk + 1) % step == 0:
                 progress(kk + 1, K)
     wall = time.perf_counter() - wall0

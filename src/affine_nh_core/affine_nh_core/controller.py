@@ -90,6 +90,27 @@ def _sgn(v: float) -> float:
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
+def integrals_step(gains: ControllerGains, Ts: float, e2: list, previous, sign=_sgn):
+    """One sample of eq. (19) and of Remark 4's closed form of (20), trapezoidal rule at period Ts.
+
+    e2: the k components of e2_k (floats; or numpy arrays over runs, with sign=np.sign).
+    previous: None at t = 0, else the (theta_hat, mu, f, e2, l1) of the previous sample.
+    Returns (theta_hat, mu, f, e2, l1): f is the integrand of (19), l1 = |e2_k|_1."""
+    a2, ks1, gam = gains.alpha2, gains.ks + 1.0, gains.gamma
+    rk = range(len(e2))
+    l1 = sum(abs(v) for v in e2)
+    if previous is None:
+        theta_hat = float(gains.theta_hat0)
+        mu = [v - v for v in e2]                                                       # (19) at t = 0
+    else:
+        theta_p, mu_p, f_p, e2_p, l1_p = previous
+        theta_hat = theta_p + (l1 - l1_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_p + l1)  # Remark 4
+    f = [ks1 * a2 * e2[i] + theta_hat * sign(e2[i]) for i in rk]                       # integrand of (19)
+    if previous is not None:
+        mu = [mu_p[i] + ks1 * (e2[i] - e2_p[i]) + 0.5 * Ts * (f_p[i] + f[i]) for i in rk]  # (19)
+    return theta_hat, mu, f, e2, l1
+
+
 class AdaptiveController:
     """Adaptive tracking controller at a fixed sample period; see the module docstring."""
 
@@ -113,11 +134,7 @@ class AdaptiveController:
     def reset(self) -> None:
         """Forget the integrals: the next update is t = 0 of eq. (19) (mu = 0, Theta_hat = Theta_hat0)."""
         self._step = 0
-        self._e2_prev = None
-        self._l1_prev = 0.0
-        self._f_prev = None
-        self._mu = [0.0] * self.nominal_model.k
-        self._theta_hat = float(self.gains.theta_hat0)
+        self._integrals = None  # (theta_hat, mu, f, e2, l1) of the last accepted sample
 
     def set_gains(self, gains: ControllerGains) -> None:
         """Replace the gains (validated; on ConfigError the old gains stay). Integrals continue."""
@@ -130,11 +147,11 @@ class AdaptiveController:
 
     @property
     def theta_hat(self) -> float:
-        return self._theta_hat
+        return float(self.gains.theta_hat0) if self._integrals is None else self._integrals[0]
 
     @property
     def mu(self) -> np.ndarray:
-        return np.array(self._mu)
+        return np.zeros(self.nominal_model.k) if self._integrals is None else np.array(self._integrals[1])
 
     def update(self, q, q_dot, z, z_dot, multiplier, reference_sample) -> ControllerOutput:
         """One control period.  Validates every input (InvalidInputError names it) and raises
@@ -163,25 +180,14 @@ class AdaptiveController:
             for name, v in zip(names, (q, q_dot, z, z_dot, lam, z_d, z_d_dot, z_d_ddot, lam_d)):
                 as_list(name, v)
         g = self.gains
-        a1, a2, ks1, gam = g.alpha1, g.alpha2, g.ks + 1.0, g.gamma
-        Ts = self.control_period
+        a1 = g.alpha1
         k = len(z)
         rk = range(k)
         e1 = [z_d[i] - z[i] for i in rk]                                   # (11)
         e1_dot = [z_d_dot[i] - z_dot[i] for i in rk]
         e2 = [e1_dot[i] + a1 * e1[i] for i in rk]                          # (13)
-        l1 = sum(abs(v) for v in e2)
-        if self._step == 0:
-            theta_hat = float(g.theta_hat0)
-            mu = [0.0] * k                                                 # (19) at t = 0
-            f = [ks1 * a2 * e2[i] + theta_hat * _sgn(e2[i]) for i in rk]
-        else:
-            # Remark 4 closed form of (20), trapezoidal rule on the samples
-            theta_hat = (self._theta_hat + (l1 - self._l1_prev) / gam
-                         + (a2 / gam) * 0.5 * Ts * (self._l1_prev + l1))
-            f = [ks1 * a2 * e2[i] + theta_hat * _sgn(e2[i]) for i in rk]  # integrand of (19)
-            fp, e2p, mup = self._f_prev, self._e2_prev, self._mu
-            mu = [mup[i] + ks1 * (e2[i] - e2p[i]) + 0.5 * Ts * (fp[i] + f[i]) for i in rk]
+        integrals = integrals_step(g, self.control_period, e2, self._integrals)  # (19), Remark 4
+        theta_hat, mu = integrals[0], integrals[1]
         M1, V1, G1, B1 = self.nominal_model.reduced_terms(q, q_dot)
         cond = condition_number_small(B1)
         if not cond <= self.singularity_condition_max:
@@ -197,11 +203,7 @@ class AdaptiveController:
         lam_c = [lam_d[i] - g.k_lambda * e_lam[i] for i in range(len(lam))]
         # commit
         self._step += 1
-        self._theta_hat = theta_hat
-        self._mu = mu
-        self._f_prev = f
-        self._e2_prev = e2
-        self._l1_prev = l1
+        self._integrals = integrals
         return tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond
 
 

@@ -28,6 +28,30 @@ def check_z_from_q(where: str, q0, z0, model: ConstrainedModel, which: str = "")
                                     f"{q0[j]!r}, got {z0[i]!r}")
 
 
+def rk4_substeps(rhs, q: list, z: list, z_dot: list, h: float, n_sub: int):
+    """n_sub classical RK4 steps of length h of y = (q, z, z'), y' = (q', z', z'') with
+    (q', z'') = rhs(q, z') (tau held by the caller).  Components are floats, or numpy arrays of
+    shape (N,) for a batch of runs.  Returns the new (q, z, z')."""
+    h2, h6 = 0.5 * h, h / 6.0
+    rn, rk = range(len(q)), range(len(z))
+    zd = z_dot
+    for _ in range(n_sub):
+        k1q, k1a = rhs(q, zd)
+        q2 = [q[i] + h2 * k1q[i] for i in rn]
+        zd2 = [zd[i] + h2 * k1a[i] for i in rk]
+        k2q, k2a = rhs(q2, zd2)
+        q3 = [q[i] + h2 * k2q[i] for i in rn]
+        zd3 = [zd[i] + h2 * k2a[i] for i in rk]
+        k3q, k3a = rhs(q3, zd3)
+        q4 = [q[i] + h * k3q[i] for i in rn]
+        zd4 = [zd[i] + h * k3a[i] for i in rk]
+        k4q, k4a = rhs(q4, zd4)
+        q = [q[i] + h6 * (k1q[i] + 2.0 * (k2q[i] + k3q[i]) + k4q[i]) for i in rn]
+        z = [z[i] + h6 * (zd[i] + 2.0 * (zd2[i] + zd3[i]) + zd4[i]) for i in rk]   # z' stages are zd..zd4
+        zd = [zd[i] + h6 * (k1a[i] + 2.0 * (k2a[i] + k3a[i]) + k4a[i]) for i in rk]
+    return q, z, zd
+
+
 @dataclass(frozen=True)
 class PlantState:
     """State of the plant at time t (numpy arrays; multiplier uses the tau held before t)."""
@@ -131,30 +155,9 @@ class ConstrainedPlant:
         self._residual = model.constraint_residual(self._q, q_dot)
 
     def _advance_rk4(self, tau, duration):
-        rhs = self.model.reduced_rhs
         n_sub = self._substeps(duration)
-        h = duration / n_sub
-        h2, h6 = 0.5 * h, h / 6.0
-        q, z, zd = self._q, self._z, self._z_dot
-        n, k = len(q), len(z)
-        rn, rk = range(n), range(k)
-        for _ in range(n_sub):
-            # y = (q, z, z'), y' = (q', z', z'')
-            k1q, k1a = rhs(q, zd, tau)
-            k1z = zd
-            q2 = [q[i] + h2 * k1q[i] for i in rn]
-            zd2 = [zd[i] + h2 * k1a[i] for i in rk]
-            k2q, k2a = rhs(q2, zd2, tau)
-            q3 = [q[i] + h2 * k2q[i] for i in rn]
-            zd3 = [zd[i] + h2 * k2a[i] for i in rk]
-            k3q, k3a = rhs(q3, zd3, tau)
-            q4 = [q[i] + h * k3q[i] for i in rn]
-            zd4 = [zd[i] + h * k3a[i] for i in rk]
-            k4q, k4a = rhs(q4, zd4, tau)
-            q = [q[i] + h6 * (k1q[i] + 2.0 * (k2q[i] + k3q[i]) + k4q[i]) for i in rn]
-            z = [z[i] + h6 * (k1z[i] + 2.0 * (zd2[i] + zd3[i]) + zd4[i]) for i in rk]
-            zd = [zd[i] + h6 * (k1a[i] + 2.0 * (k2a[i] + k3a[i]) + k4a[i]) for i in rk]
-        return q, z, zd
+        rhs = self.model.reduced_rhs
+        return rk4_substeps(lambda q, zd: rhs(q, zd, tau), self._q, self._z, self._z_dot, duration / n_sub, n_sub)
 
     def _advance_scipy(self, tau, duration):
         from scipy.integrate import solve_ivp
