@@ -14,6 +14,7 @@ from typing import Any, Mapping
 
 import yaml
 
+from .controller import DEFAULT_SINGULARITY_CONDITION_MAX, ControllerGains
 from .errors import ConfigError, AffineNHError
 
 class _YamlLoader(yaml.SafeLoader):
@@ -67,17 +68,18 @@ class PlantConfig:
 
 @dataclass
 class ControllerConfig:
-    """Gains of eq. (15), (19), (20) and the controller's nominal model."""
+    """Gains of eq. (15), (19), (20) (defaults: ControllerGains, the paper's) and the controller's nominal model."""
 
-    alpha1: float = 1.0
-    alpha2: float = 2.0
-    ks: float = 1.0
-    k_lambda: float = 2.0
-    gamma: float = 10.0
-    theta_hat0: float = 1.0
+    alpha1: float = ControllerGains.alpha1
+    alpha2: float = ControllerGains.alpha2
+    ks: float = ControllerGains.ks
+    k_lambda: float = ControllerGains.k_lambda
+    gamma: float = ControllerGains.gamma
+    theta_hat0: float = ControllerGains.theta_hat0
     nominal_m: float = 1.0
     nominal_I: float = 1.0
-    singularity_condition_max: float = 100.0   # cond(S^T B) above this raises SingularInputMatrixError
+    # cond(S^T B) above this raises SingularInputMatrixError
+    singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX
 
 
 @dataclass
@@ -285,8 +287,7 @@ class RunConfig:
         if abs(p.z0[1] - p.q0[2]) > 1e-12:
             raise ConfigError("plant.z0", f"z0[1] is the heading and must equal q0[2]={p.q0[2]!r}, got {p.z0[1]!r}")
         # controller
-        from .controller import ControllerGains
-        ControllerGains(c.alpha1, c.alpha2, c.ks, c.k_lambda, c.gamma, c.theta_hat0).validate()
+        build_gains(self)  # validated: ConfigError names the gain
         for key in ("nominal_m", "nominal_I"):
             if not getattr(c, key) > 0:
                 raise ConfigError(f"controller.{key}", f"must be > 0, got {getattr(c, key)!r}")
@@ -433,7 +434,6 @@ def build_plant(cfg: RunConfig, model=None):
 
 
 def build_gains(cfg: RunConfig):
-    from .controller import ControllerGains
     c = cfg.controller
     return ControllerGains(c.alpha1, c.alpha2, c.ks, c.k_lambda, c.gamma, c.theta_hat0).validate()
 
