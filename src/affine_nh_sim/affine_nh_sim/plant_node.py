@@ -161,10 +161,12 @@ class PlantNode(Node):
     def publish_state(self) -> None:
         state = self.plant.state
         stamp = self.stamp_ns()
+        # the state first: it is what the controller waits for (the trajectory node already sent the
+        # reference for this t_k when it saw the previous /clock)
+        self.state_pub.publish(self.messages.fill_state(state, stamp))
         if self.clock_pub is not None:
             ns_to_stamp(stamp, self.clock_msg.clock)
             self.clock_pub.publish(self.clock_msg)
-        self.state_pub.publish(self.messages.fill_state(state, stamp))
         self.last_publish_wall = time.monotonic()
         if self.pose_every and (self.last_pose_k is None or self.k - self.last_pose_k >= self.pose_every):
             self.last_pose_k = self.k
