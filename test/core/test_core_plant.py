@@ -133,3 +133,16 @@ def test_initial_z_heading_must_equal_q_heading(model):
     with pytest.raises(InvalidInputError, match=r"z0\[1\]"):
         p.reset([0.0, 0.0, 0.2], [0.0, 0.3], [0.0, 0.0])
     assert p.state is before and p.t == 0.0
+
+
+def test_a_non_finite_multiplier_is_divergence_not_a_published_output():
+    # q, z, z' finite but lambda = (m + m0) theta' s' + ... overflows: the plant must not commit (and so
+    # publish) an infinite multiplier
+    with pytest.raises(InvalidInputError, match="multiplier"):
+        ConstrainedPlant(BoatOnRiver(), [0.0, 0.0, 0.5], [0.0, 0.5], [1e200, 1e200], 1e-3)
+    p = ConstrainedPlant(BoatOnRiver(), [0.0, 0.0, 0.5], [0.0, 0.5], [1e154, 1e154], 1e-3)
+    assert np.all(np.isfinite(p.state.multiplier))
+    before = p.state
+    with pytest.raises(SimulationDivergedError, match="multiplier"):
+        p.advance([0.0, 1e158], 1e-3)
+    assert p.state is before

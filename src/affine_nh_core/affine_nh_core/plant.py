@@ -90,10 +90,19 @@ class ConstrainedPlant:
         z = as_list("z0", z0, model.k)
         z_dot = as_list("z_dot0", z_dot0, model.k)
         check_z_from_q("", q, z, model)
-        self._t = as_scalar("t0", t0)
+        t0 = as_scalar("t0", t0)
+        tau = [0.0] * model.r
+        try:
+            outputs = self._outputs(q, z_dot, tau)
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            outputs = (exc,)
+        if len(outputs) == 1 or not all_finite(*outputs):
+            raise InvalidInputError(f"initial state q0={format_vector(q)}, z_dot0={format_vector(z_dot)}: gives a "
+                                    f"non-finite q_dot or multiplier {self._describe_outputs(outputs)}")
+        self._t = t0
         self._q, self._z, self._z_dot = q, z, z_dot
-        self._tau = [0.0] * model.r
-        self._update_outputs()
+        self._tau = tau
+        self._q_dot, self._multiplier, self._residual = outputs
         self._state_cache = None
 
     @property
@@ -132,27 +141,33 @@ class ConstrainedPlant:
                 q, z, z_dot = self._advance_scipy(tau, duration)
             else:
                 q, z, z_dot = self._advance_rk4(tau, duration)
+            outputs = self._outputs(q, z_dot, tau)
         except (ValueError, OverflowError, ZeroDivisionError) as exc:  # math.sin(inf), overflow, ...
             raise SimulationDivergedError(
                 f"plant state became non-finite over [{self._t:.6g}, {self._t + duration:.6g}] s with "
                 f"tau={format_vector(tau)}: {exc}") from None
-        if not all_finite(q, z, z_dot):
+        if not all_finite(q, z, z_dot, *outputs):  # the multiplier can overflow while q, z, z' are finite
             raise SimulationDivergedError(
                 f"plant state became non-finite over [{self._t:.6g}, {self._t + duration:.6g}] s with "
-                f"tau={format_vector(tau)}: q={format_vector(q)}, z_dot={format_vector(z_dot)}")
+                f"tau={format_vector(tau)}: q={format_vector(q)}, z_dot={format_vector(z_dot)}, "
+                f"{self._describe_outputs(outputs)}")
         self._q, self._z, self._z_dot = q, z, z_dot
         self._tau = tau
         self._t += duration
-        self._update_outputs()
+        self._q_dot, self._multiplier, self._residual = outputs
         self._state_cache = None
 
-    def _update_outputs(self) -> None:
-        """q', lambda (with the held tau) and the constraint residual at the current state."""
+    def _outputs(self, q: list, z_dot: list, tau: list) -> tuple:
+        """(q', lambda with the held tau, constraint residual) at the state (q, z')."""
         model = self.model
-        q_dot, z_ddot = model.reduced_rhs(self._q, self._z_dot, self._tau)
-        self._q_dot = q_dot
-        self._multiplier = model.multiplier(self._q, self._z_dot, z_ddot, self._tau)
-        self._residual = model.constraint_residual(self._q, q_dot)
+        q_dot, z_ddot = model.reduced_rhs(q, z_dot, tau)
+        return q_dot, model.multiplier(q, z_dot, z_ddot, tau), model.constraint_residual(q, q_dot)
+
+    @staticmethod
+    def _describe_outputs(outputs) -> str:
+        if len(outputs) == 1:
+            return f"({outputs[0]})"
+        return f"q_dot={format_vector(outputs[0])}, multiplier={format_vector(outputs[1])}"
 
     def _advance_rk4(self, tau, duration):
         n_sub = self._substeps(duration)
