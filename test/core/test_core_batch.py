@@ -69,3 +69,11 @@ def test_batch_summary_of_a_run_stopped_before_10s_matches_the_single_run():
     for key in SUMMARY_KEYS:
         if key not in ("wall_time_s", "scenario", "samples"):
             assert res[key] == pytest.approx(single[key], rel=1e-9, abs=1e-15), key
+
+
+def test_batch_run_with_an_overflowing_multiplier_is_reported_diverged():
+    cfg = load_config(overrides={"run.duration": 0.5})
+    res = run_batch(cfg, {"z_dot0": [[0.5, 0.5], [1e200, 1e200]]})
+    assert res[0]["error"] is None and res[0]["samples"] == 500
+    assert res[1]["error"].startswith("diverged at t = 0 s") and res[1]["samples"] == 0
+    assert np.isfinite(res[1]["e_lambda_max_abs"])

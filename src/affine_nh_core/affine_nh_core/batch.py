@@ -143,7 +143,9 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
             cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
             tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
-            finite = np.isfinite(tau_new[0]) & np.isfinite(tau_new[1]) & np.isfinite(q[0]) & np.isfinite(zd[0])
+            finite = np.ones(N, dtype=bool)  # as in the single run: state, q', lambda and tau all finite
+            for v in (*tau_new, *q, *z, *zd, *q_dot, *lam):
+                finite &= np.isfinite(v)
             bad = active & ~((cond <= cond_max) & finite)
             if np.any(bad):
                 for j in np.flatnonzero(bad):
