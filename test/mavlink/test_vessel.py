@@ -169,7 +169,7 @@ def test_link_monitor_states():
 
 
 def test_vessel_config_keys_and_yaml(tmp_path):
-    assert VesselConfig().to_flat_dict()["vehicle.half_beam"] == 0.5
+    assert VesselConfig().to_flat_dict()["vehicle.half_beam"] == 0.3
     with pytest.raises(ConfigError, match="vehicle.beam"):
         VesselConfig.from_flat_dict({"vehicle.beam": 1.0})
     with pytest.raises(ConfigError, match="vehicle.max_forward_thrust"):

@@ -428,11 +428,11 @@ class VesselConfig:
     origin_east: float = 0.0             # m
     downstream_bearing_deg: float = 0.0  # deg clockwise from north of the downstream (+y) axis
     across: str = "starboard"            # +x to the "starboard" (right) or "port" side looking downstream
-    half_beam: float = 0.5               # m, lateral distance of each thruster from the centre line
+    half_beam: float = 0.3               # m, lateral distance of each thruster from the centre line
     thrust_curve: str = "linear"         # "linear" | "quadratic" (normalized command -> N)
-    max_forward_thrust: float = 50.0     # N per thruster
-    max_reverse_thrust: float = 50.0     # N per thruster (magnitude)
-    thrust_rate_limit: float = 2000.0    # N/s per thruster
+    max_forward_thrust: float = 10.0     # N per thruster
+    max_reverse_thrust: float = 10.0     # N per thruster (magnitude)
+    thrust_rate_limit: float = 200.0     # N/s per thruster
 
     FIELDS = ("origin_north", "origin_east", "downstream_bearing_deg", "across", "half_beam",
               "thrust_curve", "max_forward_thrust", "max_reverse_thrust", "thrust_rate_limit")

@@ -132,6 +132,7 @@ class MavlinkVehicleBridge:
         self.theta_previous: Optional[float] = None
         self.last_command_time: Optional[float] = None
         self.last_sample: Optional[BridgeSample] = None
+        self.last_raw: Optional[tuple] = None
 
     # connection ---------------------------------------------------------------------------
     def connect(self, now: float) -> bool:
@@ -182,7 +183,23 @@ class MavlinkVehicleBridge:
                 samples.append(sample)
         return samples
 
+    def receive(self, timeout: float = 0.05):
+        """One message from the link (None after `timeout` s); receive errors are counted, not raised."""
+        if self.connection is None:
+            return None
+        try:
+            return self.connection.recv_match(blocking=True, timeout=timeout)
+        except Exception as exc:   # a socket error or a pymavlink parse failure
+            self._reject(f"MAVLink receive failed ({type(exc).__name__}: {exc})")
+            time.sleep(min(timeout, 0.05))
+            return None
+
     def handle_message(self, message, now: float) -> Optional[BridgeSample]:
+        """Process one received message; returns the new model state when it completes one.
+
+        `last_raw` is set to (stamp, VehicleSample) when the message completed a vehicle sample.
+        """
+        self.last_raw = None
         kind = message.get_type()
         if kind == "BAD_DATA":
             self._reject(f"malformed MAVLink bytes ({len(getattr(message, 'data', b''))} bytes)")
@@ -223,6 +240,7 @@ class MavlinkVehicleBridge:
             self.z_recovery.restart()
             self.log("warn", f"vehicle time jumped (now {vehicle_sample.t_vehicle:.3f} s): clock re-anchored, "
                              f"z integral restarted from its last value")
+        self.last_raw = (stamp, vehicle_sample)
         self.monitor.telemetry(now)
         self.link_up(now)
         try:

@@ -19,6 +19,7 @@ import argparse
 import collections
 import json
 import math
+import select
 import signal
 import sys
 import time
@@ -180,24 +181,27 @@ class VehicleEmulator:
             self.write(event="release", wall=wall, t=self.sim_time)
 
     # ---------------------------------------------------------------------------------------
-    def physics(self, wall: float) -> None:
+    def physics(self, wall: float, duration: float) -> None:
+        """Advance the vessel by `duration` s with the thrust held (called up to each event)."""
+        if duration <= 1e-9:
+            return
         if self.last_command_wall is not None and wall - self.last_command_wall > self.args.command_timeout:
             if not self.failsafe:
                 self.failsafe = True
                 self.log(f"no command for {self.args.command_timeout} s: failsafe, thrust 0")
             self.u_command = np.zeros(2)
         u = self.u_command if self.armed else np.zeros(2)
-        thrust = self.lag.step(self.curve.thrust(u), self.dt)
+        thrust = self.lag.step(self.curve.thrust(u), duration)
         self.thrust = thrust
         self.tau = self.frame.tau_from_body_wrench(self.allocation.wrench(thrust))
         if self.held:
-            self.plant.reset(self.initial.q, self.initial.z, self.initial.z_dot, t0=self.sim_time + self.dt)
+            self.plant.reset(self.initial.q, self.initial.z, self.initial.z_dot, t0=self.sim_time + duration)
         else:
             try:
-                self.plant.advance(self.tau, self.dt)
+                self.plant.advance(self.tau, duration)
             except AffineNHError as exc:
                 self.log(f"plant step rejected ({exc}); state held")
-        self.sim_time += self.dt
+        self.sim_time += duration
 
     def telemetry(self, wall: float) -> None:
         state = self.plant.state
@@ -262,20 +266,34 @@ class VehicleEmulator:
                  f"{'holding at q0 until the first command' if self.held else 'free'}")
         self.thrust = np.zeros(2)
         self.tau = np.zeros(2)
+        # Telemetry samples on the wall-clock grid of its period (phase 0), like plant_node in
+        # realtime mode, so that a controller with timer_phase > 0 sees each sample at a fixed delay.
+        period = 1.0 / self.args.telemetry_rate
+        wall = time.time()
+        time.sleep((period - wall % period) % period)
         start = time.monotonic()
         next_heartbeat = 0.0
         stop = {"now": False}
         signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
         signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
+        sockets = [self.connection.port] if hasattr(self.connection, "port") else []
         try:
             while not stop["now"]:
+                # Wait for the next tick, but wake on an incoming message: the physics is advanced
+                # to the arrival time and the new command takes effect at once (no tick quantisation).
                 target = start + self.tick * self.dt
                 now = time.monotonic()
-                if target > now:
-                    time.sleep(target - now)
-                elif now - target > 0.5:          # overloaded machine: skip ahead, do not race
+                if now - target > 0.5:             # overloaded machine: skip ahead, do not race
                     self.counts["overruns"] += 1
                     start = now - self.tick * self.dt
+                    target = now
+                while now < target and not stop["now"]:
+                    readable = select.select(sockets, [], [], target - now)[0] if sockets else time.sleep(target - now)
+                    now = time.monotonic()
+                    if readable:
+                        self.physics(time.time(), max(0.0, (now - start) - self.sim_time))
+                        self.receive(time.time())
+                self.physics(time.time(), max(0.0, self.tick * self.dt - self.sim_time))
                 wall = time.time()
                 self.receive(wall)
                 if self.tick % self.ticks_per_telemetry == 0:
@@ -284,7 +302,6 @@ class VehicleEmulator:
                     self.heartbeat()
                     next_heartbeat += 1.0
                 self.flush(wall)
-                self.physics(wall)
                 self.tick += 1
                 if self.args.duration > 0 and self.sim_time >= self.args.duration:
                     break
