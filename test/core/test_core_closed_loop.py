@@ -153,3 +153,19 @@ def test_summary_has_exactly_the_keys(paper_run, tmp_path):
     bare = Timeseries(**{name: getattr(paper_run, name) for name in REQUIRED_FIELDS})
     s2 = summarize(bare, "paper", 1.25)
     assert s2 == s
+
+
+def test_rows_kept_in_blocks_give_the_same_timeseries_and_partial(monkeypatch):
+    import affine_nh_core.closed_loop as closed_loop
+    cfg = load_config(overrides={"reference.type": "constant", "reference.z_d": [2.0, 0.0],
+                                 "reference.q_d0": [-1.0, 0.0, 0.0], "run.duration": 3.0})
+    runs = []
+    for block in (closed_loop.ROW_BLOCK, 500, 1):
+        monkeypatch.setattr(closed_loop, "ROW_BLOCK", block)
+        with pytest.raises(SingularInputMatrixError) as err:
+            closed_loop.run_closed_loop(cfg)
+        runs.append(err.value)
+    assert runs[0].step == runs[1].step == runs[2].step == len(runs[0].partial) > 1000
+    for name in closed_loop.REQUIRED_FIELDS + closed_loop.OPTIONAL_FIELDS:
+        assert np.array_equal(getattr(runs[0].partial, name), getattr(runs[1].partial, name)), name
+        assert np.array_equal(getattr(runs[0].partial, name), getattr(runs[2].partial, name)), name

@@ -129,50 +129,70 @@ def simulate(plant, controller, reference, samples: int, control_period: float, 
     t0 = plant.t
     t = t0 + Ts * np.arange(K)
     zd, zd1, zd2, zd3, lam_d = reference.evaluate(t)
-    zd_l, zd1_l, zd2_l, lam_l = zd.tolist(), zd1.tolist(), zd2.tolist(), lam_d.tolist()
-    rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res = [], [], [], [], [], []
-    rows_ctrl = []
+    blocks = []  # rows as arrays, ROW_BLOCK rows at a time (Python lists cost ~3 kB a row, arrays ~0.25 kB)
+    rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl = [], [], [], [], [], [], []
     step = progress_every or max(1, K // 100)
     update, advance = controller._update, plant._advance
     k = 0
     try:
-        for k in range(K):
-            q, q_dot, z, z_dot, lam = plant._q, plant._q_dot, plant._z, plant._z_dot, plant._multiplier
-            out = update(q, q_dot, z, z_dot, lam, zd_l[k], zd1_l[k], zd2_l[k], lam_l[k])
-            rows_q.append(q); rows_qd.append(q_dot); rows_z.append(z); rows_zd.append(z_dot)
-            rows_lam.append(lam); rows_res.append(plant._residual)
-            rows_ctrl.append(out)
-            advance(out[0], Ts)
-            if progress is not None and (k + 1) % step == 0:
-                progress(k + 1, K)
+        for k0 in range(0, K, ROW_BLOCK):
+            k1 = min(K, k0 + ROW_BLOCK)
+            zd_l, zd1_l, zd2_l, lam_l = zd[k0:k1].tolist(), zd1[k0:k1].tolist(), zd2[k0:k1].tolist(), \
+                lam_d[k0:k1].tolist()
+            for k in range(k0, k1):
+                j = k - k0
+                q, q_dot, z, z_dot, lam = plant._q, plant._q_dot, plant._z, plant._z_dot, plant._multiplier
+                out = update(q, q_dot, z, z_dot, lam, zd_l[j], zd1_l[j], zd2_l[j], lam_l[j])
+                rows_q.append(q); rows_qd.append(q_dot); rows_z.append(z); rows_zd.append(z_dot)
+                rows_lam.append(lam); rows_res.append(plant._residual)
+                rows_ctrl.append(out)
+                advance(out[0], Ts)
+                if progress is not None and (k + 1) % step == 0:
+                    progress(k + 1, K)
+            _flush(blocks, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl)
         k = K
     except AffineNHError as exc:
-        partial = _assemble(model, reference, t[:len(rows_q)], zd[:len(rows_q)], lam_d[:len(rows_q)], q_d0,
-                            rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl)
+        _flush(blocks, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl)
+        rows = sum(len(b[0]) for b in blocks)
+        partial = _assemble(model, reference, t[:rows], zd[:rows], lam_d[:rows], q_d0, blocks)
         exc.args = (f"run stopped at t = {t[k]:.6g} s (step {k}): {exc}",) + tuple(exc.args[1:])
         exc.partial, exc.step, exc.t = partial, k, float(t[k])
         raise
     if progress is not None and K % step != 0:
         progress(K, K)
-    return _assemble(model, reference, t, zd, lam_d, q_d0, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res,
-                     rows_ctrl)
+    return _assemble(model, reference, t, zd, lam_d, q_d0, blocks)
 
 
-def _assemble(model, reference, t, zd, lam_d, q_d0, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl):
-    K = len(rows_q)
+#: Rows kept as Python lists before they are converted to arrays (bounds the memory of long runs).
+ROW_BLOCK = 10000
+
+
+def _flush(blocks, *rows):
+    """Append the rows so far as arrays [q, q_dot, z, z_dot, lambda, residual, tau, e1, e1_dot, e2, mu,
+    theta_hat, e_lambda, lambda_c] to `blocks` and empty the row lists."""
+    rows_ctrl = rows[-1]
+    if not rows_ctrl:
+        return
+    cols = list(zip(*rows_ctrl))  # tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond
+    blocks.append([np.array(r) for r in rows[:-1]] + [np.array(c) for c in cols[:8]])
+    for r in rows:
+        r.clear()
+
+
+def _assemble(model, reference, t, zd, lam_d, q_d0, blocks):
+    K = sum(len(b[0]) for b in blocks)
     n, k, m, r = model.n, model.k, model.m, model.r
     if K == 0:
         empty = lambda c: np.zeros((0, c))  # noqa: E731
         return Timeseries(np.zeros(0), empty(n), empty(n), empty(k), empty(k), empty(k), empty(k), empty(r),
                           np.zeros(0), empty(m), empty(m), empty(m))
     q_d = desired_path(model, reference, q_d0, t) if q_d0 is not None else np.full((K, n), np.nan)
-    cols = list(zip(*rows_ctrl))  # tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond
+    (q, q_dot, z, z_dot, lam, res, tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c) = (
+        np.concatenate([b[i] for b in blocks]) for i in range(14))
     return Timeseries(
-        t=t, q=np.array(rows_q), q_d=q_d, z=np.array(rows_z), z_d=zd, e1=np.array(cols[1]),
-        e1_dot=np.array(cols[2]), tau=np.array(cols[0]), theta_hat=np.array(cols[5]),
-        multiplier=np.array(rows_lam), multiplier_error=np.array(cols[6]),
-        constraint_residual=np.array(rows_res), q_dot=np.array(rows_qd), z_dot=np.array(rows_zd),
-        e2=np.array(cols[3]), mu=np.array(cols[4]), multiplier_command=np.array(cols[7]), multiplier_d=lam_d,
+        t=t, q=q, q_d=q_d, z=z, z_d=zd, e1=e1, e1_dot=e1_dot, tau=tau, theta_hat=theta_hat,
+        multiplier=lam, multiplier_error=e_lam, constraint_residual=res, q_dot=q_dot, z_dot=z_dot,
+        e2=e2, mu=mu, multiplier_command=lam_c, multiplier_d=lam_d,
         meta={"system": model.name, "coordinate_names": list(model.coordinate_names),
               "z_names": list(model.z_names), "input_names": list(model.input_names), "model": model.describe()})
 
