@@ -7,7 +7,6 @@ plus `run`, `parameters` and `error` (None, or why the run stopped: singular S^T
 """
 from __future__ import annotations
 
-import math
 import time
 from typing import Callable, Mapping
 
@@ -17,7 +16,7 @@ from .closed_loop import SUMMARY_KEYS
 from .config import RunConfig, build_gains, build_model, build_nominal_model, build_reference
 from .errors import InvalidInputError, format_vector
 from .controller import integrals_step
-from .plant import check_z_from_q, rk4_substeps
+from .plant import check_z_from_q, rk4_substeps, substeps
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
 
@@ -90,7 +89,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     p_true = {"mass": pc.m + par["m0"], "inertia": pc.I + par["I0"]}
     Ts = config.control_period
     K = config.samples
-    n_sub = max(1, int(math.ceil(Ts / config.run.integrator_dt - 1e-9)))
+    n_sub = substeps(Ts, config.run.integrator_dt)
     h = Ts / n_sub
     a1 = g.alpha1
     cond_max = g.singularity_condition_max

@@ -74,6 +74,7 @@ def parse_overrides(items: Sequence[str]) -> dict:
 def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
     from .config import load_config, unused_keys
+    from .plant import substeps
     overrides = parse_overrides(args.set)
     for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
         if getattr(args, option[2:]) is not None and key in overrides:
@@ -98,7 +99,7 @@ def resolve_config(args):
             base = load_config(config_path, {k: v for k, v in overrides.items()
                                              if k not in ("run.control_rate_hz",)}, scenario)
             period = 1.0 / args.rate
-            overrides["run.integrator_dt"] = period / max(1, math.ceil(period / base.run.integrator_dt - 1e-9))
+            overrides["run.integrator_dt"] = period / substeps(period, base.run.integrator_dt)
     cfg = load_config(config_path, overrides, scenario)
     unused = unused_keys(cfg)
     for key in set_keys:

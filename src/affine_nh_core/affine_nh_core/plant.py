@@ -28,6 +28,12 @@ def check_z_from_q(where: str, q0, z0, model: ConstrainedModel, which: str = "")
                                     f"{q0[j]!r}, got {z0[i]!r}")
 
 
+def substeps(duration: float, integrator_dt: float) -> int:
+    """Number of equal RK4 substeps over `duration`: ceil(duration / integrator_dt), at least 1
+    (each exactly integrator_dt when it divides duration)."""
+    return max(1, int(math.ceil(duration / integrator_dt - 1e-9)))
+
+
 def rk4_substeps(rhs, q: list, z: list, z_dot: list, h: float, n_sub: int):
     """n_sub classical RK4 steps of length h of y = (q, z, z'), y' = (q', z', z'') with
     (q', z'') = rhs(q, z') (tau held by the caller).  Components are floats, or numpy arrays of
@@ -133,7 +139,7 @@ class ConstrainedPlant:
 
     # ---- fast internals (lists of floats) ---------------------------------------------------
     def _substeps(self, duration: float) -> int:
-        return max(1, int(math.ceil(duration / self.integrator_dt - 1e-9)))
+        return substeps(duration, self.integrator_dt)
 
     def _advance(self, tau: list, duration: float) -> None:
         try:
