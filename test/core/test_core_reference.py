@@ -73,3 +73,12 @@ def test_desired_path_matches_closed_form_of_the_paper():
     assert np.max(np.abs(q_d - exact)) < 1e-9
     coarse = desired_path(BoatOnRiver(), PaperSinusoid(), [-1.0, 0.0, math.pi / 4], t[::100])
     assert np.max(np.abs(coarse - exact[::100])) < 1e-5
+
+
+def test_user_reference_without_third_derivative_gives_a_finite_one():
+    # no NaN in a ReferenceSample (a Reference message with NaN is rejected downstream): z_d''' is the
+    # central difference of z_d''
+    ref = FunctionReference(lambda t: [math.sin(t), 0.2], lambda t: [math.cos(t), 0.0], lambda t: [-math.sin(t), 0.0])
+    s = ref.sample(0.7)
+    assert np.all(np.isfinite(s.z_d_dddot))
+    assert np.allclose(s.z_d_dddot, [-math.cos(0.7), 0.0], atol=1e-7)

@@ -130,7 +130,10 @@ class QuinticPointToPoint(Reference):
 class FunctionReference(Reference):
     """A user-defined reference from callables of t (each returning a k-vector; multiplier_d an
     m-vector or a constant).  The derivatives are checked against finite differences on
-    `check_times` when constructed; an inconsistent derivative raises InvalidInputError naming it."""
+    `check_times` when constructed; an inconsistent derivative raises InvalidInputError naming it.
+    Without z_d_dddot, it is the central difference of z_d_ddot (step DDDOT_STEP), never NaN."""
+
+    DDDOT_STEP = 1e-4
 
     def __init__(self, z_d: Callable, z_d_dot: Callable, z_d_ddot: Callable, z_d_dddot: Callable | None = None,
                  multiplier_d=(0.0,), check_times: Sequence[float] | None = None, rtol: float = 1e-4):
@@ -146,8 +149,11 @@ class FunctionReference(Reference):
         names = ("z_d", "z_d_dot", "z_d_ddot", "z_d_dddot")
         out = []
         for name, f in zip(names, self._f):
-            if f is None:
-                out.append(np.full((t.shape[0], self.k), np.nan))
+            if f is None:  # z_d_dddot not supplied
+                f2, h = self._f[2], self.DDDOT_STEP
+                out.append(np.array([(_vec(f"reference z_d_ddot({ti + h:.6g})", f2(float(ti) + h), self.k)
+                                      - _vec(f"reference z_d_ddot({ti - h:.6g})", f2(float(ti) - h), self.k))
+                                     / (2.0 * h) for ti in t]))
                 continue
             out.append(np.array([_vec(f"reference {name}({ti:.6g})", f(float(ti)), self.k) for ti in t]))
         lam = self._lam
@@ -166,14 +172,10 @@ def check_reference(ref: Reference, times, h: float = 1e-4, rtol: float = 1e-4) 
     minus = ref.evaluate(times - h)
     for i, name in enumerate(names):
         vals = at[i]
-        if name == "z_d_dddot" and np.all(np.isnan(vals)):
-            continue  # third derivative not supplied
         if not np.all(np.isfinite(vals)):
             j = int(np.argwhere(~np.isfinite(vals))[0, 0])
             raise InvalidInputError(f"reference {name}: non-finite at t={times[j]:.6g}: {format_vector(vals[j])}")
     for i in range(1, 4):
-        if i == 3 and np.all(np.isnan(at[3])):
-            break
         fd = (plus[i - 1] - minus[i - 1]) / (2.0 * h)
         scale = 1.0 + np.abs(fd) + np.abs(at[i]) + np.abs(at[i - 1])
         err = np.abs(fd - at[i]) / scale
