@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from .conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg, state_from_msg,
                           to_msg_array)
 from .node_support import (CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, run_node, sleep_until_phase)
+                           REFERENCE_TOPIC, STATE_TOPIC, input_qos, run_node, sleep_until_phase)
 from .parameters import ConfigParameters, declare_node_parameter
 
 #: the parameters that may change while running (everything else is read-only after start-up)
@@ -66,8 +66,8 @@ class ControllerNode(Node):
 
         self.control_pub = self.create_publisher(ControlInput, CONTROL_INPUT_TOPIC, DATA_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS_TOPIC, DATA_QOS)
-        self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_state, DATA_QOS)
-        self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, DATA_QOS)
+        self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_state, input_qos(self.mode))
+        self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, input_qos(self.mode))
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
@@ -85,6 +85,7 @@ class ControllerNode(Node):
         self.first_log_ns = 0 if self.mode == "lockstep" else None
         self.pending_gains = None
         self.control_msg = ControlInput()
+        self.status_msg = ControllerStatus()
         self.zero_tau = np.zeros(self.r)
         self.last_waiting_status = 0.0
 
@@ -236,7 +237,7 @@ class ControllerNode(Node):
                        tau=None, compute_time: float = 0.0, state_age: float = 0.0,
                        reference_age: float = 0.0) -> None:
         """ControllerStatus; the signal arrays are empty in a period where the controller did not run."""
-        msg = ControllerStatus()
+        msg = self.status_msg            # one message, refilled every period (no allocation)
         ns_to_stamp(stamp_ns, msg.header.stamp)
         ns_to_stamp(state_stamp_ns, msg.state_stamp)
         msg.sequence = max(self.sequence - 1, 0)
@@ -247,6 +248,8 @@ class ControllerNode(Node):
             msg.mu = to_msg_array(output.mu)
             msg.multiplier_error = to_msg_array(output.multiplier_error)
             msg.multiplier_command = to_msg_array(output.multiplier_command)
+        else:
+            msg.e1 = msg.e1_dot = msg.e2 = msg.mu = msg.multiplier_error = msg.multiplier_command = _EMPTY
         msg.theta_hat = float(self.controller.theta_hat)
         msg.tau = _EMPTY if tau is None else to_msg_array(tau)
         msg.compute_time = float(compute_time)

@@ -29,14 +29,25 @@ ODOM_TOPIC = "odom"
 DESIRED_PATH_TOPIC = "desired_path"
 CLOCK_TOPIC = "/clock"
 
-# reliable, volatile, keep last 10: the data topics (state, reference, control_input, status, pose, odom, /clock)
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# reliable, volatile, keep last 100: the data topics (state, reference, control_input, status, pose, odom,
+# /clock). The depth is a 0.1 s buffer at 1 kHz for a subscriber that falls behind (a recorder): a
+# reliable writer drops a sample for a reader only once it has left the writer's history.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# reliable, volatile, keep last 1: what a realtime node reads (the newest sample wins; a node that
+# fell behind never works through a backlog of old states). Compatible with DATA_QOS publishers.
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # reliable, transient local, keep last 1: the desired path (late joiners such as a viewer get it)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 MODES = ("lockstep", "realtime")
+
+
+def input_qos(mode: str) -> QoSProfile:
+    """Subscriptions to state / reference / control_input: every sample in lockstep, the newest in realtime."""
+    return LATEST_QOS if mode == "realtime" else DATA_QOS
 
 
 def make_executor():

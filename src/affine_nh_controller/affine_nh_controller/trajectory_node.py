@@ -6,9 +6,9 @@ fills Reference.q_d with it.
 
 mode:=lockstep (default)  on /clock at t_k publishes the Reference for t_k (if not sent yet) and
     the one for t_{k+1}, so that the controller already holds it when the state t_{k+1} comes.
-mode:=realtime  a timer at publish_rate_hz samples z_d at t = now - t0, where t0 is the stamp of
-    the first state received (so the reference starts with the plant; start_on_first_state:=false
-    starts it when the node starts).
+mode:=realtime  a timer at publish_rate_hz publishes the sample t_k = k Ts nearest to now - t0
+    (stamped t0 + t_k), where t0 is the stamp of the first state received (so the reference starts
+    with the plant; start_on_first_state:=false starts it when the node starts).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from nav_msgs.msg import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from .conversions import (NS_PER_S, fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
+from .conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
                           step_index, step_time_ns, yaw_to_quaternion)
 from .node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
                            REFERENCE_TOPIC, STATE_TOPIC, run_node)
@@ -103,17 +103,14 @@ class TrajectoryNode(Node):
             self.destroy_subscription(self.state_sub)
 
     def on_timer(self) -> None:
+        """The sample of the control grid nearest to now (stamped with its own time t0 + k Ts)."""
         if self.t0_ns is None:
             return
         now_ns = self.get_clock().now().nanoseconds
-        t = (now_ns - self.t0_ns) / NS_PER_S
-        k = int(round(t * self.rate_hz))
-        if 0 <= k < self.samples and abs(k / self.rate_hz - t) < 1e-9:
-            sample, q_d = self.sample_k(k)
-        else:
-            sample = self.reference.sample(max(t, 0.0))
-            q_d = self.q_d[k] if 0 <= k < self.samples else None   # nearest sample of the path
-        self.reference_pub.publish(fill_reference_msg(self.msg, sample, now_ns, self.frame_id, q_d))
+        k = step_index(now_ns - self.t0_ns, self.rate_hz)
+        if k < 0:
+            return
+        self.publish_k(k, self.t0_ns + step_time_ns(k, self.rate_hz))
 
     # ---- path -------------------------------------------------------------------------------
     def publish_path(self) -> None:

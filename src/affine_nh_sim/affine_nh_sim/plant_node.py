@@ -19,7 +19,7 @@ import time
 import numpy as np
 from affine_nh_controller.conversions import NS_PER_S, ns_to_stamp, step_time_ns, tau_from_msg
 from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
-                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, run_node,
+                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos, run_node,
                                                sleep_until_phase)
 from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_core.config import build_model, build_plant
@@ -94,13 +94,14 @@ class PlantNode(Node):
         self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, DATA_QOS)
         self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, DATA_QOS)
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, DATA_QOS) if self.mode == "lockstep" else None
-        self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, DATA_QOS)
+        self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, input_qos(self.mode))
 
         self.t0_ns = 0                   # stamp of t = 0 (0 in lockstep, wall time in realtime)
         self.last_publish_wall = 0.0
         self.last_command_wall = None
         self.command_timed_out = False
         self.rejected = 0
+        self.latencies_ns: list[int] = []    # realtime: receipt of a command minus its state's stamp
         self.wall_start = None
         self.next_progress = 1.0
         self.started = False
@@ -197,6 +198,8 @@ class PlantNode(Node):
         else:
             self.tau = tau
             self.last_command_wall = time.monotonic()
+            if len(self.latencies_ns) < 10_000_000:
+                self.latencies_ns.append(time.time_ns() - state_stamp_ns)
             if self.command_timed_out:
                 self.command_timed_out = False
                 self.get_logger().info("control_input resumed")
@@ -269,6 +272,12 @@ class PlantNode(Node):
         self.get_logger().info(f"run complete: {t:.3f} s simulated in {wall:.2f} s wall "
                                f"({t / wall if wall > 0 else 0.0:.2f} simulated s per wall s), "
                                f"{self.rejected} command(s) rejected")
+        if self.latencies_ns:
+            lat = np.array(self.latencies_ns) * 1e-6
+            self.get_logger().info(
+                f"state-to-command latency (command receipt minus the stamp of the state it answers, "
+                f"{lat.size} commands): p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, "
+                f"max {lat.max():.3f} ms")
         self.exit_code = 0
         if not self.done.done():
             self.done.set_result(True)

@@ -1,0 +1,273 @@
+"""Benchmark of the ROS node suite (not a test): run by scripts/bench_ros.sh, prints figures with baselines.
+
+1. real time at 1 kHz for --duration s (plant_node, trajectory_node, controller_node in mode
+   realtime): the share of control periods longer than 1.5 ms and their p50/p99/max (from the
+   controller_status stamps), against an rclpy timer doing nothing at the same rate measured here
+   first; the state-to-command latency (a ControlInput's arrival at a subscriber minus the stamp
+   of the state it was computed from) p50/p99/max, against a bare publish -> echo -> receive
+   round trip between two processes measured here first.
+2. lock-step at 1 kHz for --lockstep-duration s: simulated seconds per wall second, against the
+   offline closed loop of affine_nh_core on the same configuration and the one-round-trip-per-period
+   bound of the ping-pong baseline.
+Every process is started the way `ros2 run` resolves it, in the ROS_DOMAIN_ID of the environment.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+
+NS = "/affine_nh"
+
+
+def executable(package: str, name: str) -> str:
+    from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix(package)) / "lib" / package / name)
+
+
+class Proc:
+    """A node subprocess in its own process group, output to a log file."""
+
+    def __init__(self, argv: list[str], log_dir: Path, label: str):
+        self.label = label
+        self.log = log_dir / f"{label}.log"
+        env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        self.popen = subprocess.Popen(argv, stdout=open(self.log, "wb"), stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+
+    def stop(self) -> None:
+        for sig, timeout in ((signal.SIGINT, 10), (signal.SIGTERM, 5), (signal.SIGKILL, 5)):
+            if self.popen.poll() is not None:
+                return
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                return
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                pass
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+
+def stats_ms(x: np.ndarray) -> str:
+    return (f"p50 {np.percentile(x, 50) * 1e3:.3f} ms, p99 {np.percentile(x, 99) * 1e3:.3f} ms, "
+            f"max {x.max() * 1e3:.3f} ms")
+
+
+# ---- baselines --------------------------------------------------------------------------------
+def baseline_timer(node: Node, executor, rate: float, duration: float) -> np.ndarray:
+    """Periods of an rclpy timer doing nothing at `rate` (same executor type as the nodes)."""
+    stamps: list[int] = []
+    timer = node.create_timer(1.0 / rate, lambda: stamps.append(node.get_clock().now().nanoseconds))
+    end = time.monotonic() + duration
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+    node.destroy_timer(timer)
+    return np.diff(np.array(stamps)) * 1e-9
+
+
+ECHO = textwrap.dedent("""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from affine_nh_msgs.msg import ControlInput
+    rclpy.init()
+    node = Node("bench_echo")
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(ControlInput, "bench_pong", qos)
+    node.create_subscription(ControlInput, "bench_ping", pub.publish, qos)
+    try:
+        rclpy.spin(node)
+    except BaseException:
+        pass
+""")
+
+
+def baseline_round_trip(node: Node, executor, log_dir: Path, count: int) -> np.ndarray:
+    """publish -> echo process -> receive, `count` times, with the suite's message type and QoS."""
+    from affine_nh_msgs.msg import ControlInput
+    script = log_dir / "bench_echo.py"
+    script.write_text(ECHO)
+    echo = Proc([sys.executable, str(script)], log_dir, "bench_echo")
+    try:
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        pub = node.create_publisher(ControlInput, "bench_ping", qos)
+        times: list[float] = []
+        sent = [0.0]
+        msg = ControlInput()
+        msg.tau = [1.0, 2.0]
+
+        def on_pong(_msg) -> None:
+            times.append(time.perf_counter() - sent[0])
+            if len(times) < count:
+                sent[0] = time.perf_counter()
+                pub.publish(msg)
+
+        sub = node.create_subscription(ControlInput, "bench_pong", on_pong, qos)
+        deadline = time.monotonic() + 30
+        while (pub.get_subscription_count() < 1 or node.count_publishers("bench_pong") < 1) \
+                and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        sent[0] = time.perf_counter()
+        pub.publish(msg)
+        deadline = time.monotonic() + 60
+        while len(times) < count and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.5)
+        node.destroy_subscription(sub)
+        node.destroy_publisher(pub)
+        return np.array(times)
+    finally:
+        echo.stop()
+
+
+# ---- the suite --------------------------------------------------------------------------------
+def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str]) -> list[Proc]:
+    args = ["--ros-args", "-p", f"mode:={mode}", "-p", f"run.duration:={duration}", *extra]
+    return [Proc([executable("affine_nh_controller", "controller_node"), *args], log_dir, f"{mode}_controller"),
+            Proc([executable("affine_nh_controller", "trajectory_node"), *args], log_dir, f"{mode}_trajectory")]
+
+
+def realtime_run(node: Node, executor, duration: float, log_dir: Path):
+    from affine_nh_msgs.msg import ControllerStatus
+    statuses: list[bytes] = []
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    subs = [node.create_subscription(ControllerStatus, f"{NS}/controller_status", statuses.append, qos, raw=True)]
+    procs = start_suite("realtime", duration, log_dir, [])
+    try:
+        deadline = time.monotonic() + 60
+        while node.count_publishers(f"{NS}/controller_status") < 1 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
+                      "-p", f"run.duration:={duration}"], log_dir, "realtime_plant")
+        procs.append(plant)
+        while plant.popen.poll() is None:
+            executor.spin_once(timeout_sec=0.1)
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        for p in reversed(procs):
+            p.stop()
+        for s in subs:
+            node.destroy_subscription(s)
+    status_msgs = [deserialize_message(d, ControllerStatus) for d in statuses]
+    # the run: from the first to the last OK period (before: waiting; after the plant's end: stale)
+    ok_index = [i for i, m in enumerate(status_msgs) if m.status == ControllerStatus.STATUS_OK]
+    if not ok_index:
+        raise SystemExit("real-time run: the controller never computed a command")
+    run = status_msgs[ok_index[0]:ok_index[-1] + 1]
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in run])
+    periods = np.diff(stamps) * 1e-9
+    ok = [m for m in run if m.status == ControllerStatus.STATUS_OK]
+    state_age = np.array([m.state_age for m in ok])
+    compute = np.array([m.compute_time for m in ok])
+    # measured where tau is used: plant_node logs receipt minus state stamp over the run
+    match = re.search(r"state-to-command latency .*?(\d+) commands\): p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, "
+                      r"max ([0-9.]+) ms", plant.text())
+    latency = None if not match else tuple(float(match.group(i)) * 1e-3 for i in (2, 3, 4)) + (int(match.group(1)),)
+    return periods, latency, len(ok), state_age, compute
+
+
+def lockstep_run(duration: float, log_dir: Path) -> tuple[float, float]:
+    procs = start_suite("lockstep", duration, log_dir, [])
+    try:
+        plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
+                      "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")
+        procs.append(plant)
+        rc = plant.popen.wait(timeout=max(600.0, 60 * duration))
+    finally:
+        for p in reversed(procs):
+            p.stop()
+    match = re.search(r"run complete: ([0-9.]+) s simulated in ([0-9.]+) s wall", plant.text())
+    if rc != 0 or not match:
+        raise SystemExit(f"lock-step run failed (exit {rc}):\n{plant.text()[-3000:]}")
+    return float(match.group(1)), float(match.group(2))
+
+
+def offline_speed(duration: float) -> float:
+    from affine_nh_core.closed_loop import run_closed_loop
+    from affine_nh_core.config import load_config
+    config = load_config(overrides={"run.duration": duration})
+    start = time.perf_counter()
+    run_closed_loop(config)
+    return duration / (time.perf_counter() - start)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Benchmark of the ROS node suite (real time and lock-step).")
+    ap.add_argument("--duration", type=float, default=60.0, help="s of the real-time run (default 60)")
+    ap.add_argument("--lockstep-duration", type=float, default=20.0, help="s of the lock-step run (default 20)")
+    ap.add_argument("--round-trips", type=int, default=5000, help="round trips of the latency baseline")
+    ap.add_argument("--out", default=None, help="directory for the node logs (default: a temporary one)")
+    args = ap.parse_args(argv)
+    log_dir = Path(args.out or tempfile.mkdtemp(prefix="affine_nh_bench_ros_"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    rate = 1000.0
+    print(f"bench_ros: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {log_dir}, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}", flush=True)
+
+    rclpy.init()
+    node = Node("bench_ros", namespace="/")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        base_periods = baseline_timer(node, executor, rate, min(args.duration, 10.0))
+        rtt = baseline_round_trip(node, executor, log_dir, args.round_trips)
+        print(f"[baseline] empty rclpy timer at 1 kHz ({len(base_periods)} periods): "
+              f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
+        print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
+              f"reliable): {stats_ms(rtt)}", flush=True)
+
+        periods, latency, ok, state_age, compute = realtime_run(node, executor, args.duration, log_dir)
+        late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
+        base_late = float(np.mean(base_periods > 1.5e-3))
+        print(f"[realtime] 1 kHz for {args.duration:g} s: {len(periods)} control periods ({ok} OK), "
+              f"{100 * late:.3f}% longer than 1.5 ms (target < 0.1%; baseline timer {100 * base_late:.3f}%); "
+              f"period {stats_ms(periods)}", flush=True)
+        if latency is None:
+            print("[realtime] state-to-command latency: not reported by plant_node (see its log)", flush=True)
+        else:
+            p50, p99, worst, n = latency
+            print(f"[realtime] state-to-command latency at the plant ({n} commands): p50 {p50 * 1e3:.3f} ms, "
+                  f"p99 {p99 * 1e3:.3f} ms, max {worst * 1e3:.3f} ms (target p99 < 1 ms); "
+                  f"p50 = {p50 / np.percentile(rtt, 50):.2f}x, p99 = {p99 / np.percentile(rtt, 99):.2f}x the bare "
+                  f"round trip's", flush=True)
+        print(f"[realtime] at the controller: state age {stats_ms(state_age)}; compute time "
+              f"p50 {np.percentile(compute, 50) * 1e6:.0f} us, p99 {np.percentile(compute, 99) * 1e6:.0f} us",
+              flush=True)
+
+        simulated, wall = lockstep_run(args.lockstep_duration, log_dir)
+        offline = offline_speed(args.lockstep_duration)
+        speed = simulated / wall
+        bound = 1e-3 / float(np.percentile(rtt, 50))
+        print(f"[lockstep] 1 kHz, {simulated:g} s simulated in {wall:.2f} s wall: {speed:.2f} simulated s per "
+              f"wall s (target >= 2); offline closed loop {offline:.1f} simulated s per wall s "
+              f"(ROS/offline = {speed / offline:.3f}); one bare round trip per period would give {bound:.2f} "
+              f"(ROS/bound = {speed / bound:.2f})", flush=True)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

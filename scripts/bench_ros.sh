@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Benchmark of the ROS node suite (not a test); prints figures with baselines measured in the same run.
+#   scripts/bench_ros.sh [--duration S] [--lockstep-duration S] [--round-trips N] [--out DIR]
+# Real time at 1 kHz for S s (default 60): share of control periods > 1.5 ms (target < 0.1%) and
+# p50/p99/max of the state-to-command latency (target p99 < 1 ms), against an empty rclpy timer and
+# a bare two-process round trip. Lock-step at 1 kHz (default 20 s): simulated s per wall s (target
+# >= 2), against the offline closed loop. A short smoke run: --duration 3 --lockstep-duration 2.
+# Uses ROS_DOMAIN_ID if set, else a free one in 1-49 (locked like run_sim.sh's).
+set -uo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck disable=SC1091
+if ! { source "$REPO/scripts/env.sh" >/dev/null 2>&1 && python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_controller' >/dev/null 2>&1; }; then
+    echo "[bench_ros] environment missing: running scripts/setup.sh" >&2
+    bash "$REPO/scripts/setup.sh" || { echo "[bench_ros] scripts/setup.sh failed" >&2; exit 1; }
+    # shellcheck disable=SC1091
+    source "$REPO/scripts/env.sh" || exit 1
+fi
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+    dir=/tmp/affine_nh_domains
+    mkdir -p "$dir" 2>/dev/null && chmod 1777 "$dir" 2>/dev/null
+    start=$(( RANDOM % 49 ))
+    for i in $(seq 0 48); do
+        id=$(( (start + i) % 49 + 1 ))
+        exec {fd}>>"$dir/run_sim-$id.lock" 2>/dev/null || continue
+        if flock -n "$fd"; then ROS_DOMAIN_ID=$id; break; fi
+        exec {fd}>&-
+    done
+    export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( RANDOM % 49 + 1 ))}"
+fi
+exec python "$REPO/benchmarks/bench_ros.py" "$@"
