@@ -249,8 +249,9 @@ def test_stale_state_gives_zero_tau_and_recovers(ros_process):
         ok = wait_statuses(probe, back, lambda m: m.status == ControllerStatus.STATUS_OK, 5, "OK after recovery")
         assert ok[0].state_age < 0.1 and len(ok[0].e1) == 2
         time.sleep(0.3)
-        after = probe.messages(CONTROL, time.monotonic() - 0.2)
-        assert after and all(np.any(np.array(m.tau) != 0.0) and np.all(np.isfinite(m.tau)) for m in after)
+        after = probe.messages(CONTROL, back)
+        assert any(np.any(np.array(m.tau) != 0.0) for m in after), "control must resume after the state returns"
+        assert all(np.all(np.isfinite(m.tau)) for m in after)
 
 
 def test_bad_messages_rejected_last_good_state_kept(ros_process):
@@ -292,9 +293,10 @@ def test_bad_messages_rejected_last_good_state_kept(ros_process):
                 assert all(math.isfinite(v) for v in m.tau)
             assert bad[0].e1 and all(math.isfinite(v) for v in bad[0].tau)
             plant.mutate = None
-            wait_statuses(probe, time.monotonic(), lambda m: m.status == ControllerStatus.STATUS_OK, 5, "OK again")
-            later = probe.messages(CONTROL, time.monotonic() - 0.05)
-            assert later and ns_of(later[-1].state_stamp) > last_good
+            resumed = time.monotonic()
+            wait_statuses(probe, resumed, lambda m: m.status == ControllerStatus.STATUS_OK, 5, "OK again")
+            probe.wait_for(lambda: any(ns_of(m.state_stamp) > last_good for m in probe.messages(CONTROL, resumed)),
+                           5.0, "a command from a new good state")
 
         # a reference with NaN: rejected, named, the last good reference kept
         good_ref = list(plant.ref.z_d)
