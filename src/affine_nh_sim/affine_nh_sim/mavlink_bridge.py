@@ -44,7 +44,7 @@ class BridgeSettings:
     telemetry_timeout: float = 0.5               # s without telemetry -> link lost
     command_timeout: float = 0.25                # s without a fresh ControlInput -> neutral thrust
     telemetry_source: str = "auto"               # auto | local_position | odometry
-    max_time_skew: float = 0.03                  # s between LOCAL_POSITION_NED and ATTITUDE of a pair
+    max_time_skew: float = 0.01                  # s between LOCAL_POSITION_NED and ATTITUDE of a pair
     max_time_jump: float = 1.0                   # s: larger vehicle time jumps re-anchor the clock
     reconnect_period: float = 2.0                # s between attempts to open the URL
 

@@ -1,0 +1,236 @@
+"""The MAVLink vehicle bridge against the vehicle emulator: real processes, MAVLink over UDP on
+127.0.0.1, real DDS. (The ROS-free logic has its unit tests in test_vessel.py and test_mavlink_link.py.)"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from affine_nh_core.vessel import RiverFrame
+from mavlink_helpers import (REALTIME_50HZ, Probe, bridge_args, free_udp_port, log, read_record,
+                             stamp_s, start_emulator)
+
+pytestmark = pytest.mark.ros
+
+E1_0 = math.hypot(2.0 - 0.5, math.pi / 4 - 0.5)     # paper: z_d(0) - z(0)
+
+
+@pytest.fixture
+def probe(ros_domain):
+    from affine_nh_msgs.msg import BridgeStatus, ConstrainedState, ControllerStatus
+    from sensor_msgs.msg import Joy
+    p = Probe()
+    p.record("state", ConstrainedState)
+    p.record("bridge_status", BridgeStatus)
+    p.record("controller_status", ControllerStatus)
+    p.record("vehicle/command", Joy)
+    yield p
+    p.close()
+
+
+def _start_loop(ros_process, port, *bridge_extra):
+    """controller_node + trajectory_node (realtime, 50 Hz) and the bridge, ready before the vehicle."""
+    controller = ros_process("affine_nh_controller", "controller_node", "--ros-args", *REALTIME_50HZ)
+    trajectory = ros_process("affine_nh_controller", "trajectory_node", "--ros-args", *REALTIME_50HZ)
+    bridge = ros_process("affine_nh_sim", "vehicle_bridge", *bridge_args(port, *bridge_extra))
+    for proc, pattern in ((controller, "adaptive controller on"), (trajectory, "reference"),
+                          (bridge, "MAVLink connection opened")):
+        proc.wait_for_output(pattern, timeout=60)
+    time.sleep(2.0)  # DDS discovery between the three before the first state
+    return controller, trajectory, bridge
+
+
+def _ok_rows(probe):
+    """(state time since the first OK period, ||e1||, theta_hat) of the controller's OK periods."""
+    rows = [(stamp_s(m.state_stamp), float(np.linalg.norm(m.e1)), m.theta_hat)
+            for _, m in probe.get("controller_status") if m.status == 0]
+    t0 = rows[0][0]
+    return np.array([(t - t0, e, th) for t, e, th in rows])
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("telemetry,bearing,across,origin", [
+    ("local_position", 120.0, "port", (5.0, -3.0)),
+    ("odometry", -30.0, "starboard", (-2.0, 7.0)),
+])
+def test_river_frame_and_z_recovery_match_the_emulator_truth(ros_process, probe, tmp_path, telemetry, bearing,
+                                                             across, origin):
+    """q, q', z, z', lambda and the residual of `state` vs the emulator's true state, sample by sample."""
+    port = free_udp_port()
+    vehicle = [f"vehicle.downstream_bearing_deg={bearing}", f"vehicle.across={across}",
+               f"vehicle.origin_north={origin[0]}", f"vehicle.origin_east={origin[1]}"]
+    bridge = ros_process("affine_nh_sim", "vehicle_bridge", *bridge_args(
+        port, *sum((["-p", v.replace("=", ":=")] for v in vehicle), []),
+        "-p", f"mavlink.telemetry_source:={telemetry}"))
+    bridge.wait_for_output("MAVLink connection opened", timeout=60)
+    time.sleep(1.0)
+    record = tmp_path / "emulator.jsonl"
+    # no controller: the boat coasts from the paper's initial state (z' = [0.5, 0.5]) through every heading
+    emulator = start_emulator(ros_process, port, record, "--no-hold", "--telemetry", telemetry,
+                              *sum((["--vehicle-set", v] for v in vehicle), []))
+    probe.wait_for(lambda: len(probe.get("state")) >= 400, 30, "400 states from the bridge")
+    emulator.stop()
+    truth = [r for r in read_record(record) if r["event"] == "state"]
+    walls = np.array([r["wall"] for r in truth])
+    errors = {k: 0.0 for k in ("q", "q_dot", "z_dot", "z2", "z1_increment", "multiplier", "residual")}
+    first = None
+    matched = 0
+    for _, msg in probe.get("state"):
+        t = stamp_s(msg.header.stamp)
+        i = int(np.argmin(np.abs(walls - t)))
+        assert abs(walls[i] - t) < 0.008, f"bridge stamp {t:.4f} has no emulator sample within 8 ms"
+        row = truth[i]
+        q, q_dot, z, z_dot = (np.array(getattr(msg, f)) for f in ("q", "q_dot", "z", "z_dot"))
+        if first is None:
+            first = (z[0], row["z"][0])
+        errors["q"] = max(errors["q"], np.max(np.abs(q - row["q"])))
+        errors["q_dot"] = max(errors["q_dot"], np.max(np.abs(q_dot - row["q_dot"])))
+        errors["z_dot"] = max(errors["z_dot"], np.max(np.abs(z_dot - row["z_dot"])))
+        errors["z2"] = max(errors["z2"], abs(z[1] - row["z"][1]))
+        errors["z1_increment"] = max(errors["z1_increment"], abs((z[0] - first[0]) - (row["z"][0] - first[1])))
+        errors["multiplier"] = max(errors["multiplier"], abs(msg.multiplier[0] - row["multiplier"][0]))
+        errors["residual"] = max(errors["residual"], abs(msg.constraint_residual[0]))
+        assert msg.multiplier_is_estimate
+        matched += 1
+    theta_span = truth[-1]["q"][2] - truth[0]["q"][2]
+    frame = RiverFrame(origin[0], origin[1], bearing, across)
+    # yaw (unwrapped) = b + s (pi/2 - theta): count the +-pi crossings of the reported ATTITUDE yaw
+    yaw_unwrapped = [math.radians(bearing) + frame.sign * (math.pi / 2 - r["q"][2]) for r in (truth[0], truth[-1])]
+    wraps = abs(math.floor((yaw_unwrapped[1] + math.pi) / (2 * math.pi)) - math.floor((yaw_unwrapped[0] + math.pi) / (2 * math.pi)))
+    log(f"{telemetry}, bearing {bearing}, +x {across}: {matched} states vs truth over {theta_span:.2f} rad of "
+        f"heading; max errors {errors}")
+    assert matched >= 400 and theta_span > 3.0 and wraps >= 1     # through the +-pi wrap of the yaw
+    # float32 telemetry fields (LOCAL_POSITION_NED, ATTITUDE, ODOMETRY) bound the agreement
+    assert errors["q"] < 1e-4 and errors["q_dot"] < 1e-4 and errors["z_dot"] < 1e-4 and errors["z2"] < 1e-4
+    assert errors["z1_increment"] < 2e-3          # trapezoid of z1' at 50 Hz vs the plant's RK4 integral
+    assert errors["multiplier"] < 1e-3 and errors["residual"] < 1e-4
+
+
+# ---------------------------------------------------------------------------------------------
+def test_paper_scenario_through_the_bridge(ros_process, probe, tmp_path):
+    """controller -> bridge -> emulator at 50 Hz, noise off: ||e1|| falls >= 100x within 30 s, no saturation."""
+    port = free_udp_port()
+    _start_loop(ros_process, port)
+    record = tmp_path / "emulator.jsonl"
+    start_emulator(ros_process, port, record, "--thruster-time-constant", "0")
+    probe.wait_for(lambda: any(m.status == 0 for _, m in probe.get("controller_status")), 30, "the first OK period")
+    probe.wait_for(lambda: len(_ok_rows(probe)) and _ok_rows(probe)[-1, 0] >= 30.5, 60, "30 s of control")
+    rows = _ok_rows(probe)
+    t, e1 = rows[:, 0], rows[:, 1]
+    final = e1[(t >= 28.0) & (t <= 30.0)]
+    statuses = [m.status for _, m in probe.get("controller_status")]
+    bridge = probe.get("bridge_status")[-1][1]
+    ratio = E1_0 / float(np.median(final))
+    log(f"paper scenario through the bridge: ||e1(0)|| = {e1[0]:.4f} ({E1_0:.4f} in the paper), median ||e1|| over "
+        f"28-30 s = {np.median(final):.2e} (max {final.max():.2e}), reduction {ratio:.0f}x; min over 0-30 s "
+        f"{e1[t <= 30].min():.2e}; theta_hat(30) = {rows[-1, 2]:.3f}; controller periods OK "
+        f"{statuses.count(0)}, stale {statuses.count(2) + statuses.count(3)}; bridge saturated periods "
+        f"{bridge.saturation_count}, rejected {bridge.rejected_messages}")
+    rows_emulator = read_record(record)
+    released = next(r for r in rows_emulator if r["event"] == "state" and not r["held"])
+    log(f"emulator released at t = {released['t']:.3f} s in q = {np.round(released['q'], 4).tolist()}, "
+        f"z = {np.round(released['z'], 4).tolist()}, z' = {np.round(released['z_dot'], 4).tolist()}")
+    # the paper's initial state (config/paper.yaml), one telemetry period after the release at most
+    assert np.allclose(released["z"], [0.5, 0.5], atol=0.02) and np.allclose(released["z_dot"], [0.5, 0.5], atol=0.1)
+    assert ratio >= 100.0
+    assert bridge.saturation_count == 0 and bridge.link_up
+    assert not any(m.saturated for _, m in probe.get("bridge_status"))
+
+
+def test_paper_scenario_with_sensor_noise_stays_bounded(ros_process, probe, tmp_path):
+    """Noise on position, velocity, yaw and yaw rate (and 10 ms thruster lag): the error stays bounded."""
+    port = free_udp_port()
+    _start_loop(ros_process, port)
+    start_emulator(ros_process, port, tmp_path / "emulator.jsonl", "--noise-position", "0.01",
+                   "--noise-velocity", "0.02", "--noise-yaw", "0.005", "--noise-yaw-rate", "0.01",
+                   "--thruster-time-constant", "0.01", "--seed", "7")
+    probe.wait_for(lambda: any(m.status == 0 for _, m in probe.get("controller_status")), 30, "the first OK period")
+    probe.wait_for(lambda: len(_ok_rows(probe)) and _ok_rows(probe)[-1, 0] >= 20.5, 45, "20 s of control")
+    rows = _ok_rows(probe)
+    t, e1 = rows[:, 0], rows[:, 1]
+    late = e1[(t >= 10.0) & (t <= 20.0)]
+    bridge = probe.get("bridge_status")[-1][1]
+    log(f"with sensor noise (0.01 m, 0.02 m/s, 0.005 rad, 0.01 rad/s; 10 ms lag): ||e1|| over 10-20 s median "
+        f"{np.median(late):.3e}, RMS {np.sqrt(np.mean(late ** 2)):.3e}, max {late.max():.3e} "
+        f"(||e1(0)|| = {e1[0]:.3f}); theta_hat(20) = {rows[-1, 2]:.3f}; saturated periods {bridge.saturation_count}")
+    assert np.all(np.isfinite(e1))
+    assert late.max() < 0.2 * E1_0        # bounded: an order of magnitude below the start, no divergence
+    assert rows[-1, 2] < 10.0              # theta_hat bounded
+
+
+# ---------------------------------------------------------------------------------------------
+def test_link_loss_goes_stale_stops_commanding_and_recovers(ros_process, probe, tmp_path):
+    """Emulator killed: link_up false within telemetry_timeout (+ margin), no state, no command after it;
+    a new emulator (a rebooted vehicle: its time starts again at 0): the loop recovers."""
+    port = free_udp_port()
+    timeout = 0.5
+    _start_loop(ros_process, port, "-p", f"mavlink.telemetry_timeout:={timeout}")
+    emulator = start_emulator(ros_process, port, tmp_path / "emulator1.jsonl", "--thruster-time-constant", "0")
+    probe.wait_for(lambda: any(m.status == 0 for _, m in probe.get("controller_status")), 30, "the first OK period")
+    time.sleep(5.0)
+    last_state_before = probe.get("state")[-1][0]
+    emulator.popen.kill()                       # the vehicle vanishes (no goodbye)
+    killed = time.time()
+    emulator.stop()
+    stale = probe.wait_for(lambda: next((w for w, m in probe.get("bridge_status") if w > killed and not m.link_up),
+                                        None), 5.0, "bridge_status link_up false")
+    time.sleep(2.0)
+    detection = stale - killed
+    states_after = [w for w, _ in probe.get("state") if w > killed + timeout + 0.2]
+    commands_after = [w for w, _ in probe.get("vehicle/command") if w > stale + 0.1]
+    status = [m for w, m in probe.get("bridge_status") if w > stale][-1]
+    log(f"link loss: last state {killed - last_state_before:.3f} s before the kill, stale reported after "
+        f"{detection:.3f} s (telemetry_timeout {timeout} s); states after: {len(states_after)}, commands after: "
+        f"{len(commands_after)}; detail: {status.detail!r}")
+    assert detection < timeout + 0.5
+    assert not states_after and not commands_after
+    assert "link down" in status.detail
+    # the vehicle returns (rebooted: its boot time starts again at 0, the bridge re-anchors its clock)
+    returned = time.time()
+    start_emulator(ros_process, port, tmp_path / "emulator2.jsonl", "--thruster-time-constant", "0")
+    probe.wait_for(lambda: any(m.link_up for w, m in probe.get("bridge_status") if w > returned), 20, "link up again")
+    probe.wait_for(lambda: len([w for w, _ in probe.get("state") if w > returned]) > 100, 20, "states again")
+    probe.wait_for(lambda: len([m for w, m in probe.get("vehicle/command") if w > returned and m.axes[0] != 0.0]) > 50,
+                   20, "non-neutral commands again")
+    ok_after = [m for w, m in probe.get("controller_status") if w > returned and m.status == 0]
+    log(f"recovery: link up, {len(ok_after)} OK controller periods after the vehicle returned")
+    assert len(ok_after) > 50 and all(math.isfinite(v) for m in ok_after for v in m.tau)
+
+
+# ---------------------------------------------------------------------------------------------
+def test_never_arms_unless_told(ros_process, probe, tmp_path):
+    """A disarmed vehicle stays disarmed (no COMMAND_LONG at all) with the default parameters; with
+    mavlink.arm:=true the bridge sends MAV_CMD_COMPONENT_ARM_DISARM(1) and the vehicle reports armed."""
+    port = free_udp_port()
+    _start_loop(ros_process, port)
+    record = tmp_path / "disarmed.jsonl"
+    emulator = start_emulator(ros_process, port, record, "--start-disarmed")
+    probe.wait_for(lambda: any(m.status == 0 for _, m in probe.get("controller_status")), 30, "control running")
+    time.sleep(4.0)
+    emulator.stop()
+    rows = read_record(record)
+    commands = [r for r in rows if r["event"] == "command_long"]
+    summary = [r for r in rows if r["event"] == "summary"][-1]
+    manual = summary["counts"].get("MANUAL_CONTROL", 0)
+    log(f"default: {manual} MANUAL_CONTROL received by the disarmed vehicle, COMMAND_LONG: {commands}")
+    assert manual > 100                       # the bridge was talking to it all along
+    assert commands == [] and summary["armed"] is False
+    assert not any(r.get("held") is False for r in rows if r["event"] == "state")   # never moved
+    assert not any(m.armed for _, m in probe.get("bridge_status"))
+
+    bridge = [p for p in ros_process.processes if p.name == "vehicle_bridge"][0]
+    bridge.stop()
+    port2 = free_udp_port()
+    ros_process("affine_nh_sim", "vehicle_bridge", *bridge_args(port2, "-p", "mavlink.arm:=true")) \
+        .wait_for_output("MAVLink connection opened", timeout=60)
+    record2 = tmp_path / "armed.jsonl"
+    since = time.time()
+    emulator = start_emulator(ros_process, port2, record2, "--start-disarmed")
+    probe.wait_for(lambda: any(m.armed for w, m in probe.get("bridge_status") if w > since), 20, "vehicle armed")
+    emulator.stop()
+    commands = [r for r in read_record(record2) if r["event"] == "command_long"]
+    log(f"mavlink.arm:=true: COMMAND_LONG received {commands}")
+    assert commands and all(c["command"] == 400 and c["param1"] == 1.0 for c in commands)
