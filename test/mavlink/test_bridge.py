@@ -234,3 +234,158 @@ def test_never_arms_unless_told(ros_process, probe, tmp_path):
     commands = [r for r in read_record(record2) if r["event"] == "command_long"]
     log(f"mavlink.arm:=true: COMMAND_LONG received {commands}")
     assert commands and all(c["command"] == 400 and c["param1"] == 1.0 for c in commands)
+
+
+# ---------------------------------------------------------------------------------------------
+class FakeVehicle:
+    """This test process as a (badly behaved) vehicle: heartbeats, telemetry, and whatever else."""
+
+    def __init__(self, port: int) -> None:
+        import threading
+        from affine_nh_sim.mavlink_link import mavlink, open_mavlink
+        self.mavlink = mavlink
+        self.connection = open_mavlink(f"udpout:127.0.0.1:{port}", 1, 1)
+        self.t_ms = 1000
+        self.commands = []               # (wall, x, r) of MANUAL_CONTROL received from the bridge
+        self.lock = threading.Lock()
+        self.running = True
+        self.telemetry_on = True
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _loop(self) -> None:
+        next_heartbeat = 0.0
+        while self.running:
+            now = time.monotonic()
+            with self.lock:
+                if now >= next_heartbeat:
+                    self.connection.mav.heartbeat_send(self.mavlink.MAV_TYPE_SURFACE_BOAT,
+                                                       self.mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 3)
+                    next_heartbeat = now + 0.5
+                if self.telemetry_on:
+                    self.t_ms += 20
+                    self.telemetry(self.t_ms)
+                while True:
+                    message = self.connection.recv_match(blocking=False)
+                    if message is None:
+                        break
+                    if message.get_type() == "MANUAL_CONTROL":
+                        self.commands.append((time.time(), message.x, message.r))
+            time.sleep(0.02)
+
+    def telemetry(self, t_ms: int, x: float = 1.0) -> None:
+        mav = self.connection.mav
+        mav.local_position_ned_send(t_ms & 0xFFFFFFFF, x, 2.0, 0.0, 0.3, 0.1, 0.0)
+        mav.attitude_send(t_ms & 0xFFFFFFFF, 0.0, 0.0, 0.4, 0.0, 0.0, 0.05)
+
+    def send(self, fn) -> None:
+        with self.lock:
+            fn(self.connection)
+
+    def close(self) -> None:
+        self.running = False
+        self.thread.join(timeout=2.0)
+        self.connection.close()
+
+
+def _status(probe, topic="bridge_status"):
+    return probe.get(topic)[-1][1]
+
+
+def test_bad_mavlink_input_and_bad_commands(ros_process, probe):
+    """Garbage bytes, unexpected types, other systems, NaN telemetry, time jumps; NaN and stale
+    ControlInput: no crash, finite states only, rejected counted, neutral commands."""
+    from affine_nh_msgs.msg import ControlInput
+    port = free_udp_port()
+    bridge = ros_process("affine_nh_sim", "vehicle_bridge", *bridge_args(port, "-p", "mavlink.command_timeout:=0.25"))
+    bridge.wait_for_output("MAVLink connection opened", timeout=60)
+    vehicle = FakeVehicle(port)
+    try:
+        probe.wait_for(lambda: len(probe.get("state")) > 20, 20, "states from the fake vehicle")
+        probe.wait_for(lambda: len(vehicle.commands) > 10, 10, "commands at the fake vehicle")
+        assert all(x == 0 and r == 0 for _, x, r in vehicle.commands), "no ControlInput yet: commands must be neutral"
+        rejected_before = _status(probe).rejected_messages
+        mavlink = vehicle.mavlink
+        vehicle.send(lambda c: c.write(bytes(range(256)) * 4))                          # garbage
+        vehicle.send(lambda c: c.write(b"\xfd\x09\x00\x00\x07\x01\x01\x21\x00\x00"))   # truncated MAVLink 2 frame
+        vehicle.send(lambda c: c.mav.param_set_send(1, 1, b"ARMING_CHECK", 0.0, 9))     # unexpected types
+        vehicle.send(lambda c: c.mav.mission_count_send(1, 1, 3))
+        vehicle.send(lambda c: c.mav.manual_control_send(255, 1000, 0, 0, 0, 0))
+        vehicle.send(lambda c: c.mav.local_position_ned_send(vehicle.t_ms + 5, float("nan"), 0, 0, 0, 0, 0))
+        vehicle.send(lambda c: c.mav.attitude_send(vehicle.t_ms + 5, 0, 0, float("inf"), 0, 0, 0))
+        vehicle.send(lambda c: vehicle.telemetry(vehicle.t_ms - 200))                   # out of order (200 ms back)
+        other = vehicle.mavlink.MAVLink(vehicle.connection, srcSystem=42, srcComponent=1)
+        vehicle.send(lambda c: other.local_position_ned_send(vehicle.t_ms, 1e6, 1e6, 0, 0, 0, 0))  # another system
+        time.sleep(1.0)
+        vehicle.send(lambda c: setattr(vehicle, "t_ms", vehicle.t_ms + 100_000))       # vehicle time leaps 100 s
+        time.sleep(1.0)
+        assert bridge.running, bridge.describe()
+        status = _status(probe)
+        states = probe.get("state")
+        log(f"bad input: rejected {status.rejected_messages - rejected_before} (garbage, NaN, inf, out of order), "
+            f"detail {status.detail!r}; {len(states)} states, link_up {status.link_up}")
+        assert status.rejected_messages - rejected_before >= 4
+        assert status.link_up
+        for _, msg in states:
+            for field in ("q", "q_dot", "z", "z_dot", "multiplier", "constraint_residual"):
+                assert all(math.isfinite(v) for v in getattr(msg, field)), f"non-finite {field} published"
+            assert abs(msg.q[0]) < 100.0           # nothing of system 42's 1e6 m
+        assert "vehicle time jumped" in bridge.output() and "clock re-anchored" in bridge.output()
+        stamps = [stamp_s(m.header.stamp) for _, m in states]
+        assert all(b > a for a, b in zip(stamps, stamps[1:])), "state stamps must increase through the time jump"
+
+        # ControlInput: NaN -> neutral and counted; valid -> thrust; stale -> neutral again
+        publisher = probe.publisher("control_input", ControlInput)
+        time.sleep(1.0)
+        bad = ControlInput()
+        bad.tau = [float("nan"), 0.0]
+        rejected = _status(probe).rejected_messages
+        since = time.time()
+        for _ in range(10):
+            publisher.publish(bad)
+            time.sleep(0.02)
+        time.sleep(0.3)
+        assert all(x == 0 and r == 0 for w, x, r in vehicle.commands if w > since)
+        assert _status(probe).rejected_messages >= rejected + 5
+        assert "invalid ControlInput" in bridge.output()
+        good = ControlInput()
+        good.tau = [2.0, 0.3]
+        since = time.time()
+        for _ in range(25):
+            publisher.publish(good)
+            time.sleep(0.02)
+        moving = [(x, r) for w, x, r in vehicle.commands if w > since + 0.1]
+        stopped_at = time.time()
+        time.sleep(1.0)
+        after = [(x, r) for w, x, r in vehicle.commands if w > stopped_at + 0.4]
+        log(f"commands for tau = [2, 0.3]: {moving[-1] if moving else None}; 0.4 s after the last ControlInput: "
+            f"{after[-1] if after else None}")
+        # tau = [2 N, 0.3 N m], +x starboard: X = 2 N, N = -0.3 N m; T_p = 0.5, T_s = 1.5 N of 10 N
+        assert moving and moving[-1] == (100, -50)
+        assert after and all(c == (0, 0) for c in after)
+        # a vehicle that stops sending: stale, no commands
+        vehicle.telemetry_on = False
+        stopped = time.time()
+        probe.wait_for(lambda: any(not m.link_up for w, m in probe.get("bridge_status") if w > stopped), 5, "stale")
+        time.sleep(0.5)
+        stale_at = next(w for w, m in probe.get("bridge_status") if w > stopped and not m.link_up)
+        assert not [w for w, _, _ in vehicle.commands if w > stale_at + 0.1]
+    finally:
+        vehicle.close()
+
+
+@pytest.mark.parametrize("url,expected", [("udpin:192.0.2.1:14651", "cannot open"),
+                                          ("bogus-url", "expected udpin:HOST:PORT")])
+def test_url_that_cannot_be_opened(ros_process, probe, url, expected):
+    from affine_nh_msgs.msg import BridgeStatus
+    probe.record("/bad/bridge_status", BridgeStatus)
+    bridge = ros_process("affine_nh_sim", "vehicle_bridge", "--ros-args", "-r", "__ns:=/bad", "-p",
+                         f"mavlink.url:={url}", "-p", "mavlink.reconnect_period:=0.5")
+    bridge.wait_for_output(expected, timeout=60)
+    probe.wait_for(lambda: probe.get("/bad/bridge_status"), 20, "bridge_status")
+    time.sleep(1.5)
+    status = _status(probe, "/bad/bridge_status")
+    log(f"{url}: bridge_status link_up {status.link_up}, detail {status.detail!r}")
+    assert bridge.running and not status.link_up and expected in status.detail
+    assert "Traceback" not in bridge.output()
+    assert bridge.output().count(expected) == 1      # said once, retried quietly
