@@ -2,7 +2,7 @@
 # The paper's scenario through three ROS 2 processes: plant_node, trajectory_node, controller_node.
 #
 #   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
-#                      [--set KEY=VALUE ...] [--no-record]
+#                      [--set KEY=VALUE ...] [--no-record] [--plant sim|mavlink] [--mavlink-url URL]
 #
 #   --mode      lockstep (default): simulated time, every control period completes
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
@@ -11,9 +11,15 @@
 #   --config    YAML configuration (default config/paper.yaml)
 #   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
 #   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
+#               (node parameters too: --set state_timeout=0.1; a node ignores those it does not have)
 #   --no-record do not record; by default recorder_node (started before the nodes, stopped after
 #               them) writes every topic to DIR/bag/ (MCAP, rosbag2 layout), and scripts/analyze.sh
 #               then writes DIR/fig2..fig5 PNGs, DIR/trajectory.png and DIR/summary.json
+#   --plant     sim (default): plant_node; mavlink: the MAVLink vehicle bridge stands in its place
+#               (realtime, controller at 50 Hz = the telemetry rate, state/reference timeouts 0.2 s;
+#               --set overrides), run.duration s after its first state (docs/vehicle-bridge.md)
+#   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
+#               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
@@ -24,7 +30,7 @@
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_sim.sh: $*" >&2; echo "try: scripts/run_sim.sh --help" >&2; exit 2; }
 say() { echo "[run_sim] $*"; }
 
@@ -35,10 +41,17 @@ CONFIG=""
 OUT=""
 SETS=()
 RECORD=1
+PLANT=sim
+MAVLINK_URL=""
+MODE_SET=0
 while [ $# -gt 0 ]; do
     case "$1" in
-        --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; shift 2 ;;
-        --mode=*) MODE="${1#*=}"; shift ;;
+        --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; MODE_SET=1; shift 2 ;;
+        --mode=*) MODE="${1#*=}"; MODE_SET=1; shift ;;
+        --plant) [ $# -ge 2 ] || die_usage "--plant needs sim or mavlink"; PLANT="$2"; shift 2 ;;
+        --plant=*) PLANT="${1#*=}"; shift ;;
+        --mavlink-url) [ $# -ge 2 ] || die_usage "--mavlink-url needs a URL"; MAVLINK_URL="$2"; shift 2 ;;
+        --mavlink-url=*) MAVLINK_URL="${1#*=}"; shift ;;
         --duration) [ $# -ge 2 ] || die_usage "--duration needs a value"; DURATION="$2"; shift 2 ;;
         --duration=*) DURATION="${1#*=}"; shift ;;
         --config) [ $# -ge 2 ] || die_usage "--config needs a file"; CONFIG="$2"; shift 2 ;;
@@ -53,6 +66,12 @@ while [ $# -gt 0 ]; do
     esac
 done
 case "$MODE" in lockstep|realtime) ;; *) die_usage "--mode must be lockstep or realtime, got '$MODE'" ;; esac
+case "$PLANT" in sim|mavlink) ;; *) die_usage "--plant must be sim or mavlink, got '$PLANT'" ;; esac
+[ -n "$MAVLINK_URL" ] && [ "$PLANT" != mavlink ] && die_usage "--mavlink-url needs --plant mavlink"
+if [ "$PLANT" = mavlink ]; then  # a real vehicle has no simulated time
+    [ "$MODE_SET" = 1 ] && [ "$MODE" = lockstep ] && die_usage "--plant mavlink runs in realtime (a vehicle cannot be stepped)"
+    MODE=realtime
+fi
 if [ -n "$DURATION" ] && ! [[ "$DURATION" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]]; then
     die_usage "--duration must be a positive number of seconds, got '$DURATION'"
 fi
@@ -61,10 +80,10 @@ if [ -n "$CONFIG" ]; then
     CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
 fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do
-    [[ "$kv" =~ ^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+=.+$ ]] \
-        || die_usage "--set expects section.key=value, got '$kv'"
+    [[ "$kv" =~ ^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*=.+$ ]] \
+        || die_usage "--set expects KEY=VALUE (a configuration key such as controller.ks, or a node parameter such as state_timeout), got '$kv'"
 done
-[ -n "$OUT" ] || OUT="$REPO/runs/$(date -u +%Y%m%dT%H%M%SZ)-$MODE"
+[ -n "$OUT" ] || OUT="$REPO/runs/$(date -u +%Y%m%dT%H%M%SZ)-$MODE$([ "$PLANT" = mavlink ] && echo -mavlink)"
 mkdir -p "$OUT/logs" || { echo "run_sim.sh: cannot create $OUT" >&2; exit 2; }
 OUT="$(cd "$OUT" && pwd)"
 LOG_DIR="$OUT/logs"
@@ -189,6 +208,9 @@ label_of() { local i; for i in "${!NODE_PIDS[@]}"; do [ "${NODE_PIDS[$i]}" = "$1
 PARAMS=(-p "mode:=$MODE")
 [ -n "$CONFIG" ] && PARAMS+=(-p "config_file:=$CONFIG")
 [ -n "$DURATION" ] && PARAMS+=(-p "run.duration:=$DURATION")
+if [ "$PLANT" = mavlink ]; then  # defaults for a 50 Hz telemetry link (before --set, which overrides them)
+    PARAMS+=(-p run.control_rate_hz:=50.0 -p state_timeout:=0.2 -p reference_timeout:=0.2)
+fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
 say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
@@ -217,17 +239,53 @@ if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has e
     [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
     PARAMS+=(-p wait_for_recorder:=true)
 fi
+PLANT_LABEL=plant_node
 start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}"; }
-start_plant || exit 1
-PLANT_PID="${NODE_PIDS[-1]}"
+start_vehicle_bridge() {  # the bridge in the plant's place, then (local default) the emulator behind it
+    local url="$MAVLINK_URL" emulator_url="" port i
+    if [ -z "$url" ]; then
+        port="$(python -c 'import random, socket
+ports = list(range(14600, 14700)); random.shuffle(ports)
+for p in ports:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", p)); print(p); break
+    except OSError: pass
+    finally: s.close()')" || return 1
+        url="udpin:127.0.0.1:$port"
+    fi
+    [ "$url" = "udpin:127.0.0.1:${port:-14650}" ] && emulator_url="udpout:127.0.0.1:${port:-14650}"
+    PLANT_LABEL=vehicle_bridge
+    start_node vehicle_bridge affine_nh_sim vehicle_bridge --ros-args "${PARAMS[@]}" \
+        -p "mavlink.url:=$url" -p stop_at_duration:=true || return 1
+    PLANT_PID="${NODE_PIDS[-1]}"
+    for i in $(seq 1 300); do grep -q "MAVLink connection opened" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
+        group_alive "$PLANT_PID" || break; sleep 0.1; done
+    if [ -n "$emulator_url" ]; then
+        sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
+        setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
+            --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
+        NODE_PIDS+=("$!")
+        NODE_LABELS+=(vehicle_emulator)
+        say "started vehicle_emulator (pid $!): MAVLink $emulator_url, true state in $OUT/vehicle_emulator.jsonl"
+    else
+        say "no emulator: the bridge waits for the vehicle at $url"
+    fi
+}
+if [ "$PLANT" = mavlink ]; then
+    start_vehicle_bridge || exit 1
+else
+    start_plant || exit 1
+    PLANT_PID="${NODE_PIDS[-1]}"
+fi
 
 # Wait for the plant to finish the run (it exits 0 at run.duration); any other exit is a failure.
 shown=0
 show_progress() {  # the plant's new progress lines
     local n
-    n=$(wc -l <"$LOG_DIR/plant_node.log" 2>/dev/null || echo 0)
+    n=$(wc -l <"$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null || echo 0)
     if [ "$n" -gt "$shown" ]; then
-        sed -n "$((shown + 1)),${n}p" "$LOG_DIR/plant_node.log" | grep -E 't = |run complete|WARN|ERROR' \
+        sed -n "$((shown + 1)),${n}p" "$LOG_DIR/$PLANT_LABEL.log" | grep -E 't = |run complete|WARN|ERROR' \
             | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  plant: /'
         shown=$n
     fi
