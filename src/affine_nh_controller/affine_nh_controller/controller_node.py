@@ -163,7 +163,8 @@ class ControllerNode(Node):
         if self.state is None or self.reference is None:
             if time.monotonic() - self.last_waiting_status > 0.1:
                 self.last_waiting_status = time.monotonic()
-                missing = " and ".join(n for n, v in (("state", self.state), ("reference", self.reference)) if v is None)
+                missing = " and ".join(name for name, value in (("state", self.state), ("reference", self.reference))
+                                       if value is None)
                 self.publish_status(ControllerStatus.STATUS_WAITING, f"no {missing} received yet",
                                     stamp_ns=now_ns, state_stamp_ns=self.state_ns or 0)
             return

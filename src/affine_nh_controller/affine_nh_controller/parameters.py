@@ -116,7 +116,8 @@ def _ros_value(value: Any) -> Any:
     """A YAML value as something a ROS parameter can hold."""
     if isinstance(value, tuple):
         return list(value)
-    if isinstance(value, list) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+    numbers = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    if value and numbers:
         # a mixed [1, 0.5] list would be rejected by rclpy: make it all floats
         if any(isinstance(v, float) for v in value):
             return [float(v) for v in value]
@@ -144,7 +145,8 @@ def declare_node_parameter(node: Node, name: str, default: Any, description: str
         if not isinstance(value, float) or not math.isfinite(value):
             raise StartupError(f"parameter {name}: must be a finite number, got {value!r}")
         if low is not None and not (value >= low and (high is None or value <= high)):
-            raise StartupError(f"parameter {name}: must be in [{low}, {high if high is not None else 'inf'}], got {value!r}")
+            upper = high if high is not None else "inf"
+            raise StartupError(f"parameter {name}: must be in [{low}, {upper}], got {value!r}")
     if choices is not None and value not in tuple(choices):
         raise StartupError(f"parameter {name}: must be one of {', '.join(choices)}, got {value!r}")
     return value

@@ -19,8 +19,8 @@ import time
 import numpy as np
 from affine_nh_controller.conversions import NS_PER_S, ns_to_stamp, step_time_ns, tau_from_msg
 from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
-                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos, run_node,
-                                               sleep_until_phase)
+                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos,
+                                               run_node, sleep_until_phase)
 from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_core.config import build_model, build_plant
 from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
