@@ -56,7 +56,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--noise-yaw-rate", type=float, default=0.0, help="rad/s, std of yaw-rate noise")
     parser.add_argument("--seed", type=int, default=1, help="noise seed")
     parser.add_argument("--latency", type=float, default=0.0, help="s, telemetry delivery delay")
-    parser.add_argument("--thruster-time-constant", type=float, default=0.05, help="s, first-order lag")
+    parser.add_argument("--thruster-time-constant", type=float, default=0.02,
+                        help="s, first-order thruster lag (default 0.02; see docs/vehicle-bridge.md for its effect)")
     parser.add_argument("--command-timeout", type=float, default=1.0,
                         help="s without MANUAL_CONTROL -> thrust 0 (the autopilot's failsafe)")
     parser.add_argument("--start-disarmed", action="store_true",
