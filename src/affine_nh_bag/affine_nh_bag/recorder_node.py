@@ -104,6 +104,7 @@ class RecorderNode(Node):
         self._channel: list[int] = []
         self._subs = {}
         self._registered: list[bool] = []
+        self.timing: list[int | None] = [None, None]  # wall ns of the first take, of the last write
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._writer_error: BaseException | None = None
         self._thread = threading.Thread(target=self._write_loop, name='bag-writer', daemon=True)
@@ -158,14 +159,29 @@ class RecorderNode(Node):
         q, limit, received, lost, registered = (self._queue, self.queue_size, self.received, self.lost,
                                                 self._registered)
 
+        cell = []  # the subscription, once created
+        timing = self.timing
+
         def on_message(data, info, index=index):
             if not registered[index]:  # first message of a pre-subscribed topic: its QoS is known now
                 self._register(index, self.get_publishers_info_by_topic(name))
-            received[index] += 1
-            if q.qsize() >= limit:
-                lost[index] += 1
-                return
-            q.put((index, data, info['received_timestamp'] or time.time_ns(), info['source_timestamp']))
+            if timing[0] is None:
+                timing[0] = time.time_ns()
+            # This message, then whatever else is already waiting on this subscription (up to a
+            # bound): one executor round per burst instead of one per message.
+            handle, msg_type = cell[0].handle, cell[0].msg_type
+            for burst in range(256):
+                if burst:
+                    with handle:
+                        taken = handle.take_message(msg_type, True)
+                    if taken is None:
+                        return
+                    data, info = taken
+                received[index] += 1
+                if q.qsize() >= limit:
+                    lost[index] += 1
+                else:
+                    q.put((index, data, info['received_timestamp'] or time.time_ns(), info['source_timestamp']))
 
         def on_lost(event, index=index):
             lost[index] += event.total_count_change
@@ -185,6 +201,7 @@ class RecorderNode(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         self._subs[name] = self.create_subscription(
             msg_class, name, on_message, qos, raw=True, event_callbacks=events)
+        cell.append(self._subs[name])
         self.get_logger().info(
             f'subscribed to {name} [{type_name}] ({qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()}, {len(offers) if offers else "no"} publisher(s) yet)')
@@ -221,6 +238,7 @@ class RecorderNode(Node):
                 writer.write(self._channel[index], data, log_time,
                              source_time if publish_time is None else publish_time)
                 self.written[index] += 1
+                self.timing[1] = time.time_ns()
         except BaseException as exc:  # keep the error for the final report; stop writing
             self._writer_error = exc
             self.get_logger().error(f'bag writer failed: {type(exc).__name__}: {exc}')
@@ -244,6 +262,8 @@ class RecorderNode(Node):
             'affine_nh.written': json.dumps(dict(zip(self.topics, self.written))),
             'affine_nh.lost': json.dumps(dict(zip(self.topics, self.lost))),
             'affine_nh.queue_size': str(self.queue_size),
+            'affine_nh.first_take_ns': str(self.timing[0] or 0),
+            'affine_nh.last_write_ns': str(self.timing[1] or 0),
         }
 
     def finish(self) -> dict:
