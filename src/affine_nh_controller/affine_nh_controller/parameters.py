@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable
 
-from affine_nh_core.config import RunConfig, load_config
+from affine_nh_core.config import SECTIONS, RunConfig, load_config
 from affine_nh_core.errors import ConfigError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -174,6 +174,7 @@ class ConfigParameters:
         except ConfigError as exc:
             raise StartupError(f"parameter config_file ({path}): {exc}") from exc
         self.defaults: dict[str, Any] = base.to_flat_dict()
+        self._reject_unknown_keys()
         for key, default in self.defaults.items():
             try:
                 node.declare_parameter(key, _ros_value(default), _descriptor(key, default, key not in self.writable))
@@ -183,6 +184,16 @@ class ConfigParameters:
             self.config: RunConfig = RunConfig.from_flat_dict(self.flat_values(), scenario=base.scenario)
         except ConfigError as exc:
             raise StartupError(f"parameter {exc}") from exc
+
+    def _reject_unknown_keys(self) -> None:
+        """A -p / --params-file key in a configuration section that the core does not know (a typo such
+        as controller.kss) would be silently ignored by ROS: stop with the core's message instead."""
+        for name, override in getattr(self.node, "_parameter_overrides", {}).items():
+            if name.split(".", 1)[0] in SECTIONS and name not in self.defaults:
+                try:
+                    RunConfig.from_flat_dict({name: override.value})
+                except ConfigError as exc:
+                    raise StartupError(f"parameter {exc}") from exc
 
     def _explain(self, key: str, exc: Exception) -> str:
         """The core's reason for rejecting an override (rclpy's range check only says 'out of range')."""
