@@ -277,8 +277,11 @@ def test_bad_messages_rejected_last_good_state_kept(ros_process):
         def set_multiplier_long(msg):
             msg.multiplier = [0.0, 1.0]
 
+        def set_other_system(msg):
+            msg.system = "wheeled_robot"
+
         cases = [(set_q1_nan, "state.q[1]"), (set_z_dot_inf, "state.z_dot[0]"), (set_q_short, "state.q"),
-                 (set_multiplier_long, "state.multiplier")]
+                 (set_multiplier_long, "state.multiplier"), (set_other_system, "state.system")]
         for mutate, field in cases:
             last_good = plant.good_stamps[-1]
             plant.mutate = mutate
@@ -289,8 +292,12 @@ def test_bad_messages_rejected_last_good_state_kept(ros_process):
             last_good = plant.good_stamps[-1]
             during = probe.messages(CONTROL, time.monotonic() - 0.15)
             assert during, "the controller must keep running on the last good state"
+            # the controller keeps a good state it received (in realtime it reads the newest sample, so
+            # a good state overtaken by a bad one before it was read is not the one kept)
+            kept = {ns_of(m.state_stamp) for m in during}
+            assert len(kept) == 1 and kept <= set(plant.good_stamps), "tau must come from the last good state"
+            assert kept.pop() <= last_good
             for m in during:
-                assert ns_of(m.state_stamp) == last_good, "tau must come from the last good state"
                 assert all(math.isfinite(v) for v in m.tau)
             assert bad[0].e1 and all(math.isfinite(v) for v in bad[0].tau)
             plant.mutate = None

@@ -98,6 +98,8 @@ def state_from_msg(msg, model: ConstrainedModel) -> tuple[int, PlantState]:
     """ConstrainedState -> (stamp in ns, PlantState with t = stamp in s). Raises InvalidInputError."""
     n, m = model.n, model.m
     k = n - m
+    if msg.system and msg.system != model.name:
+        raise InvalidInputError(f"state.system: {msg.system!r}, but this node's model is {model.name!r}")
     stamp_ns = stamp_to_ns(msg.header.stamp)
     state = PlantState(
         t=ns_to_seconds(stamp_ns),
