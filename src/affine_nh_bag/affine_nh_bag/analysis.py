@@ -176,7 +176,11 @@ def read_rows(path) -> BagRows:
     for name, w in width.items():
         if arrays[name] is None:
             arrays[name] = np.full((K, w), np.nan)
-    ts = Timeseries(t=np.array(cols['t']), theta_hat=np.array(cols['theta_hat'], dtype=float),
+    t = np.array(cols['t'])
+    if rows and rows[0][0] > 100_000_000 * 1_000_000_000:  # wall-clock stamps (a realtime run)
+        t = np.array([(stamp - rows[0][0]) * 1e-9 for stamp, _ in rows])
+        notes.append('stamps are wall-clock time: t is measured from the first row')
+    ts = Timeseries(t=t, theta_hat=np.array(cols['theta_hat'], dtype=float),
                     meta=meta, **{k: v for k, v in arrays.items()})
     run_info = {}
     try:
