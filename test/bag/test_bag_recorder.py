@@ -180,3 +180,29 @@ def test_recorder_never_overwrites(ros_process, tmp_path):
     assert rec.wait(timeout=30) == 2
     assert f'{bag}: already exists' in rec.output() and 'Traceback' not in rec.output()
     assert [p.name for p in bag.iterdir()] == ['keep.txt']
+
+
+def test_queue_overflow_is_counted_and_reported(ros_process, tmp_path):
+    """A writer queue too small on purpose: every message is either written or counted lost."""
+    bag = tmp_path / 'overflow'
+    rec = start_recorder(ros_process, bag, 'queue_size:=3', 'status_period:=0.2')
+    pub = ros_process.python(PUBLISHER, '/affine_nh/state', 'state', '0', '5000', '--depth', '5000')
+    assert published_count(pub, '/affine_nh/state', timeout=60) == 5000
+    import time
+    time.sleep(1.5)
+    assert rec.stop() == 0
+    meta = metadata(bag)
+    custom = meta['custom_data']
+    received = json.loads(custom['affine_nh.received'])['/affine_nh/state']
+    written = json.loads(custom['affine_nh.written'])['/affine_nh/state']
+    lost = json.loads(custom['affine_nh.lost'])['/affine_nh/state']
+    print(f'queue_size 3: received {received}, written {written}, lost {lost}')
+    assert received == 5000 and written + lost == received and lost > 0
+    counts = {t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']}
+    assert counts['/affine_nh/state'] == written
+    info = bag_sh('info', bag)
+    assert f'lost {lost}' in info.stdout
+    statuses = [m[2] for m in read_with_mcap(bag / 'overflow_0.mcap')['/affine_nh/recorder_status']]
+    last = statuses[-1]
+    assert '/affine_nh/state' in last.topics
+    assert last.lost[list(last.topics).index('/affine_nh/state')] > 0  # RecorderStatus reported it live
