@@ -5,7 +5,7 @@
 # size per recorded second of the paper run (run_sim.sh, lock-step).
 #   scripts/bench_bag.sh            full: 20000 messages per trial, the 20 s paper run
 #   scripts/bench_bag.sh --short    smoke test: 2000 messages, 2 s of the paper run
-#   scripts/bench_bag.sh --messages N
+#   scripts/bench_bag.sh --messages N --work DIR   (bags and logs go to DIR; default a new /tmp dir)
 # Uses ROS_DOMAIN_ID if set (else 30). Exit 0 when nothing was dropped, 1 otherwise.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -244,6 +244,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='bench_bag.sh')
     p.add_argument('--short', action='store_true', help='smoke test: few messages, a 2 s paper run')
     p.add_argument('--messages', type=int, help='messages per throughput trial (default 20000; short 2000)')
+    p.add_argument('--work', help='directory for the bags and logs (default: a new temporary directory)')
     p.add_argument('--publish', type=int, help=argparse.SUPPRESS)
     p.add_argument('--baseline-recorder', nargs=2, metavar=('BAG', 'N'), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -254,7 +255,8 @@ def main(argv=None) -> int:
         run_baseline_recorder(a.baseline_recorder[0], int(a.baseline_recorder[1]))
         return 0
     n = a.messages or (2000 if a.short else 20000)
-    work = Path(tempfile.mkdtemp(prefix='affine_nh_bench_bag_'))
+    work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix='affine_nh_bench_bag_'))
+    work.mkdir(parents=True, exist_ok=True)
     print(f'[bench_bag] {n} ConstrainedState messages per trial, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
           f'work dir {work}')
     results = [measure('ours', n, work), measure('baseline', n, work)]
