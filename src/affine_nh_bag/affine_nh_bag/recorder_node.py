@@ -312,7 +312,13 @@ def main(args=None) -> None:
             break
     executor.shutdown(timeout_sec=2.0)
     spinner.join(timeout=2.0)
-    info = node.finish()['rosbag2_bagfile_information']
+    try:
+        info = node.finish()['rosbag2_bagfile_information']
+    except (OSError, BagError) as exc:  # e.g. the disk filled up: the complete chunks are on disk
+        print(f'recorder_node: error: cannot finalise {node.writer.path}: {exc}; '
+              f'`scripts/bag.sh repair {node.writer.path}` recovers the complete chunks', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(1)
     lost = sum(node.lost)
     node.get_logger().info(
         f'bag finalised ({received_signal[0] if received_signal else "writer error"}): '
