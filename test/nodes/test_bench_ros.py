@@ -1,0 +1,30 @@
+"""scripts/bench_ros.sh in its short mode: it runs end to end and prints every figure with its baseline
+(no speed is asserted: the figures are the lead's to judge on a quiet machine)."""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_bench_ros_short_mode_prints_its_figures(ros_domain, tmp_path):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
+    proc = subprocess.run([str(REPO / "scripts" / "bench_ros.sh"), "--duration", "2", "--lockstep-duration", "1",
+                           "--round-trips", "300", "--out", str(tmp_path)], env=env, capture_output=True, text=True,
+                          timeout=300, start_new_session=True)
+    out = proc.stdout + proc.stderr
+    print(proc.stdout)
+    assert proc.returncode == 0, out
+    assert re.search(r"\[baseline\] empty rclpy timer at 1 kHz .*% > 1\.5 ms; p50 [0-9.]+ ms", out), out
+    assert re.search(r"\[baseline\] publish -> echo process -> receive .*p99 [0-9.]+ ms", out), out
+    assert re.search(r"\[realtime\] 1 kHz for 2 s: \d+ control periods .*% longer than 1\.5 ms", out), out
+    assert re.search(r"\[realtime\] state-to-command latency at the plant \(\d+ commands\): p50 [0-9.]+ ms", out), out
+    assert re.search(r"\[lockstep\] 1 kHz, 1 s simulated in [0-9.]+ s wall: [0-9.]+ simulated s per wall s", out), out
+    assert "ROS/offline" in out and "ROS/bound" in out
