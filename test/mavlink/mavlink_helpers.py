@@ -111,7 +111,12 @@ class Probe:
             if value:
                 return value
             time.sleep(poll)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        counts = {topic: len(messages) for topic, messages in self.messages.items()}
+        statuses = {}
+        for _, msg in self.messages.get("controller_status", []):
+            statuses[msg.status] = statuses.get(msg.status, 0) + 1
+        raise AssertionError(f"timed out after {timeout} s waiting for {what} (messages so far {counts}, "
+                             f"controller statuses {statuses})")
 
     def close(self) -> None:
         self.running = False

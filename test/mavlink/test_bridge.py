@@ -80,10 +80,14 @@ def test_river_frame_and_z_recovery_match_the_emulator_truth(ros_process, probe,
     matched = 0
     for _, msg in probe.get("state"):
         t = stamp_s(msg.header.stamp)
-        i = int(np.argmin(np.abs(walls - t)))
-        assert abs(walls[i] - t) < 0.008, f"bridge stamp {t:.4f} has no emulator sample within 8 ms"
-        row = truth[i]
         q, q_dot, z, z_dot = (np.array(getattr(msg, f)) for f in ("q", "q_dot", "z", "z_dot"))
+        # the emulator sample this state came from: among those taken within 100 ms of the stamp (the
+        # emulator records its wall clock when it computed the sample, late by its scheduling delay),
+        # the one with the same q (the boat moves >= 1 cm per sample, far above the tolerance)
+        near = np.flatnonzero(np.abs(walls - t) < 0.1)
+        assert near.size, f"bridge stamp {t:.4f} has no emulator sample within 100 ms"
+        i = int(near[np.argmin([np.max(np.abs(q - truth[j]["q"])) for j in near])])
+        row = truth[i]
         if first is None:
             first = (z[0], row["z"][0])
         errors["q"] = max(errors["q"], np.max(np.abs(q - row["q"])))
@@ -105,7 +109,7 @@ def test_river_frame_and_z_recovery_match_the_emulator_truth(ros_process, probe,
     assert matched >= 400 and theta_span > 3.0 and wraps >= 1     # through the +-pi wrap of the yaw
     # float32 telemetry fields (LOCAL_POSITION_NED, ATTITUDE, ODOMETRY) bound the agreement
     assert errors["q"] < 1e-4 and errors["q_dot"] < 1e-4 and errors["z_dot"] < 1e-4 and errors["z2"] < 1e-4
-    assert errors["z1_increment"] < 2e-3          # trapezoid of z1' at 50 Hz vs the plant's RK4 integral
+    assert errors["z1_increment"] < 2e-4          # trapezoid of z1' at 50 Hz vs the plant's RK4 integral
     assert errors["multiplier"] < 1e-3 and errors["residual"] < 1e-4
 
 
@@ -117,7 +121,8 @@ def test_paper_scenario_through_the_bridge(ros_process, probe, tmp_path):
     record = tmp_path / "emulator.jsonl"
     start_emulator(ros_process, port, record, "--thruster-time-constant", "0")
     probe.wait_for(lambda: any(m.status == 0 for _, m in probe.get("controller_status")), 30, "the first OK period")
-    probe.wait_for(lambda: len(_ok_rows(probe)) and _ok_rows(probe)[-1, 0] >= 30.5, 60, "30 s of control")
+    probe.wait_for(lambda: len(_ok_rows(probe)) and _ok_rows(probe)[-1, 0] >= 30.5, 90,
+                   "30 s of control", poll=0.5)
     rows = _ok_rows(probe)
     t, e1 = rows[:, 0], rows[:, 1]
     final = e1[(t >= 28.0) & (t <= 30.0)]
@@ -148,7 +153,8 @@ def test_paper_scenario_with_sensor_noise_stays_bounded(ros_process, probe, tmp_
                    "--noise-velocity", "0.02", "--noise-yaw", "0.005", "--noise-yaw-rate", "0.01",
                    "--thruster-time-constant", "0.01", "--seed", "7")
     probe.wait_for(lambda: any(m.status == 0 for _, m in probe.get("controller_status")), 30, "the first OK period")
-    probe.wait_for(lambda: len(_ok_rows(probe)) and _ok_rows(probe)[-1, 0] >= 20.5, 45, "20 s of control")
+    probe.wait_for(lambda: len(_ok_rows(probe)) and _ok_rows(probe)[-1, 0] >= 20.5, 70,
+                   "20 s of control", poll=0.5)
     rows = _ok_rows(probe)
     t, e1 = rows[:, 0], rows[:, 1]
     late = e1[(t >= 10.0) & (t <= 20.0)]

@@ -240,6 +240,12 @@ class MavlinkVehicleBridge:
             self.z_recovery.restart()
             self.log("warn", f"vehicle time jumped (now {vehicle_sample.t_vehicle:.3f} s): clock re-anchored, "
                              f"z integral restarted from its last value")
+        gap = None if self.z_recovery.t is None else vehicle_sample.t_vehicle - self.z_recovery.t
+        if gap is not None and gap > self.settings.telemetry_timeout:
+            # samples were missing for longer than the link timeout: do not integrate across the gap
+            self.log("warn", f"telemetry gap of {gap:.3f} s (vehicle time): z integral "
+                             f"continues from its last value, the distance travelled in the gap is not observed")
+            self.z_recovery.restart()
         self.last_raw = (stamp, vehicle_sample)
         self.monitor.telemetry(now)
         self.link_up(now)
@@ -257,7 +263,8 @@ class MavlinkVehicleBridge:
         if self.theta_previous is not None:
             q[2] = unwrap_near(q[2], self.theta_previous)   # theta is continuous, yaw is wrapped
         self.theta_previous = q[2]
-        z, z_dot = self.z_recovery.update(stamp, q, q_dot)
+        # integrate over vehicle time (the stamps carry the clock-offset estimate, which moves)
+        z, z_dot = self.z_recovery.update(raw.t_vehicle, q, q_dot)
         residual = constraint_residual(self.model, q, q_dot)
         multiplier = multiplier_estimate(self.model, q, z_dot, self.tau_applied)
         return BridgeSample(stamp, q, q_dot, z, z_dot, multiplier, residual, raw)
@@ -275,9 +282,7 @@ class MavlinkVehicleBridge:
         if change:
             self.log("info" if self.monitor.up else "warn", change + ("" if self.monitor.up else
                      ": state publication and commands stopped"))
-            if self.monitor.up:
-                self.z_recovery.restart()      # no integration across the gap
-            else:
+            if not self.monitor.up:
                 self.limiter.reset()
                 self.tau_applied[:] = 0.0
         return self.monitor.up

@@ -292,7 +292,7 @@ class VehicleEmulator:
                     readable = select.select(sockets, [], [], target - now)[0] if sockets else time.sleep(target - now)
                     now = time.monotonic()
                     if readable:
-                        self.physics(time.time(), max(0.0, (now - start) - self.sim_time))
+                        self.physics(time.time(), max(0.0, min(now - start, self.tick * self.dt) - self.sim_time))
                         self.receive(time.time())
                 self.physics(time.time(), max(0.0, self.tick * self.dt - self.sim_time))
                 wall = time.time()
