@@ -395,3 +395,37 @@ def test_url_that_cannot_be_opened(ros_process, probe, url, expected):
     assert bridge.running and not status.link_up and expected in status.detail
     assert "Traceback" not in bridge.output()
     assert bridge.output().count(expected) == 1      # said once, retried quietly
+
+
+@pytest.mark.parametrize("command_message", ["manual_control", "rc_override"])
+def test_tau_reaches_the_thrusters(ros_process, probe, tmp_path, command_message):
+    """ControlInput tau -> allocation -> MANUAL_CONTROL or RC_CHANNELS_OVERRIDE -> the emulator's mixer:
+    the emulated vessel's thruster commands and tau are the ones the allocation predicts."""
+    from affine_nh_msgs.msg import ControlInput
+    port = free_udp_port()
+    ros_process("affine_nh_sim", "vehicle_bridge", *bridge_args(port, "-p", f"mavlink.command_message:={command_message}")) \
+        .wait_for_output("MAVLink connection opened", timeout=60)
+    record = tmp_path / "emulator.jsonl"
+    emulator = start_emulator(ros_process, port, record, "--thruster-time-constant", "0", "--vehicle-set",
+                              "vehicle.thrust_curve=quadratic")
+    probe.wait_for(lambda: probe.get("state"), 20, "states")
+    publisher = probe.publisher("control_input", ControlInput)
+    message = ControlInput()
+    message.tau = [2.0, 0.3]
+    for _ in range(75):
+        publisher.publish(message)
+        time.sleep(0.02)
+    emulator.stop()
+    rows = read_record(record)
+    applied = [r for r in rows if r["event"] == "state" and not r["held"]][-10:]
+    counts = [r for r in rows if r["event"] == "summary"][-1]["counts"]
+    # the bridge's thrust curve defaults to linear: the emulator is told quadratic, so this also checks
+    # that the vessel, not the bridge, applies its own curve: u from the linear inverse, T = 10 u |u|
+    u_expected = np.array([0.5, 1.5]) / 10.0            # T_p = 0.5 N, T_s = 1.5 N (see the bad-input test)
+    log(f"{command_message}: emulator received {counts}; last u {applied[-1]['u']}, tau {applied[-1]['tau']}")
+    assert counts.get("MANUAL_CONTROL" if command_message == "manual_control" else "RC_CHANNELS_OVERRIDE", 0) > 30
+    resolution = 1e-3 if command_message == "manual_control" else 2e-3     # int16 x, r / PWM microseconds
+    np.testing.assert_allclose(applied[-1]["u"], u_expected, atol=resolution)
+    thrust = 10.0 * u_expected * np.abs(u_expected)
+    np.testing.assert_allclose(applied[-1]["thrust"], thrust, atol=0.05)
+    assert all(r["held"] is False for r in applied)
