@@ -5,6 +5,7 @@ with `--ros-args -r __ns:=/other`); /clock is absolute. QoS follows docs/archite
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from typing import Callable
@@ -12,7 +13,8 @@ from typing import Callable
 import rclpy
 from affine_nh_core.errors import AffineNHError
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -50,13 +52,90 @@ def input_qos(mode: str) -> QoSProfile:
     return LATEST_QOS if mode == "realtime" else DATA_QOS
 
 
-def make_executor():
-    """A SingleThreadedExecutor: callbacks of a node never overlap, so no locks are needed.
+class LeanExecutor(Executor):
+    """A single-threaded executor for one node with a fixed set of entities, doing per wait only what it must.
 
-    rclpy.experimental.EventsExecutor (rclpy 7.1.6 wheels) was measured here to busy-poll a whole
-    core even with nothing to do and to ignore SIGINT, so it is not used.
+    rclpy's SingleThreadedExecutor rebuilds its entity lists, a context stack and a new wait set and
+    runs each callback as a Task through a generator on every wait: measured here as about half of a
+    node's CPU per lock-step period. This one keeps the node's subscriptions, timers and services
+    in lists (rebuilt only when the node wakes the executor, i.e. an entity was created or
+    destroyed), reuses one wait set, and calls the callbacks directly. Callbacks never overlap, as
+    with the SingleThreadedExecutor. Not handled: clients, coroutine callbacks, tasks and waitables
+    (the QoS event handlers of publishers and subscriptions: an incompatible-QoS notice is not
+    logged); the nodes of this suite use none of them.
     """
-    return SingleThreadedExecutor()
+
+    def __init__(self):
+        super().__init__()
+        self._stale = True
+
+    def wake(self) -> None:
+        self._stale = True            # an entity was added or removed: rebuild before the next wait
+        super().wake()
+
+    def _rebuild(self) -> None:
+        self._stale = False
+        node = next(iter(self._nodes))
+        self._subs = list(node.subscriptions)
+        self._timers = list(node.timers)
+        self._services = list(node.services)
+        self._guards = [self._guard, self._sigint_gc]
+        self._wait_set = _rclpy.WaitSet(len(self._subs), len(self._guards), len(self._timers), 0,
+                                        len(self._services), 0, self._context.handle)
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        if len(self._nodes) != 1:
+            raise RuntimeError("LeanExecutor runs exactly one node")
+        if self._stale:
+            self._rebuild()
+        ws = self._wait_set
+        ws.clear_entities()
+        for sub in self._subs:
+            ws.add_subscription(sub.handle)
+        for tmr in self._timers:
+            ws.add_timer(tmr.handle)
+        for srv in self._services:
+            ws.add_service(srv.handle)
+        for gc in self._guards:
+            ws.add_guard_condition(gc.handle)
+        ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        for i, tmr in enumerate(self._timers):
+            if ws.is_ready("timer", i) and tmr.handle.is_timer_ready():
+                tmr.handle.call_timer()
+                tmr.callback()
+                if self._stale:
+                    return            # the callback created or destroyed an entity: the rest waits
+        for i, sub in enumerate(self._subs):
+            if ws.is_ready("subscription", i):
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is not None:
+                    sub.callback(taken[0])
+                if self._stale:
+                    return
+        for i, srv in enumerate(self._services):
+            if ws.is_ready("service", i):
+                request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                if header is not None:
+                    srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+                if self._stale:
+                    return
+
+    def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
+        self.spin_once(timeout_sec if isinstance(timeout_sec, (int, float)) else None)
+
+
+def make_executor():
+    """The LeanExecutor (see there); AFFINE_NH_EXECUTOR=single selects rclpy's SingleThreadedExecutor.
+
+    rclpy.experimental.EventsExecutor (rclpy 7.1.6 wheels) was measured here to busy-poll (about a
+    third of a core per node in a lock-step run) and not to return from spin() on SIGINT, so it is
+    not used.
+    """
+    if os.environ.get("AFFINE_NH_EXECUTOR", "lean") == "single":
+        return SingleThreadedExecutor()
+    return LeanExecutor()
 
 
 def run_node(node_class: Callable[[], Node], args=None) -> int:
