@@ -42,6 +42,7 @@ _EMPTY = to_msg_array(())
 
 class ControllerNode(Node):
     NODE_NAME = "controller_node"
+    MAX_REFERENCES = 256      # lockstep: references held by stamp (trajectory_node sends 64 ahead)
 
     def __init__(self):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
@@ -133,8 +134,8 @@ class ControllerNode(Node):
             return
         self.invalid.pop("reference", None)
         if self.mode == "lockstep":
-            self.references[stamp_ns] = sample
-            if len(self.references) > 64:           # no state is coming for these: keep the newest
+            self.references[stamp_ns] = sample      # published up to 64 periods ahead of the state
+            if len(self.references) > self.MAX_REFERENCES:   # no state is coming for these: keep the newest
                 del self.references[min(self.references)]
             self.lockstep_step()
         else:
@@ -149,11 +150,9 @@ class ControllerNode(Node):
         """Compute once for the state stamp t_k as soon as the reference for t_k is there too."""
         if self.state is None or self.state_ns == self.last_computed_ns:
             return
-        reference = self.references.get(self.state_ns)
+        reference = self.references.pop(self.state_ns, None)
         if reference is None:
             return
-        for stamp in [s for s in self.references if s < self.state_ns]:
-            del self.references[stamp]
         self.last_computed_ns = self.state_ns
         self.compute(self.state, reference, now_ns=self.state_ns, reference_ns=self.state_ns)
 

@@ -4,8 +4,8 @@ Also publishes the desired configuration path q_d (eq. 7 integrated along z_d, f
 reference.q_d0) once as nav_msgs/Path on `desired_path` (transient local, for viewers), and
 fills Reference.q_d with it.
 
-mode:=lockstep (default)  on /clock at t_k publishes the Reference for t_k (if not sent yet) and
-    the one for t_{k+1}, so that the controller already holds it when the state t_{k+1} comes.
+mode:=lockstep (default)  on /clock at t_k makes sure the References for t_k ... t_{k+64} are
+    published (in bursts of 32), so that the controller already holds the reference when a state comes.
 mode:=realtime  a timer at publish_rate_hz publishes the sample t_k = k Ts nearest to now - t0
     (stamped t0 + t_k), where t0 is the stamp of the first state received (so the reference starts
     with the plant; start_on_first_state:=false starts it when the node starts).
@@ -30,6 +30,8 @@ from .parameters import ConfigParameters, declare_node_parameter
 
 class TrajectoryNode(Node):
     NODE_NAME = "trajectory_node"
+    #: lockstep: references published this many periods ahead of /clock (below the reference QoS depth)
+    LOCKSTEP_LEAD = 64
 
     def __init__(self):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
@@ -86,14 +88,21 @@ class TrajectoryNode(Node):
 
     # ---- lockstep ---------------------------------------------------------------------------
     def on_clock(self, msg: Clock) -> None:
+        """Keep the references for t_k ... t_(k+LOCKSTEP_LEAD) published, in bursts of half the lead.
+
+        Off the loop's critical path: the controller holds each reference before its state comes,
+        and back-to-back publications cost a fraction of one per period.
+        """
         k = step_index(stamp_to_ns(msg.clock), self.rate_hz)
-        repeated = k <= self.last_clock_k          # the plant re-published: send again
+        repeated = k <= self.last_clock_k          # the plant re-published: send the window again
         self.last_clock_k = max(k, self.last_clock_k)
-        if repeated or k > self.published_k:
-            self.publish_k(k, step_time_ns(k, self.rate_hz))
-        if k + 1 < self.samples and (repeated or k + 1 > self.published_k):
-            self.publish_k(k + 1, step_time_ns(k + 1, self.rate_hz))
-        self.published_k = max(self.published_k, k + 1 if k + 1 < self.samples else k)
+        if not repeated and self.published_k - k >= self.LOCKSTEP_LEAD // 2:
+            return
+        first = k if repeated else max(k, self.published_k + 1)
+        last = min(k + self.LOCKSTEP_LEAD, self.samples - 1)
+        for j in range(first, max(last, k) + 1):
+            self.publish_k(j, step_time_ns(j, self.rate_hz))
+        self.published_k = max(self.published_k, last, k)
 
     # ---- realtime ---------------------------------------------------------------------------
     def on_first_state(self, msg: ConstrainedState) -> None:
