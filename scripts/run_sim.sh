@@ -263,7 +263,9 @@ for p in ports:
         group_alive "$PLANT_PID" || break; sleep 0.1; done
     if [ -n "$emulator_url" ]; then
         sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
+        # telemetry at phase 0.3 of its period: 4 ms before the controller's timer (timer_phase 0.5)
         setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
+            --telemetry-phase 0.3 \
             --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
         NODE_PIDS+=("$!")
         NODE_LABELS+=(vehicle_emulator)

@@ -48,6 +48,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--telemetry-rate", type=float, default=50.0, help="Hz (default 50)")
     parser.add_argument("--physics-rate", type=float, default=200.0,
                         help="Hz of the plant steps (a multiple of the telemetry rate; default 200)")
+    parser.add_argument("--telemetry-phase", type=float, default=0.0,
+                        help="samples at this fraction of the telemetry period past the wall-clock grid "
+                             "(default 0, like plant_node; a controller_node timer fires at timer_phase)")
     parser.add_argument("--telemetry", choices=("local_position", "odometry"), default="local_position",
                         help="LOCAL_POSITION_NED + ATTITUDE (default) or ODOMETRY")
     parser.add_argument("--noise-position", type=float, default=0.0, help="m, std of north/east noise")
@@ -267,11 +270,13 @@ class VehicleEmulator:
                  f"{'holding at q0 until the first command' if self.held else 'free'}")
         self.thrust = np.zeros(2)
         self.tau = np.zeros(2)
-        # Telemetry samples on the wall-clock grid of its period (phase 0), like plant_node in
-        # realtime mode, so that a controller with timer_phase > 0 sees each sample at a fixed delay.
+        # Telemetry samples on the wall-clock grid of its period (at --telemetry-phase, default 0, like
+        # plant_node in realtime mode), so that a controller timer at timer_phase sees each sample at a
+        # fixed delay of (timer_phase - telemetry_phase) periods.
         period = 1.0 / self.args.telemetry_rate
         wall = time.time()
-        time.sleep((period - wall % period) % period)
+        offset = (self.args.telemetry_phase % 1.0) * period
+        time.sleep((offset - wall % period) % period)
         start = time.monotonic()
         next_heartbeat = 0.0
         stop = {"now": False}
