@@ -194,6 +194,10 @@ on_signal() {
     stop_nodes
     stop_recorder
     say "stopped; logs in $LOG_DIR"
+    if [ "$RECORD" = 1 ] && [ -d "$OUT/bag" ]; then
+        grep -hE "bag finalised" "$LOG_DIR/recorder_node.log" 2>/dev/null | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
+        say "bag of the run so far: $OUT/bag   (plot it: scripts/analyze.sh $OUT/bag)"
+    fi
     [ "$1" = INT ] && exit 130
     exit 143
 }
