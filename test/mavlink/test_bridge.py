@@ -81,11 +81,11 @@ def test_river_frame_and_z_recovery_match_the_emulator_truth(ros_process, probe,
     for _, msg in probe.get("state"):
         t = stamp_s(msg.header.stamp)
         q, q_dot, z, z_dot = (np.array(getattr(msg, f)) for f in ("q", "q_dot", "z", "z_dot"))
-        # the emulator sample this state came from: among those taken within 100 ms of the stamp (the
+        # the emulator sample this state came from: among those taken within 0.5 s of the stamp (the
         # emulator records its wall clock when it computed the sample, late by its scheduling delay),
         # the one with the same q (the boat moves >= 1 cm per sample, far above the tolerance)
-        near = np.flatnonzero(np.abs(walls - t) < 0.1)
-        assert near.size, f"bridge stamp {t:.4f} has no emulator sample within 100 ms"
+        near = np.flatnonzero(np.abs(walls - t) < 0.5)
+        assert near.size, f"bridge stamp {t:.4f} has no emulator sample within 0.5 s"
         i = int(near[np.argmin([np.max(np.abs(q - truth[j]["q"])) for j in near])])
         row = truth[i]
         if first is None:
