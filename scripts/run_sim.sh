@@ -3,6 +3,7 @@
 #
 #   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
 #                      [--set KEY=VALUE ...] [--no-record] [--plant sim|mavlink] [--mavlink-url URL]
+#                      [--scheduling auto|off]
 #
 #   --mode      lockstep (default): simulated time, every control period completes
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
@@ -18,6 +19,10 @@
 #   --plant     sim (default): plant_node; mavlink: the MAVLink vehicle bridge stands in its place
 #               (realtime, controller at 50 Hz = the telemetry rate, state/reference timeouts 0.2 s;
 #               --set overrides), run.duration s after its first state (docs/vehicle-bridge.md)
+#   --scheduling auto (default): in realtime mode with the simulated plant, run the nodes under
+#               SCHED_FIFO (controller and plant priority 80, trajectory 70) with the controller
+#               pinned to the last CPU and the others to the rest, when permitted (root or
+#               CAP_SYS_NICE; otherwise it says so and runs normally); off: normal scheduling
 #   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
 #               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
@@ -44,6 +49,7 @@ RECORD=1
 PLANT=sim
 MAVLINK_URL=""
 MODE_SET=0
+SCHEDULING=auto
 while [ $# -gt 0 ]; do
     case "$1" in
         --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; MODE_SET=1; shift 2 ;;
@@ -61,12 +67,15 @@ while [ $# -gt 0 ]; do
         --set) [ $# -ge 2 ] || die_usage "--set needs KEY=VALUE"; SETS+=("$2"); shift 2 ;;
         --set=*) SETS+=("${1#*=}"); shift ;;
         --no-record) RECORD=0; shift ;;
+        --scheduling) [ $# -ge 2 ] || die_usage "--scheduling needs auto or off"; SCHEDULING="$2"; shift 2 ;;
+        --scheduling=*) SCHEDULING="${1#*=}"; shift ;;
         -h|--help) usage; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
     esac
 done
 case "$MODE" in lockstep|realtime) ;; *) die_usage "--mode must be lockstep or realtime, got '$MODE'" ;; esac
 case "$PLANT" in sim|mavlink) ;; *) die_usage "--plant must be sim or mavlink, got '$PLANT'" ;; esac
+case "$SCHEDULING" in auto|off) ;; *) die_usage "--scheduling must be auto or off, got '$SCHEDULING'" ;; esac
 [ -n "$MAVLINK_URL" ] && [ "$PLANT" != mavlink ] && die_usage "--mavlink-url needs --plant mavlink"
 if [ "$PLANT" = mavlink ]; then  # a real vehicle has no simulated time
     [ "$MODE_SET" = 1 ] && [ "$MODE" = lockstep ] && die_usage "--plant mavlink runs in realtime (a vehicle cannot be stepped)"
@@ -99,6 +108,33 @@ if ! env_ok; then
     bash "$REPO/scripts/setup.sh" || { echo "run_sim.sh: scripts/setup.sh failed" >&2; exit 1; }
     env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; exit 1; }
 fi
+# Check --config and the configuration keys of --set (plant.*, controller.*, reference.*, run.*)
+# with affine_nh_core before any node starts: ROS would silently ignore a misspelt parameter.
+# mavlink.* / vehicle.* and undotted names (state_timeout, ...) are node parameters, checked by the nodes.
+python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' || exit 2
+import sys
+from affine_nh_core.config import SECTIONS, ConfigError, load_config
+config, duration, default_config, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+overrides, scenario = {}, None
+for kv in sets:
+    key, value = kv.split("=", 1)
+    head = key.split(".", 1)[0]
+    if key == "scenario":
+        scenario = value
+    elif key == "config_file":
+        config = value
+    elif "." in key and head in SECTIONS:
+        overrides[key] = value
+    elif "." in key and head not in ("mavlink", "vehicle"):
+        sys.exit(f"run_sim.sh: --set {kv}: unknown section '{head}' (configuration sections: "
+                 f"{', '.join(SECTIONS)}; node parameters: mavlink.*, vehicle.* or undotted names such as state_timeout)")
+if duration:
+    overrides["run.duration"] = duration
+try:
+    load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+except ConfigError as exc:
+    sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
+PYEOF
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0
@@ -230,8 +266,30 @@ if [ "$RECORD" = 1 ]; then
         || { echo "run_sim.sh: recorder_node did not start; last lines of $LOG_DIR/recorder_node.log:" >&2
              tail -n 15 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&2; exit 1; }
 fi
-start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" || exit 1
-start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" || exit 1
+# real-time scheduling (node_support.apply_scheduling): realtime mode, simulated plant, when permitted
+SCHED=0
+if [ "$SCHEDULING" = auto ] && [ "$MODE" = realtime ] && [ "$PLANT" = sim ]; then
+    if why=$(python -c 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))' 2>&1); then
+        SCHED=1
+        CPUS=$(python -c 'import os; print(",".join(map(str, sorted(os.sched_getaffinity(0)))))')
+        LAST_CPU="${CPUS##*,}"; OTHER_CPUS="${CPUS%,*}"
+        say "scheduling: SCHED_FIFO (controller, plant 80; trajectory 70); controller on CPU $LAST_CPU, the others on CPU(s) $OTHER_CPUS"
+    else
+        say "scheduling: normal (SCHED_FIFO not permitted here: ${why##*$'\n'})"
+    fi
+fi
+sched_args() {  # sched_args NODE: the scheduling parameters of that node (none when SCHED=0)
+    [ "$SCHED" = 1 ] || return 0
+    local priority=80 cpus="$OTHER_CPUS"
+    [ "$1" = trajectory_node ] && priority=70
+    [ "$1" = controller_node ] && cpus="$LAST_CPU"
+    [ "$CPUS" = "$LAST_CPU" ] && cpus=""     # one CPU: no pinning
+    echo "-p realtime_priority:=$priority${cpus:+ -p cpu_affinity:=$cpus}"
+}
+# shellcheck disable=SC2046  # sched_args prints words without spaces inside them
+start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
+# shellcheck disable=SC2046
+start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" $(sched_args trajectory_node) || exit 1
 if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
     for i in $(seq 1 600); do
         n=0; for t in control_input controller_status reference; do
@@ -244,7 +302,8 @@ if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has e
     PARAMS+=(-p wait_for_recorder:=true)
 fi
 PLANT_LABEL=plant_node
-start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}"; }
+# shellcheck disable=SC2046
+start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}" $(sched_args plant_node); }
 start_vehicle_bridge() {  # the bridge in the plant's place, then (local default) the emulator behind it
     local url="$MAVLINK_URL" emulator_url="" port i
     if [ -z "$url" ]; then
@@ -332,7 +391,8 @@ if [ "$RECORD" = 1 ]; then
     fi
     grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
     say "analysing the bag (scripts/analyze.sh)"
-    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} >/dev/null 2>"$LOG_DIR/analyze.log" \
+    SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done
+    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
         || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&2; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&2; exit 1; }
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"
