@@ -111,7 +111,8 @@ fi
 # Check --config and the configuration keys of --set (plant.*, controller.*, reference.*, run.*)
 # with affine_nh_core before any node starts: ROS would silently ignore a misspelt parameter.
 # mavlink.* / vehicle.* and undotted names (state_timeout, ...) are node parameters, checked by the nodes.
-python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' || exit 2
+python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+    || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import sys
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
 config, duration, default_config, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
