@@ -1,0 +1,63 @@
+"""scripts/run_sim.sh as a user meets it: bad --set/--config rejected before any node starts, and
+Ctrl-C during a recorded run leaves a finalised, readable bag and no process behind."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from test_run_sim import RUN_SIM, assert_no_orphans, start_run_sim, wait_until
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--set", "controler.ks=2"], "unknown section 'controler'"),     # misspelt section: ROS would ignore it
+    (["--set", "controller.kss=2"], "controller.kss: unknown key"),
+    (["--set", "controller.ks=nan"], "controller.ks: must be a number"),
+    (["--set", "controller.ks=-1"], "controller.ks: must be > 0"),
+])
+def test_bad_set_is_rejected_before_any_node(tmp_path, ros_domain, args, named):
+    out = tmp_path / "run"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
+    res = subprocess.run([str(RUN_SIM), "--out", str(out), *args], capture_output=True, text=True,
+                         timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert named in res.stderr, res.stderr
+    assert "started" not in res.stdout, res.stdout           # no node was started
+    assert not out.exists()                                   # and no empty run directory is left
+
+
+def test_config_with_unknown_key_is_rejected(tmp_path, ros_domain):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("run:\n  duration: 2\n  bogus: 1\n")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
+    res = subprocess.run([str(RUN_SIM), "--out", str(tmp_path / "run"), "--config", str(cfg)],
+                         capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert str(cfg) in res.stderr and "run.bogus: unknown key" in res.stderr, res.stderr
+
+
+def test_ctrl_c_during_a_recorded_run_finalises_the_bag(tmp_path, ros_domain):
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--duration", "60")
+    try:
+        wait_until(lambda: "plant: t = 1.000 s" in log.read_text(errors="replace"), 180, "1 s simulated", log)
+        os.killpg(proc.pid, signal.SIGINT)         # Ctrl-C: the terminal signals the whole group
+        rc = proc.wait(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    text = log.read_text(errors="replace")
+    assert rc == 130, text
+    bag = tmp_path / "run" / "bag"
+    assert f"bag of the run so far: {bag}" in text and "bag finalised" in text, text
+    assert (bag / "metadata.yaml").is_file()
+    with open(bag / "bag_0.mcap", "rb") as f:       # complete file: summary and footer present
+        summary = make_reader(f).get_summary()
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts.get("/affine_nh/state", 0) >= 1000, counts     # at least the first simulated second
+    assert_no_orphans(marker, log)
