@@ -34,7 +34,10 @@ rc=${PIPESTATUS[0]}
 
 summary="$(grep -E '^(=+ )?[0-9]+ (passed|failed|error|errors|skipped|deselected|xfailed|xpassed|warnings?)|^(=+ )?no tests ran' "$LOG" | tail -n 1)"
 rm -f "$LOG"
-echo "[test] pytest summary: ${summary:-<no summary line: pytest did not finish>}"
+if [ -z "$summary" ]; then   # none with an extra -q (pytest -qq), or when pytest was killed
+    [ "$rc" = 0 ] && summary="<no summary line (quiet output)>" || summary="<no summary line: pytest did not finish>"
+fi
+echo "[test] pytest summary: $summary"
 case "$rc" in
     0) echo "[test] PASSED (exit 0) in $((SECONDS - T0)) s including setup" ;;
     5) echo "[test] FAILED: pytest collected no tests (exit 5)" >&2 ;;
