@@ -139,24 +139,51 @@ def baseline_round_trip(node: Node, executor, log_dir: Path, count: int) -> np.n
 
 
 # ---- the suite --------------------------------------------------------------------------------
-def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str]) -> list[Proc]:
+def scheduling_args(node_name: str, enabled: bool) -> list[str]:
+    """Real-time scheduling of a node in the realtime run (see node_support.apply_scheduling).
+
+    SCHED_FIFO for the controller and the plant (80) and the trajectory node (70); with two or more
+    CPUs the controller gets the last one to itself and the plant and trajectory share the others.
+    """
+    if not enabled:
+        return []
+    priority = {"controller_node": 80, "plant_node": 80, "trajectory_node": 70}[node_name]
+    args = ["-p", f"realtime_priority:={priority}"]
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) >= 2:
+        mine = cpus[-1:] if node_name == "controller_node" else cpus[:-1]
+        args += ["-p", "cpu_affinity:=" + ",".join(str(c) for c in mine)]
+    return args
+
+
+def scheduling_permitted() -> str:
+    """'' if this process may use SCHED_FIFO (tried in a child process), else the reason."""
+    probe = subprocess.run([sys.executable, "-c", "import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+                            "os.sched_param(1))"], capture_output=True, text=True)
+    return "" if probe.returncode == 0 else (probe.stderr.strip().splitlines() or ["failed"])[-1]
+
+
+def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], realtime_scheduling: bool = False):
     args = ["--ros-args", "-p", f"mode:={mode}", "-p", f"run.duration:={duration}", *extra]
-    return [Proc([executable("affine_nh_controller", "controller_node"), *args], log_dir, f"{mode}_controller"),
-            Proc([executable("affine_nh_controller", "trajectory_node"), *args], log_dir, f"{mode}_trajectory")]
+    return [Proc([executable("affine_nh_controller", "controller_node"), *args,
+                  *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
+            Proc([executable("affine_nh_controller", "trajectory_node"), *args,
+                  *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
 
 
-def realtime_run(node: Node, executor, duration: float, log_dir: Path):
+def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False):
     from affine_nh_msgs.msg import ControllerStatus
     statuses: list[bytes] = []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     subs = [node.create_subscription(ControllerStatus, f"{NS}/controller_status", statuses.append, qos, raw=True)]
-    procs = start_suite("realtime", duration, log_dir, [])
+    procs = start_suite("realtime", duration, log_dir, [], realtime_scheduling)
     try:
         deadline = time.monotonic() + 60
         while node.count_publishers(f"{NS}/controller_status") < 1 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
-                      "-p", f"run.duration:={duration}"], log_dir, "realtime_plant")
+                      "-p", f"run.duration:={duration}", *scheduling_args("plant_node", realtime_scheduling)],
+                     log_dir, "realtime_plant")
         procs.append(plant)
         while plant.popen.poll() is None:
             executor.spin_once(timeout_sec=0.1)
@@ -183,7 +210,9 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path):
     match = re.search(r"state-to-command latency .*?(\d+) commands\): p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, "
                       r"max ([0-9.]+) ms", plant.text())
     latency = None if not match else tuple(float(match.group(i)) * 1e-3 for i in (2, 3, 4)) + (int(match.group(1)),)
-    return periods, latency, len(ok), state_age, compute
+    scheduling = [f"{p.label.split('_', 1)[1]}: {m.group(1)}" for p in procs
+                  for m in [re.search(r"(scheduling: .*|realtime_priority=.* not applied .*)", p.text())] if m]
+    return periods, latency, len(ok), state_age, compute, scheduling
 
 
 def lockstep_run(duration: float, log_dir: Path) -> tuple[float, float]:
@@ -217,6 +246,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lockstep-duration", type=float, default=20.0, help="s of the lock-step run (default 20)")
     ap.add_argument("--round-trips", type=int, default=5000, help="round trips of the latency baseline")
     ap.add_argument("--out", default=None, help="directory for the node logs (default: a temporary one)")
+    ap.add_argument("--scheduling", choices=("auto", "off"), default="auto",
+                    help="realtime run: SCHED_FIFO and CPU pinning of the nodes when permitted (auto, the "
+                         "default) or normal scheduling (off)")
     args = ap.parse_args(argv)
     log_dir = Path(args.out or tempfile.mkdtemp(prefix="affine_nh_bench_ros_"))
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -236,7 +268,11 @@ def main(argv=None) -> int:
         print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
               f"reliable): {stats_ms(rtt)}", flush=True)
 
-        periods, latency, ok, state_age, compute = realtime_run(node, executor, args.duration, log_dir)
+        refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
+        periods, latency, ok, state_age, compute, scheduling = realtime_run(node, executor, args.duration, log_dir,
+                                                                            not refused)
+        print(f"[realtime] scheduling: {'; '.join(scheduling) if scheduling else 'normal'}"
+              + (f" (real-time scheduling not used: {refused})" if refused else ""), flush=True)
         late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
         base_late = float(np.mean(base_periods > 1.5e-3))
         print(f"[realtime] 1 kHz for {args.duration:g} s: {len(periods)} control periods ({ok} OK), "

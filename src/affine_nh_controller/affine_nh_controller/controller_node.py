@@ -29,8 +29,9 @@ from std_srvs.srv import Trigger
 
 from .conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg, state_from_msg,
                           to_msg_array)
-from .node_support import (CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, input_qos, run_node, sleep_until_phase)
+from .node_support import (CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DEFAULT_NAMESPACE, MODES,
+                           REFERENCE_TOPIC, STATE_TOPIC, apply_scheduling, input_qos, output_qos, run_node,
+                           sleep_until_phase)
 from .parameters import ConfigParameters, declare_node_parameter
 
 #: the parameters that may change while running (everything else is read-only after start-up)
@@ -49,6 +50,7 @@ class ControllerNode(Node):
         self.params = ConfigParameters(self, writable=GAIN_KEYS)
         config = self.params.config
         self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        apply_scheduling(self)
         self.state_timeout = declare_node_parameter(
             self, "state_timeout", 0.05, "s, realtime: a state older than this gives tau = 0, status stale", low=0.0)
         self.reference_timeout = declare_node_parameter(
@@ -65,8 +67,8 @@ class ControllerNode(Node):
         self.control_rate_hz = float(config.run.control_rate_hz)
         self.r = self.model.r
 
-        self.control_pub = self.create_publisher(ControlInput, CONTROL_INPUT_TOPIC, DATA_QOS)
-        self.status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS_TOPIC, DATA_QOS)
+        self.control_pub = self.create_publisher(ControlInput, CONTROL_INPUT_TOPIC, output_qos(self.mode))
+        self.status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS_TOPIC, output_qos(self.mode))
         self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_state, input_qos(self.mode))
         self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, input_qos(self.mode))
         self.create_service(Trigger, "~/reset", self.on_reset)

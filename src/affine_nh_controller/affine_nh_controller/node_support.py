@@ -15,10 +15,11 @@ from affine_nh_core.errors import AffineNHError
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .parameters import StartupError
+from .parameters import StartupError, declare_node_parameter
 
 DEFAULT_NAMESPACE = "/affine_nh"
 
@@ -36,6 +37,12 @@ CLOCK_TOPIC = "/clock"
 # reliable writer drops a sample for a reader only once it has left the writer's history.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# reliable, volatile, keep last 1000: the publishers of a lock-step run. The loop runs faster than real
+# time, as fast as plant and controller allow, and a reader in Python that records several topics
+# (a recorder, a test probe) can fall more than 0.1 s of samples behind it under load; 1000 samples
+# (about 200 kB per topic) keep such a reader lossless for 1 s of lag. Depth is not matched.
+LOCKSTEP_OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # reliable, volatile, keep last 1: what a realtime node reads (the newest sample wins; a node that
 # fell behind never works through a backlog of old states). Compatible with DATA_QOS publishers.
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -126,6 +133,11 @@ class LeanExecutor(Executor):
         self.spin_once(timeout_sec if isinstance(timeout_sec, (int, float)) else None)
 
 
+def output_qos(mode: str) -> QoSProfile:
+    """Publishers of the data topics: keep last 100 in realtime, 1000 in lockstep (see LOCKSTEP_OUTPUT_QOS)."""
+    return LOCKSTEP_OUTPUT_QOS if mode == "lockstep" else DATA_QOS
+
+
 def make_executor():
     """The LeanExecutor (see there); AFFINE_NH_EXECUTOR=single selects rclpy's SingleThreadedExecutor.
 
@@ -178,6 +190,46 @@ def run_node(node_class: Callable[[], Node], args=None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return exit_code
+
+
+def apply_scheduling(node: Node) -> None:
+    """Optional real-time scheduling of the node's process: parameters realtime_priority and cpu_affinity.
+
+    realtime_priority > 0 puts every thread of the process (the executor's and the DDS threads)
+    under SCHED_FIFO at that priority, so the control loop preempts ordinary processes on a busy
+    machine (the kernel still leaves them 5% of each CPU, sched_rt_runtime_us). cpu_affinity
+    ("1", "0,1") pins the threads to those CPUs. Both need the permission (root or CAP_SYS_NICE);
+    without it the node says so once and runs with normal scheduling. 0 and "" (the defaults)
+    change nothing.
+    """
+    priority = declare_node_parameter(node, "realtime_priority", 0, "SCHED_FIFO priority of the process's "
+                                      "threads (1-99; 0 = normal scheduling)", low=0, high=99)
+    # dynamically typed: -p cpu_affinity:=1 arrives as an integer, -p cpu_affinity:=0,1 as a string
+    affinity = str(node.declare_parameter("cpu_affinity", "", ParameterDescriptor(
+        description="CPUs to pin the process's threads to, comma-separated ('' = unchanged)", read_only=True,
+        dynamic_typing=True)).value)
+    try:
+        cpus = {int(c) for c in affinity.split(",") if c.strip()}
+    except ValueError as exc:
+        raise StartupError(f"parameter cpu_affinity: expected CPU numbers like '0,1', got {affinity!r}") from exc
+    if not priority and not cpus:
+        return
+    done = []
+    try:
+        for tid in (int(t) for t in os.listdir("/proc/self/task")):
+            if cpus:
+                os.sched_setaffinity(tid, cpus)
+            if priority:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        node.get_logger().warning(f"realtime_priority={priority} cpu_affinity={affinity!r} not applied "
+                                  f"({exc}): running with normal scheduling")
+        return
+    if priority:
+        done.append(f"SCHED_FIFO priority {priority}")
+    if cpus:
+        done.append(f"CPUs {sorted(cpus)}")
+    node.get_logger().info(f"scheduling: {', '.join(done)}")
 
 
 def sleep_until_phase(period_ns: int, phase_ns: int, clock_ns: Callable[[], int] = time.time_ns,

@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from .conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
                           step_index, step_time_ns, yaw_to_quaternion)
 from .node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, run_node)
+                           REFERENCE_TOPIC, STATE_TOPIC, apply_scheduling, output_qos, run_node)
 from .parameters import ConfigParameters, declare_node_parameter
 
 
@@ -38,6 +38,7 @@ class TrajectoryNode(Node):
         self.params = ConfigParameters(self)
         config = self.params.config
         self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        apply_scheduling(self)
         self.rate_hz = float(config.run.control_rate_hz)
         self.publish_rate_hz = declare_node_parameter(
             self, "publish_rate_hz", self.rate_hz, "Hz, realtime: Reference publication rate", low=1e-3)
@@ -55,7 +56,7 @@ class TrajectoryNode(Node):
         self.table = self.reference.evaluate(self.times)
         self.q_d = desired_path(self.model, self.reference, config.reference.q_d0, self.times)
 
-        self.reference_pub = self.create_publisher(Reference, REFERENCE_TOPIC, DATA_QOS)
+        self.reference_pub = self.create_publisher(Reference, REFERENCE_TOPIC, output_qos(self.mode))
         self.path_pub = self.create_publisher(Path, DESIRED_PATH_TOPIC, LATCHED_QOS)
         self.msg = Reference()
         self.published_k = -1             # lockstep: highest k sent

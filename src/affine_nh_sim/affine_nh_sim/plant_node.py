@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 from affine_nh_controller.conversions import NS_PER_S, ns_to_stamp, step_time_ns, tau_from_msg
-from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
-                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos,
-                                               run_node, sleep_until_phase)
+from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE,
+                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC,
+                                               apply_scheduling, input_qos, output_qos, run_node, sleep_until_phase)
 from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_core.config import build_model, build_plant
 from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
@@ -46,6 +46,7 @@ class PlantNode(Node):
         self.control_rate_hz = float(flat["run.control_rate_hz"])
         self.samples = config.samples                         # K = round(duration * rate)
         self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        apply_scheduling(self)
         self.plant_rate_hz = declare_node_parameter(
             self, "plant_rate_hz", self.control_rate_hz,
             "Hz, realtime: integration timer (each tick advances 1/plant_rate_hz s)", low=1e-3)
@@ -90,10 +91,11 @@ class PlantNode(Node):
         self.exit_code = 0
         self.done = Future()
 
-        self.state_pub = self.create_publisher(ConstrainedState, STATE_TOPIC, DATA_QOS)
-        self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, DATA_QOS)
-        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, DATA_QOS)
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, DATA_QOS) if self.mode == "lockstep" else None
+        self.state_pub = self.create_publisher(ConstrainedState, STATE_TOPIC, output_qos(self.mode))
+        self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, output_qos(self.mode))
+        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, output_qos(self.mode))
+        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, output_qos(self.mode))
+                          if self.mode == "lockstep" else None)
         self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, input_qos(self.mode))
 
         self.t0_ns = 0                   # stamp of t = 0 (0 in lockstep, wall time in realtime)
