@@ -27,6 +27,7 @@ from typing import Optional
 
 import numpy as np
 
+from affine_nh_core.config import yaml_load
 from affine_nh_core.errors import AffineNHError
 from affine_nh_core.vessel import (ThrusterLag, VesselConfig, commands_from_manual_control,
                                    load_vessel_config)
@@ -81,8 +82,7 @@ def _overrides(pairs) -> dict:
         if not sep:
             raise SystemExit(f"vehicle_emulator: --set/--vehicle-set expects KEY=VALUE, got {pair!r}")
         try:
-            import yaml
-            result[key.strip()] = yaml.safe_load(value)
+            result[key.strip()] = yaml_load(value)  # the configuration's own parser (YAML 1.2 floats: 1e-4)
         except Exception:
             result[key.strip()] = value
     return result
