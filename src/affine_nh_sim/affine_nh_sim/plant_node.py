@@ -152,9 +152,12 @@ class PlantNode(Node):
         else:
             period_ns = int(round(self.plant_period * NS_PER_S))
             self.t0_ns = sleep_until_phase(period_ns, 0)   # samples on the wall-clock grid of the period
+            # the timer first: its ticks keep the phase of the instant it is created (publishing the
+            # first state before it put the ticks, and so the states, 0.1-0.3 ms after the grid; the
+            # controller at timer_phase 0.5 then often found last period's state the newest)
+            self.step_timer = self.create_timer(self.plant_period, self.realtime_tick)
             self.last_command_wall = time.monotonic()
             self.publish_state()
-            self.step_timer = self.create_timer(self.plant_period, self.realtime_tick)
         self.get_logger().info(f"controller found: running ({self.mode})")
 
     # ---- publishing -------------------------------------------------------------------------
