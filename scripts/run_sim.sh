@@ -353,7 +353,7 @@ show_progress() {  # the plant's new progress lines
     n=$(wc -l <"$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null || echo 0)
     if [ "$n" -gt "$shown" ]; then
         sed -n "$((shown + 1)),${n}p" "$LOG_DIR/$PLANT_LABEL.log" | grep -E 't = |run complete|WARN|ERROR' \
-            | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  plant: /'
+            | sed "s/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  ${PLANT_LABEL%_node}: /"
         shown=$n
     fi
 }
