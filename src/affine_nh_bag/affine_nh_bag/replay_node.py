@@ -290,6 +290,9 @@ def replay_controller_main(argv: list[str]) -> int:
     except BagError as exc:
         print(f'replay.sh --controller: error: {exc}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: replay_controller's cleanup has stopped the controller
+        print('[replay] interrupted (SIGINT): the fresh controller was stopped; nothing compared', file=sys.stderr)
+        return 130
     print(f'[replay] {result["steps"]} lock-step periods replayed into a fresh controller: '
           f'max |tau_replayed - tau_recorded| = {result["max_abs_diff"]:.3e}, '
           f'{result["differing"]} periods differ')
