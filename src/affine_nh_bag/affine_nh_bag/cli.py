@@ -107,4 +107,8 @@ def _prog(args) -> str:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # Ctrl-C: a message, not a traceback (a bag is only read, or repaired into a new file)
+        print('interrupted (SIGINT); outputs already written may be incomplete', file=sys.stderr)
+        sys.exit(130)

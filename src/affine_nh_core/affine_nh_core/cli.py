@@ -223,4 +223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # Ctrl-C: a message, not a traceback
+        print("simulate: interrupted (SIGINT); files already written to the output directory may be incomplete",
+              file=sys.stderr)
+        sys.exit(130)
