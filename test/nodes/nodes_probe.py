@@ -13,8 +13,8 @@ import time
 from typing import Callable
 
 import rclpy
+from affine_nh_controller.node_support import LeanExecutor
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -31,7 +31,9 @@ class Probe:
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # the nodes' executor: a lock-step run publishes four topics at 1.5 kHz or more, and with rclpy's
+        # SingleThreadedExecutor this recorder fell more than the writers' history behind under load
+        self.executor = LeanExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self._raw: dict[str, list[tuple[float, bytes]]] = {}

@@ -67,13 +67,13 @@ class LeanExecutor(Executor):
     node's CPU per lock-step period. This one keeps the node's subscriptions, timers and services
     in lists (rebuilt only when the node wakes the executor, i.e. an entity was created or
     destroyed), reuses one wait set, and calls the callbacks directly. Callbacks never overlap, as
-    with the SingleThreadedExecutor. Not handled: clients, coroutine callbacks, tasks and waitables
-    (the QoS event handlers of publishers and subscriptions: an incompatible-QoS notice is not
-    logged); the nodes of this suite use none of them.
+    with the SingleThreadedExecutor. Clients complete the future of call_async. Not handled:
+    coroutine callbacks, tasks and waitables (the QoS event handlers of publishers and
+    subscriptions: an incompatible-QoS notice is not logged); the nodes of this suite use none.
     """
 
-    def __init__(self):
-        super().__init__()
+    def __init__(self, *, context=None):
+        super().__init__(context=context)
         self._stale = True
 
     def wake(self) -> None:
@@ -86,9 +86,10 @@ class LeanExecutor(Executor):
         self._subs = list(node.subscriptions)
         self._timers = list(node.timers)
         self._services = list(node.services)
+        self._clients = list(node.clients)
         self._guards = [self._guard, self._sigint_gc]
-        self._wait_set = _rclpy.WaitSet(len(self._subs), len(self._guards), len(self._timers), 0,
-                                        len(self._services), 0, self._context.handle)
+        self._wait_set = _rclpy.WaitSet(len(self._subs), len(self._guards), len(self._timers),
+                                        len(self._clients), len(self._services), 0, self._context.handle)
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         if len(self._nodes) != 1:
@@ -103,6 +104,8 @@ class LeanExecutor(Executor):
             ws.add_timer(tmr.handle)
         for srv in self._services:
             ws.add_service(srv.handle)
+        for cli in self._clients:
+            ws.add_client(cli.handle)
         for gc in self._guards:
             ws.add_guard_condition(gc.handle)
         ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
@@ -128,6 +131,16 @@ class LeanExecutor(Executor):
                     srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
                 if self._stale:
                     return
+        for i, cli in enumerate(self._clients):
+            if ws.is_ready("client", i):
+                header, response = cli.handle.take_response(cli.srv_type.Response)
+                if header is not None:
+                    try:
+                        future = cli.get_pending_request(header.request_id.sequence_number)
+                    except KeyError:      # the request was cancelled
+                        continue
+                    future._set_executor(self)
+                    future.set_result(response)
 
     def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
         self.spin_once(timeout_sec if isinstance(timeout_sec, (int, float)) else None)
