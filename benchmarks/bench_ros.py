@@ -5,7 +5,9 @@
    controller_status stamps), against an rclpy timer doing nothing at the same rate measured here
    first; the state-to-command latency (a ControlInput's arrival at a subscriber minus the stamp
    of the state it was computed from) p50/p99/max, against a bare publish -> echo -> receive
-   round trip between two processes measured here first.
+   round trip between two processes measured here first. With --scheduling auto (the default)
+   the nodes run under SCHED_FIFO and pinned to CPUs when permitted (scheduling_args); the
+   output says which.
 2. lock-step at 1 kHz for --lockstep-duration s: simulated seconds per wall second, against the
    offline closed loop of affine_nh_core on the same configuration and the one-round-trip-per-period
    bound of the ping-pong baseline.

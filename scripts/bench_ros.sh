@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Benchmark of the ROS node suite (not a test); prints figures with baselines measured in the same run.
 #   scripts/bench_ros.sh [--duration S] [--lockstep-duration S] [--round-trips N] [--out DIR]
+#                        [--scheduling auto|off]
 # Real time at 1 kHz for S s (default 60): share of control periods > 1.5 ms (target < 0.1%) and
 # p50/p99/max of the state-to-command latency (target p99 < 1 ms), against an empty rclpy timer and
 # a bare two-process round trip. Lock-step at 1 kHz (default 20 s): simulated s per wall s (target
 # >= 2), against the offline closed loop. A short smoke run: --duration 3 --lockstep-duration 2.
+# --scheduling auto (default): the real-time run's nodes under SCHED_FIFO and pinned to CPUs when
+# permitted (it prints which); off: normal scheduling.
 # Uses ROS_DOMAIN_ID if set, else a free one in 1-49 (locked like run_sim.sh's).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
