@@ -251,7 +251,7 @@ PARAMS=(-p "mode:=$MODE")
 [ -n "$CONFIG" ] && PARAMS+=(-p "config_file:=$CONFIG")
 [ -n "$DURATION" ] && PARAMS+=(-p "run.duration:=$DURATION")
 if [ "$PLANT" = mavlink ]; then  # defaults for a 50 Hz telemetry link (before --set, which overrides them)
-    PARAMS+=(-p run.control_rate_hz:=50.0 -p state_timeout:=0.2 -p reference_timeout:=0.2)
+    PARAMS+=(-p run.control_rate_hz:=50.0 -p state_timeout:=0.2 -p reference_timeout:=0.2 -p trigger:=state)
 fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
@@ -328,9 +328,8 @@ for p in ports:
         group_alive "$PLANT_PID" || break; sleep 0.1; done
     if [ -n "$emulator_url" ]; then
         sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
-        # telemetry at phase 0.3 of its period: 4 ms before the controller's timer (timer_phase 0.5)
+        # the controller computes once per new state (trigger:=state), whatever the telemetry phase
         setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
-            --telemetry-phase 0.3 \
             --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
         NODE_PIDS+=("$!")
         NODE_LABELS+=(vehicle_emulator)

@@ -9,6 +9,9 @@ mode:=lockstep (default)  computes exactly once per state stamp t_k, when it hol
 mode:=realtime  a wall-clock timer at run.control_rate_hz uses the latest state and reference;
     a state (reference) older than state_timeout (reference_timeout) gives tau = 0 and the stale
     status, and control resumes when fresh data returns.
+    trigger:=state (realtime only) computes once per new state as it arrives instead, for a
+    vehicle whose telemetry sets the pace (set run.control_rate_hz to its rate: the integrals of
+    eq. 19 and Remark 4 use that period); the timer then only watches for stale input.
 Rejected input (NaN, inf, wrong length) is reported with a throttled warning naming the field;
 the last good input is kept and no non-finite tau is ever published. `~/reset` (std_srvs/Trigger)
 re-initialises the integrators. Gains are parameters (`controller.*`) changeable at run time:
@@ -56,6 +59,9 @@ class ControllerNode(Node):
         self.reference_timeout = declare_node_parameter(
             self, "reference_timeout", 0.05, "s, realtime: a reference older than this gives tau = 0, status stale",
             low=0.0)
+        self.trigger = declare_node_parameter(
+            self, "trigger", "timer", "realtime: 'timer' computes on the fixed-rate timer, 'state' once per new "
+            "state as it arrives (telemetry-paced vehicles)", choices=("timer", "state"))
         self.timer_phase = declare_node_parameter(
             self, "timer_phase", 0.5, "realtime: timer offset from the wall-clock grid of the period, "
             "as a fraction of it (the plant samples at phase 0)", low=0.0, high=1.0)
@@ -127,6 +133,8 @@ class ControllerNode(Node):
                 self.control_pub.publish(self.control_msg)   # the plant re-published: answer again
             else:
                 self.lockstep_step()
+        elif self.trigger == "state" and not repeated:
+            self.realtime_step(compute=True)
 
     def on_reference(self, msg: Reference) -> None:
         try:
@@ -160,6 +168,10 @@ class ControllerNode(Node):
 
     # ---- realtime ---------------------------------------------------------------------------
     def on_timer(self) -> None:
+        self.realtime_step(compute=self.trigger == "timer")
+
+    def realtime_step(self, compute: bool) -> None:
+        """Check for missing or stale input (status, tau = 0); compute when asked and all is fresh."""
         now_ns = self.get_clock().now().nanoseconds
         if self.state is None or self.reference is None:
             if time.monotonic() - self.last_waiting_status > 0.1:
@@ -182,7 +194,8 @@ class ControllerNode(Node):
                               f"(reference_timeout {self.reference_timeout * 1e3:g} ms)",
                               now_ns, state_age, reference_age)
             return
-        self.compute(self.state, self.reference, now_ns, self.reference_ns)
+        if compute:
+            self.compute(self.state, self.reference, now_ns, self.reference_ns)
 
     # ---- one control period -----------------------------------------------------------------
     def compute(self, state, reference, now_ns: int, reference_ns: int) -> None:
