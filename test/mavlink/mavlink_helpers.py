@@ -57,8 +57,9 @@ def bridge_args(port: int, *extra: str) -> list[str]:
     return ["--ros-args", "-p", f"mavlink.url:=udpin:127.0.0.1:{port}", *extra]
 
 
+# The controller computes once per new state (trigger:=state): the vehicle's telemetry sets the pace.
 REALTIME_50HZ = ["-p", "mode:=realtime", "-p", "run.control_rate_hz:=50.0", "-p", "state_timeout:=0.2",
-                 "-p", "reference_timeout:=0.2"]
+                 "-p", "reference_timeout:=0.2", "-p", "trigger:=state"]
 
 
 class Probe:
