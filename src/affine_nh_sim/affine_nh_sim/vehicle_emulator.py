@@ -105,6 +105,10 @@ class VehicleEmulator:
         self.lag = ThrusterLag(args.thruster_time_constant)
         if args.telemetry_rate <= 0 or args.physics_rate <= 0:
             raise SystemExit("vehicle_emulator: --telemetry-rate and --physics-rate must be > 0")
+        for name in ("noise_position", "noise_velocity", "noise_yaw", "noise_yaw_rate", "latency"):
+            value = getattr(args, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise SystemExit(f"vehicle_emulator: --{name.replace('_', '-')} must be a finite value >= 0, got {value!r}")
         self.ticks_per_telemetry = max(1, int(round(args.physics_rate / args.telemetry_rate)))
         self.dt = 1.0 / (args.telemetry_rate * self.ticks_per_telemetry)
         self.rng = np.random.default_rng(args.seed)
