@@ -13,10 +13,7 @@
 
 from __future__ import annotations
 
-import errno
-import fcntl
 import os
-import random
 import sys
 from pathlib import Path
 
@@ -24,8 +21,6 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 TEST_DIR = Path(__file__).resolve().parent
-DOMAIN_LOCK_DIR = Path("/tmp/affine_nh_domains")
-DOMAIN_RANGE = range(50, 102)  # Fast DDS ports of domains above 101 fall into Linux's ephemeral port range
 
 if str(TEST_DIR) not in sys.path:
     sys.path.insert(0, str(TEST_DIR))  # `from helpers import RosProcess` from any test directory
@@ -35,7 +30,7 @@ try:
 except ImportError:
     sys.path.insert(0, str(REPO_ROOT / "src" / "affine_nh_core"))
 
-from helpers import RosProcess  # noqa: E402
+from helpers import RosProcess, acquire_domain  # noqa: E402
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_PYTHON_CHECK_FIELDS", "1")  # as scripts/env.sh: message setters check types
@@ -45,39 +40,10 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "ros: needs the built ROS workspace (source scripts/env.sh)")
 
 
-def _acquire_domain() -> tuple[int, int]:
-    """Lock a free domain id; returns (domain_id, fd). The lock dies with the fd (or the process)."""
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    try:
-        os.chmod(DOMAIN_LOCK_DIR, 0o1777)  # shared by every user's test runs
-    except PermissionError:
-        pass
-    ids = list(DOMAIN_RANGE)
-    start = random.SystemRandom().randrange(len(ids))  # spread out, so ids are rarely reused at once
-    for domain_id in ids[start:] + ids[:start]:
-        path = DOMAIN_LOCK_DIR / f"{domain_id}.lock"
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        except PermissionError:
-            continue
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                continue
-            raise
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        return domain_id, fd
-    raise RuntimeError(f"all ROS domains {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1} are locked "
-                       f"by running tests (lock files in {DOMAIN_LOCK_DIR})")
-
-
 @pytest.fixture
 def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
     """A ROS_DOMAIN_ID (50-101) held by this test alone; also set in os.environ for the test."""
-    domain_id, fd = _acquire_domain()
+    domain_id, fd = acquire_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     try:

@@ -16,7 +16,10 @@ process it started at teardown and prints their output when the test failed.
 from __future__ import annotations
 
 import ctypes
+import errno
+import fcntl
 import os
+import random
 import re
 import signal
 import subprocess
@@ -25,6 +28,39 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
+
+
+DOMAIN_LOCK_DIR = Path("/tmp/affine_nh_domains")
+DOMAIN_RANGE = range(50, 102)  # Fast DDS ports of domains above 101 fall into Linux's ephemeral port range
+
+
+def acquire_domain() -> tuple[int, int]:
+    """Lock a free domain id; returns (domain_id, fd). The lock dies with the fd (or the process)."""
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    try:
+        os.chmod(DOMAIN_LOCK_DIR, 0o1777)  # shared by every user's test runs
+    except PermissionError:
+        pass
+    ids = list(DOMAIN_RANGE)
+    start = random.SystemRandom().randrange(len(ids))  # spread out, so ids are rarely reused at once
+    for domain_id in ids[start:] + ids[:start]:
+        path = DOMAIN_LOCK_DIR / f"{domain_id}.lock"
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except PermissionError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                continue
+            raise
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        return domain_id, fd
+    raise RuntimeError(f"all ROS domains {DOMAIN_RANGE.start}-{DOMAIN_RANGE.stop - 1} are locked "
+                       f"by running tests (lock files in {DOMAIN_LOCK_DIR})")
 
 _PR_SET_PDEATHSIG = 1
 

@@ -38,10 +38,9 @@ def lockstep_bag(tmp_path_factory, request):
     """Record a lock-step run once for the tests of this module; returns (bag, published counts)."""
     import os
 
-    from conftest import _acquire_domain
-    from helpers import RosProcess
+    from helpers import RosProcess, acquire_domain
 
-    domain, fd = _acquire_domain()
+    domain, fd = acquire_domain()
     tmp = tmp_path_factory.mktemp('suite')
     procs = []
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-import conftest
+import helpers
 from helpers import RosProcess, executable_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -99,7 +99,7 @@ def test_ros_domain_is_exclusive_across_processes(ros_domain):
     assert 50 <= ros_domain <= 101 and os.environ["ROS_DOMAIN_ID"] == str(ros_domain)
     probe = textwrap.dedent(f"""\
         import fcntl, os, sys
-        fd = os.open('{conftest.DOMAIN_LOCK_DIR}/{ros_domain}.lock', os.O_RDWR)
+        fd = os.open('{helpers.DOMAIN_LOCK_DIR}/{ros_domain}.lock', os.O_RDWR)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -109,7 +109,7 @@ def test_ros_domain_is_exclusive_across_processes(ros_domain):
         """)
     held = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert held.stdout.strip() == "HELD", held.stdout + held.stderr
-    other, fd = conftest._acquire_domain()  # this process can take another one, never the same
+    other, fd = helpers.acquire_domain()  # this process can take another one, never the same
     try:
         assert other != ros_domain
     finally:
