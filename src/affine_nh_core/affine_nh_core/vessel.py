@@ -15,6 +15,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from affine_nh_core._validate import as_scalar
 from affine_nh_core.errors import ConfigError, InvalidInputError
 
 __all__ = [
@@ -47,16 +48,6 @@ def _finite_vector(name: str, value: Sequence[float], length: Optional[int] = No
     if not np.all(np.isfinite(array)):
         raise InvalidInputError(f"{name}: non-finite value in {array.tolist()}")
     return array
-
-
-def _finite_scalar(name: str, value: float) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name}: not a number ({value!r})") from exc
-    if not math.isfinite(number):
-        raise InvalidInputError(f"{name}: non-finite value {number}")
-    return number
 
 
 def wrap_angle(angle: float) -> float:
@@ -215,7 +206,7 @@ class ZRecovery:
 
     def update(self, t: float, q: np.ndarray, q_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Add one sample; returns (z, z')."""
-        t = _finite_scalar("t", t)
+        t = as_scalar("t", t)
         q = _finite_vector("q", q, self.model.n)
         q_dot = _finite_vector("q_dot", q_dot, self.model.n)
         z_dot = z_dot_from_q_dot(self.model, q, q_dot)
