@@ -7,10 +7,9 @@
 # A topic missing from a bag is named on stderr and left out. Exit 0 ok, 2 unreadable bag/bad input.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-PY="$REPO/.venv/bin/python"
-if [ ! -x "$PY" ]; then
-    bash "$REPO/scripts/setup.sh" >&2 || { echo "[analyze] scripts/setup.sh failed" >&2; exit 1; }
-fi
+# shellcheck disable=SC1091
+source "$REPO/scripts/python_env.sh"
+affine_nh_find_python analyze "numpy, yaml, matplotlib, mcap, mcap_ros2" || exit 1
 export PYTHONPATH="$REPO/src/affine_nh_bag:$REPO/src/affine_nh_core${PYTHONPATH:+:$PYTHONPATH}"
 export MPLBACKEND=Agg
 exec "$PY" -m affine_nh_bag.cli analyze "$@"

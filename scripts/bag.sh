@@ -6,9 +6,8 @@
 # Exit 0 ok, 2 the bag cannot be read (the message names the file and the problem). No ROS needed.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-PY="$REPO/.venv/bin/python"
-if [ ! -x "$PY" ]; then
-    bash "$REPO/scripts/setup.sh" >&2 || { echo "[bag] scripts/setup.sh failed" >&2; exit 1; }
-fi
+# shellcheck disable=SC1091
+source "$REPO/scripts/python_env.sh"
+affine_nh_find_python bag "yaml, mcap, mcap_ros2" || exit 1
 export PYTHONPATH="$REPO/src/affine_nh_bag:$REPO/src/affine_nh_core${PYTHONPATH:+:$PYTHONPATH}"
 exec "$PY" -m affine_nh_bag.cli "$@"

@@ -7,21 +7,9 @@
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-PY=""
-if [ -f "$REPO/scripts/env.sh" ]; then
-    # shellcheck disable=SC1091
-    if source "$REPO/scripts/env.sh" >/dev/null 2>&1 && command -v python >/dev/null 2>&1; then
-        PY="$(command -v python)"
-    fi
-fi
-if [ -z "$PY" ] && [ -x "$REPO/.venv/bin/python" ]; then
-    PY="$REPO/.venv/bin/python"
-fi
-if [ -z "$PY" ] || ! "$PY" -c "import numpy, scipy, yaml, matplotlib" >/dev/null 2>&1; then
-    echo "[simulate] environment missing: running scripts/setup.sh" >&2
-    bash "$REPO/scripts/setup.sh" || { echo "[simulate] scripts/setup.sh failed" >&2; exit 1; }
-    PY="$REPO/.venv/bin/python"
-fi
+# shellcheck disable=SC1091
+source "$REPO/scripts/python_env.sh"
+affine_nh_find_python simulate "numpy, scipy, yaml, matplotlib" || exit 1
 # The source tree of affine_nh_core first (it needs no build).
 export PYTHONPATH="$REPO/src/affine_nh_core:$REPO/src/affine_nh_bag${PYTHONPATH:+:$PYTHONPATH}"  # affine_nh_bag: --bag
 export MPLBACKEND=Agg

@@ -12,19 +12,9 @@
 # --help lists every option. See docs/vehicle-bridge.md. Exit 0 stopped, 2 bad input.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-PY=""
-if [ -f "$REPO/scripts/env.sh" ]; then
-    # shellcheck disable=SC1091
-    if source "$REPO/scripts/env.sh" >/dev/null 2>&1 && command -v python >/dev/null 2>&1; then
-        PY="$(command -v python)"
-    fi
-fi
-[ -z "$PY" ] && [ -x "$REPO/.venv/bin/python" ] && PY="$REPO/.venv/bin/python"
-if [ -z "$PY" ] || ! "$PY" -c "import numpy, yaml, pymavlink" >/dev/null 2>&1; then
-    echo "[vehicle_emulator] environment missing: running scripts/setup.sh" >&2
-    bash "$REPO/scripts/setup.sh" || { echo "[vehicle_emulator] scripts/setup.sh failed" >&2; exit 1; }
-    PY="$REPO/.venv/bin/python"
-fi
+# shellcheck disable=SC1091
+source "$REPO/scripts/python_env.sh"
+affine_nh_find_python vehicle_emulator "numpy, yaml, pymavlink" || exit 1
 # The source trees first: the emulator needs no colcon build (affine_nh_core + pymavlink only).
 export PYTHONPATH="$REPO/src/affine_nh_core:$REPO/src/affine_nh_sim${PYTHONPATH:+:$PYTHONPATH}"
 export PYTHONUNBUFFERED=1
