@@ -3,6 +3,7 @@
 - lock-step paper run: tau equals the offline closed loop of affine_nh_core to 1e-9, ||e1|| falls >= 1000x
 - real-time run at 1 kHz converges; the controller's measured periods are printed
 - stale state -> tau = 0 and the stale status, recovery when states return
+- trigger arrival: one command per timer period, computed as the state arrives
 - NaN / inf / wrong-length messages rejected (field named), last good state kept, tau finite
 - a rejected gain change leaves the old gains in force; an accepted one applies; ~/reset
 - invalid start-up parameters stop the node with a message naming the parameter
@@ -253,6 +254,47 @@ def test_stale_state_gives_zero_tau_and_recovers(ros_process):
         after = probe.messages(CONTROL, back)
         assert any(np.any(np.array(m.tau) != 0.0) for m in after), "control must resume after the state returns"
         assert all(np.all(np.isfinite(m.tau)) for m in after)
+
+
+def test_arrival_trigger_one_command_per_period_computed_on_the_state(ros_process):
+    """Realtime, trigger arrival (the default): one command per timer period, computed when the state comes."""
+    rate = 50.0                                          # controller periods of 20 ms
+    with Probe() as probe:
+        probe.record(CONTROL, ControlInput)
+        ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=realtime",
+                    "-p", f"run.control_rate_hz:={rate}", "-p", "state_timeout:=0.5", "-p", "reference_timeout:=0.5")
+        probe.wait_for_subscriber(STATE)
+        fast = FakePlant(probe, rate=200.0)              # four states per period: still one command each
+        probe.wait_for(lambda: probe.count(CONTROL) >= 10, 20.0, "the first commands")
+        start = time.monotonic()
+        time.sleep(2.0)
+        commands = probe.messages(CONTROL, start)
+        expected = 2.0 * rate
+        print(f"\nstates at 200 Hz, controller at {rate:g} Hz: {len(commands)} commands in 2 s")
+        assert 0.6 * expected <= len(commands) <= 1.3 * expected, f"{len(commands)} commands, expected ~{expected:g}"
+
+        fast.publish_state = fast.publish_reference = False
+        slow = FakePlant(probe, rate=10.0)               # a state every fifth period: the others at the deadline
+        time.sleep(0.5)
+        start = time.monotonic()
+        time.sleep(3.0)
+        slow.publish_state = False
+        commands = probe.messages(CONTROL, start)
+        stamps = set(slow.good_stamps)
+        first_answer = {}
+        for msg in commands:
+            state_ns = ns_of(msg.state_stamp)
+            if state_ns in stamps and state_ns not in first_answer:
+                first_answer[state_ns] = (ns_of(msg.header.stamp) - state_ns) * 1e-9
+        delays = np.array(sorted(first_answer.values()))
+        print(f"states at 10 Hz: {len(commands)} commands in 3 s, {delays.size} states answered; delay from the "
+              f"state's stamp to its first command: median {np.median(delays) * 1e3:.2f} ms, "
+              f"max {delays.max() * 1e3:.2f} ms")
+        assert 0.6 * 3.0 * rate <= len(commands) <= 1.3 * 3.0 * rate, "the deadline ticks must compute too"
+        assert delays.size >= 20
+        # computed on arrival, not at the next tick (with trigger timer a state waits for the tick, up to a
+        # period: 11.8 ms for every state in one run here, where arrival gave a median of 1.06 ms)
+        assert np.mean(delays < 0.5 / rate) >= 0.8, f"delays {np.round(delays * 1e3, 2)} ms"
 
 
 def test_bad_messages_rejected_last_good_state_kept(ros_process):

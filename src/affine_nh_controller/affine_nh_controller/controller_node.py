@@ -6,12 +6,16 @@ every signal the paper plots, tau, compute time, ages, status).
 
 mode:=lockstep (default)  computes exactly once per state stamp t_k, when it holds the state and
     the reference stamped t_k; a re-published state gets the same answer again.
-mode:=realtime  a wall-clock timer at run.control_rate_hz uses the latest state and reference;
-    a state (reference) older than state_timeout (reference_timeout) gives tau = 0 and the stale
-    status, and control resumes when fresh data returns.
-    trigger:=state (realtime only) computes once per new state as it arrives instead, for a
-    vehicle whose telemetry sets the pace (set run.control_rate_hz to its rate: the integrals of
-    eq. 19 and Remark 4 use that period); the timer then only watches for stale input.
+mode:=realtime  a wall-clock timer at run.control_rate_hz sets the periods; a state (reference)
+    older than state_timeout (reference_timeout) gives tau = 0 and the stale status, and control
+    resumes when fresh data returns. When a period's command is computed is `trigger`:
+    arrival (default)  once per timer period: as soon as a new state arrives in it, or at the
+        timer tick (its deadline, with the latest state) when none did. One command per period,
+        computed about one message delivery after the sample instead of timer_phase later.
+    timer  at the timer tick, with the latest state.
+    state  once per new state, whatever the timer: for a vehicle whose telemetry sets the pace
+        (set run.control_rate_hz to its rate: the integrals of eq. 19 and Remark 4 use that
+        period); the timer then only watches for stale input.
 Rejected input (NaN, inf, wrong length) is reported with a throttled warning naming the field;
 the last good input is kept and no non-finite tau is ever published. `~/reset` (std_srvs/Trigger)
 re-initialises the integrators. Gains are parameters (`controller.*`) changeable at run time:
@@ -60,11 +64,13 @@ class ControllerNode(Node):
             self, "reference_timeout", 0.05, "s, realtime: a reference older than this gives tau = 0, status stale",
             low=0.0)
         self.trigger = declare_node_parameter(
-            self, "trigger", "timer", "realtime: 'timer' computes on the fixed-rate timer, 'state' once per new "
-            "state as it arrives (telemetry-paced vehicles)", choices=("timer", "state"))
+            self, "trigger", "arrival", "realtime: 'arrival' computes once per timer period, on the first new "
+            "state in it or at the tick when none came; 'timer' at the tick; 'state' once per new state "
+            "(telemetry-paced vehicles)", choices=("arrival", "timer", "state"))
         self.timer_phase = declare_node_parameter(
             self, "timer_phase", 0.5, "realtime: timer offset from the wall-clock grid of the period, "
-            "as a fraction of it (the plant samples at phase 0)", low=0.0, high=1.0)
+            "as a fraction of it (the plant samples at phase 0); with trigger 'arrival' the deadline "
+            "of a period's state", low=0.0, high=1.0)
         self.log_period = declare_node_parameter(
             self, "log_period", 1.0, "s of controller time between progress lines (0 = off)", low=0.0)
 
@@ -97,6 +103,7 @@ class ControllerNode(Node):
         self.status_msg = ControllerStatus()
         self.zero_tau = np.zeros(self.r)
         self.last_waiting_status = 0.0
+        self.computed_in_period = False   # realtime, trigger arrival: this timer period's command is out
 
         self.timer = None
         if self.mode == "realtime":
@@ -133,8 +140,9 @@ class ControllerNode(Node):
                 self.control_pub.publish(self.control_msg)   # the plant re-published: answer again
             else:
                 self.lockstep_step()
-        elif self.trigger == "state" and not repeated:
-            self.realtime_step(compute=True)
+        elif not repeated and (self.trigger == "state"
+                               or (self.trigger == "arrival" and not self.computed_in_period)):
+            self.computed_in_period = self.realtime_step(compute=True)
 
     def on_reference(self, msg: Reference) -> None:
         try:
@@ -168,10 +176,20 @@ class ControllerNode(Node):
 
     # ---- realtime ---------------------------------------------------------------------------
     def on_timer(self) -> None:
+        if self.trigger == "arrival":
+            if self.computed_in_period:    # this period's command went out when its state arrived
+                self.computed_in_period = False
+                return
+            self.realtime_step(compute=True)   # the deadline: no new state in this period, use the latest
+            return
         self.realtime_step(compute=self.trigger == "timer")
 
-    def realtime_step(self, compute: bool) -> None:
-        """Check for missing or stale input (status, tau = 0); compute when asked and all is fresh."""
+    def realtime_step(self, compute: bool) -> bool:
+        """Check for missing or stale input (status, tau = 0); compute when asked and all is fresh.
+
+        Returns True when a command went out (computed, or tau = 0 for stale input), False when
+        the controller is still waiting for its first state and reference.
+        """
         now_ns = self.get_clock().now().nanoseconds
         if self.state is None or self.reference is None:
             if time.monotonic() - self.last_waiting_status > 0.1:
@@ -180,22 +198,23 @@ class ControllerNode(Node):
                                        if value is None)
                 self.publish_status(ControllerStatus.STATUS_WAITING, f"no {missing} received yet",
                                     stamp_ns=now_ns, state_stamp_ns=self.state_ns or 0)
-            return
+            return False
         state_age = (now_ns - self.state_ns) / NS_PER_S
         reference_age = (now_ns - self.reference_ns) / NS_PER_S
         if state_age > self.state_timeout:
             self.publish_zero(ControllerStatus.STATUS_STALE_STATE,
                               f"state is {state_age * 1e3:.1f} ms old (state_timeout {self.state_timeout * 1e3:g} ms)",
                               now_ns, state_age, reference_age)
-            return
+            return True
         if reference_age > self.reference_timeout:
             self.publish_zero(ControllerStatus.STATUS_STALE_REFERENCE,
                               f"reference is {reference_age * 1e3:.1f} ms old "
                               f"(reference_timeout {self.reference_timeout * 1e3:g} ms)",
                               now_ns, state_age, reference_age)
-            return
+            return True
         if compute:
             self.compute(self.state, self.reference, now_ns, self.reference_ns)
+        return compute
 
     # ---- one control period -----------------------------------------------------------------
     def compute(self, state, reference, now_ns: int, reference_ns: int) -> None:
