@@ -257,12 +257,13 @@ def test_stale_state_gives_zero_tau_and_recovers(ros_process):
 
 
 def test_arrival_trigger_one_command_per_period_computed_on_the_state(ros_process):
-    """Realtime, trigger arrival (the default): one command per timer period, computed when the state comes."""
+    """Realtime, trigger arrival: one command per timer period, computed when the period's state comes."""
     rate = 50.0                                          # controller periods of 20 ms
     with Probe() as probe:
         probe.record(CONTROL, ControlInput)
         ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=realtime",
-                    "-p", f"run.control_rate_hz:={rate}", "-p", "state_timeout:=0.5", "-p", "reference_timeout:=0.5")
+                    "-p", f"run.control_rate_hz:={rate}", "-p", "trigger:=arrival", "-p", "state_timeout:=0.5",
+                    "-p", "reference_timeout:=0.5")
         probe.wait_for_subscriber(STATE)
         fast = FakePlant(probe, rate=200.0)              # four states per period: still one command each
         probe.wait_for(lambda: probe.count(CONTROL) >= 10, 20.0, "the first commands")

@@ -9,10 +9,11 @@ mode:=lockstep (default)  computes exactly once per state stamp t_k, when it hol
 mode:=realtime  a wall-clock timer at run.control_rate_hz sets the periods; a state (reference)
     older than state_timeout (reference_timeout) gives tau = 0 and the stale status, and control
     resumes when fresh data returns. When a period's command is computed is `trigger`:
-    arrival (default)  once per timer period: as soon as a new state arrives in it, or at the
-        timer tick (its deadline, with the latest state) when none did. One command per period,
-        computed about one message delivery after the sample instead of timer_phase later.
-    timer  at the timer tick, with the latest state.
+    timer (default)  at the timer tick, with the latest state.
+    arrival  once per timer period: as soon as a new state arrives in it, or at the timer tick
+        (its deadline, with the latest state) when none did. Lower latency (one delivery after
+        the sample instead of timer_phase periods), but the command instants then jitter with
+        the deliveries (docs/interfaces.md has the measured trade-off).
     state  once per new state, whatever the timer: for a vehicle whose telemetry sets the pace
         (set run.control_rate_hz to its rate: the integrals of eq. 19 and Remark 4 use that
         period); the timer then only watches for stale input.
@@ -64,9 +65,9 @@ class ControllerNode(Node):
             self, "reference_timeout", 0.05, "s, realtime: a reference older than this gives tau = 0, status stale",
             low=0.0)
         self.trigger = declare_node_parameter(
-            self, "trigger", "arrival", "realtime: 'arrival' computes once per timer period, on the first new "
-            "state in it or at the tick when none came; 'timer' at the tick; 'state' once per new state "
-            "(telemetry-paced vehicles)", choices=("arrival", "timer", "state"))
+            self, "trigger", "timer", "realtime: 'timer' computes at the tick of the fixed-rate timer; 'arrival' "
+            "once per timer period, on the first new state in it or at the tick when none came; 'state' once "
+            "per new state (telemetry-paced vehicles)", choices=("timer", "arrival", "state"))
         self.timer_phase = declare_node_parameter(
             self, "timer_phase", 0.5, "realtime: timer offset from the wall-clock grid of the period, "
             "as a fraction of it (the plant samples at phase 0); with trigger 'arrival' the deadline "
