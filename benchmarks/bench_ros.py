@@ -11,6 +11,9 @@
 2. lock-step at 1 kHz for --lockstep-duration s: simulated seconds per wall second, against the
    offline closed loop of affine_nh_core on the same configuration and the one-round-trip-per-period
    bound of the ping-pong baseline.
+The floor of the suite's own loop is measured too: the same ping-pong with both processes on the
+nodes' LeanExecutor doing no work, back to back (what a lock-step loop with no computation would
+reach) and one per period at 1 kHz (what a realtime loop with no computation would see).
 Every process is started the way `ros2 run` resolves it, in the ROS_DOMAIN_ID of the environment.
 """
 from __future__ import annotations
@@ -140,6 +143,89 @@ def baseline_round_trip(node: Node, executor, log_dir: Path, count: int) -> np.n
         echo.stop()
 
 
+LEAN_ECHO = textwrap.dedent("""
+    import rclpy
+    from rclpy.node import Node
+    from affine_nh_controller.node_support import DATA_QOS, LeanExecutor
+    from affine_nh_msgs.msg import ControlInput
+    rclpy.init()
+    node = Node("bench_lean_echo")
+    pub = node.create_publisher(ControlInput, "bench_lean_pong", DATA_QOS)
+    node.create_subscription(ControlInput, "bench_lean_ping", pub.publish, DATA_QOS)
+    executor = LeanExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except BaseException:
+        pass
+""")
+
+
+def lean_round_trips(log_dir: Path, count: int, paced_rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """The floor of the suite's own loop: ping -> echo -> pong between two processes that both run the
+    nodes' LeanExecutor and do no work, with the nodes' QoS.
+
+    Returns (back to back, paced): `count` round trips sent one after the other (a lock-step loop with
+    no computation), then `count` sent one per period of a timer at `paced_rate` (a realtime loop with
+    no computation: the CPUs idle between periods, as they do in the realtime run).
+    """
+    from affine_nh_controller.node_support import DATA_QOS, LeanExecutor
+    from affine_nh_msgs.msg import ControlInput
+    script = log_dir / "bench_lean_echo.py"
+    script.write_text(LEAN_ECHO)
+    echo = Proc([sys.executable, str(script)], log_dir, "bench_lean_echo")
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = Node("bench_lean_ping", namespace="/", context=context)
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    try:
+        pub = node.create_publisher(ControlInput, "bench_lean_ping", DATA_QOS)
+        sent: dict[int, int] = {}
+        times: list[int] = []
+        msg = ControlInput()
+        msg.tau = [1.0, 2.0]
+        back_to_back = [True]
+
+        def ping() -> None:
+            msg.sequence += 1
+            sent[msg.sequence] = time.perf_counter_ns()
+            pub.publish(msg)
+
+        def on_pong(pong) -> None:
+            start = sent.pop(pong.sequence, None)
+            if start is not None:
+                times.append(time.perf_counter_ns() - start)
+                if back_to_back[0] and len(times) < count:
+                    ping()
+
+        node.create_subscription(ControlInput, "bench_lean_pong", on_pong, DATA_QOS)
+        deadline = time.monotonic() + 30
+        while (pub.get_subscription_count() < 1 or node.count_publishers("bench_lean_pong") < 1) \
+                and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        ping()
+        deadline = time.monotonic() + 60
+        while len(times) < count and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.5)
+        result_back_to_back = np.array(times) * 1e-9
+        back_to_back[0] = False
+        times.clear()
+        sent.clear()
+        timer = node.create_timer(1.0 / paced_rate, lambda: ping() if msg.sequence < 2 * count + 10 else None)
+        deadline = time.monotonic() + 60
+        while len(times) < count and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.5)
+        node.destroy_timer(timer)
+        return result_back_to_back, np.array(times) * 1e-9
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+        echo.stop()
+
+
 # ---- the suite --------------------------------------------------------------------------------
 def scheduling_args(node_name: str, enabled: bool) -> list[str]:
     """Real-time scheduling of a node in the realtime run (see node_support.apply_scheduling).
@@ -165,20 +251,23 @@ def scheduling_permitted() -> str:
     return "" if probe.returncode == 0 else (probe.stderr.strip().splitlines() or ["failed"])[-1]
 
 
-def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], realtime_scheduling: bool = False):
+def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], realtime_scheduling: bool = False,
+                controller_extra: list[str] = ()):
     args = ["--ros-args", "-p", f"mode:={mode}", "-p", f"run.duration:={duration}", *extra]
-    return [Proc([executable("affine_nh_controller", "controller_node"), *args,
+    return [Proc([executable("affine_nh_controller", "controller_node"), *args, *controller_extra,
                   *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
             Proc([executable("affine_nh_controller", "trajectory_node"), *args,
                   *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
 
 
-def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False):
+def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False,
+                 trigger: str | None = None):
     from affine_nh_msgs.msg import ControllerStatus
     statuses: list[bytes] = []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     subs = [node.create_subscription(ControllerStatus, f"{NS}/controller_status", statuses.append, qos, raw=True)]
-    procs = start_suite("realtime", duration, log_dir, [], realtime_scheduling)
+    procs = start_suite("realtime", duration, log_dir, [], realtime_scheduling,
+                        ["-p", f"trigger:={trigger}"] if trigger else [])
     try:
         deadline = time.monotonic() + 60
         while node.count_publishers(f"{NS}/controller_status") < 1 and time.monotonic() < deadline:
@@ -251,6 +340,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scheduling", choices=("auto", "off"), default="auto",
                     help="realtime run: SCHED_FIFO and CPU pinning of the nodes when permitted (auto, the "
                          "default) or normal scheduling (off)")
+    ap.add_argument("--trigger", choices=("arrival", "timer", "state"), default=None,
+                    help="realtime run: the controller's trigger parameter (default: the node's, timer)")
     args = ap.parse_args(argv)
     log_dir = Path(args.out or tempfile.mkdtemp(prefix="affine_nh_bench_ros_"))
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -269,15 +360,20 @@ def main(argv=None) -> int:
               f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
         print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
               f"reliable): {stats_ms(rtt)}", flush=True)
+        lean_rtt, paced_rtt = lean_round_trips(log_dir, args.round_trips, rate)
+        print(f"[baseline] the same on the nodes' LeanExecutor, no work ({len(lean_rtt)} back to back): "
+              f"{stats_ms(lean_rtt)}; one per period at 1 kHz ({len(paced_rtt)}): {stats_ms(paced_rtt)}",
+              flush=True)
 
         refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
         periods, latency, ok, state_age, compute, scheduling = realtime_run(node, executor, args.duration, log_dir,
-                                                                            not refused)
+                                                                            not refused, args.trigger)
         print(f"[realtime] scheduling: {'; '.join(scheduling) if scheduling else 'normal'}"
               + (f" (real-time scheduling not used: {refused})" if refused else ""), flush=True)
         late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
         base_late = float(np.mean(base_periods > 1.5e-3))
-        print(f"[realtime] 1 kHz for {args.duration:g} s: {len(periods)} control periods ({ok} OK), "
+        print(f"[realtime] 1 kHz for {args.duration:g} s (trigger {args.trigger or 'timer'}): {len(periods)} control "
+              f"periods ({ok} OK), "
               f"{100 * late:.3f}% longer than 1.5 ms (target < 0.1%; baseline timer {100 * base_late:.3f}%); "
               f"period {stats_ms(periods)}", flush=True)
         if latency is None:
@@ -287,7 +383,8 @@ def main(argv=None) -> int:
             print(f"[realtime] state-to-command latency at the plant ({n} commands): p50 {p50 * 1e3:.3f} ms, "
                   f"p99 {p99 * 1e3:.3f} ms, max {worst * 1e3:.3f} ms (target p99 < 1 ms); "
                   f"p50 = {p50 / np.percentile(rtt, 50):.2f}x, p99 = {p99 / np.percentile(rtt, 99):.2f}x the bare "
-                  f"round trip's", flush=True)
+                  f"round trip's; the LeanExecutor round trip at 1 kHz with no work alone has p99 "
+                  f"{np.percentile(paced_rtt, 99) * 1e3:.3f} ms", flush=True)
         print(f"[realtime] at the controller: state age {stats_ms(state_age)}; compute time "
               f"p50 {np.percentile(compute, 50) * 1e6:.0f} us, p99 {np.percentile(compute, 99) * 1e6:.0f} us",
               flush=True)
@@ -296,10 +393,12 @@ def main(argv=None) -> int:
         offline = offline_speed(args.lockstep_duration)
         speed = simulated / wall
         bound = 1e-3 / float(np.percentile(rtt, 50))
+        floor = 1e-3 / float(np.mean(lean_rtt))
         print(f"[lockstep] 1 kHz, {simulated:g} s simulated in {wall:.2f} s wall: {speed:.2f} simulated s per "
               f"wall s (target >= 2); offline closed loop {offline:.1f} simulated s per wall s "
               f"(ROS/offline = {speed / offline:.3f}); one bare round trip per period would give {bound:.2f} "
-              f"(ROS/bound = {speed / bound:.2f})", flush=True)
+              f"(ROS/bound = {speed / bound:.2f}); one LeanExecutor round trip per period with no work (mean) "
+              f"{floor:.2f} (ROS/floor = {speed / floor:.2f})", flush=True)
     finally:
         executor.shutdown()
         node.destroy_node()

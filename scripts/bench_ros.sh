@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Benchmark of the ROS node suite (not a test); prints figures with baselines measured in the same run.
 #   scripts/bench_ros.sh [--duration S] [--lockstep-duration S] [--round-trips N] [--out DIR]
+#                        [--trigger arrival|timer|state]
 #                        [--scheduling auto|off]
 # Real time at 1 kHz for S s (default 60): share of control periods > 1.5 ms (target < 0.1%) and
 # p50/p99/max of the state-to-command latency (target p99 < 1 ms), against an empty rclpy timer and

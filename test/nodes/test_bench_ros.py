@@ -24,7 +24,9 @@ def test_bench_ros_short_mode_prints_its_figures(ros_domain, tmp_path):
     assert proc.returncode == 0, out
     assert re.search(r"\[baseline\] empty rclpy timer at 1 kHz .*% > 1\.5 ms; p50 [0-9.]+ ms", out), out
     assert re.search(r"\[baseline\] publish -> echo process -> receive .*p99 [0-9.]+ ms", out), out
-    assert re.search(r"\[realtime\] 1 kHz for 2 s: \d+ control periods .*% longer than 1\.5 ms", out), out
+    assert re.search(r"\[realtime\] 1 kHz for 2 s \(trigger timer\): \d+ control periods .*% longer than 1\.5 ms", out), out
     assert re.search(r"\[realtime\] state-to-command latency at the plant \(\d+ commands\): p50 [0-9.]+ ms", out), out
     assert re.search(r"\[lockstep\] 1 kHz, 1 s simulated in [0-9.]+ s wall: [0-9.]+ simulated s per wall s", out), out
-    assert "ROS/offline" in out and "ROS/bound" in out
+    assert re.search(r"\[baseline\] the same on the nodes. LeanExecutor, no work \(\d+ back to back\): p50 [0-9.]+ ms, "
+                     r"p99 [0-9.]+ ms.*; one per period at 1 kHz \(\d+\): p50 [0-9.]+ ms, p99 [0-9.]+ ms", out), out
+    assert "ROS/offline" in out and "ROS/bound" in out and "ROS/floor" in out
