@@ -16,6 +16,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -163,11 +164,33 @@ def make_executor():
     return LeanExecutor()
 
 
+#: s a node that finishes on its own waits for its readers' acknowledgements. Fast DDS repairs a sample
+#: a reader missed (a full shared-memory queue) only at the writer's next periodic heartbeat, up to 3 s
+#: later, and a reliable reader delivers nothing after the gap until then: a writer that exits before
+#: took every later sample of that topic with it (seen: a recorder got 9 of 150 poses of a run).
+FLUSH_TIMEOUT = 5.0
+
+
+def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until every reliable reader has acknowledged all the node published; warn naming the topics that did not."""
+    deadline = time.monotonic() + timeout
+    unacknowledged = []
+    for publisher in list(node.publishers):
+        remaining = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
+            unacknowledged.append(publisher.topic_name)
+    if unacknowledged:
+        node.get_logger().warning(f"exiting with samples not acknowledged after {timeout:g} s on "
+                                  f"{', '.join(unacknowledged)}: a reader there may miss the end of the run")
+    return not unacknowledged
+
+
 def run_node(node_class: Callable[[], Node], args=None) -> int:
     """main() of a node: init, build (startup errors -> message naming the parameter, exit 2), spin, clean exit.
 
-    A node may finish on its own by completing `node.done` (an rclpy Future); its
-    `exit_code` attribute is then returned. SIGINT/SIGTERM end the spin and return 0.
+    A node may finish on its own by completing `node.done` (an rclpy Future); it then waits for
+    its readers to acknowledge what it published (flush_publishers) and its `exit_code` attribute
+    is returned. SIGINT/SIGTERM end the spin and return 0.
     """
     rclpy.init(args=args)
     node = None
@@ -179,6 +202,8 @@ def run_node(node_class: Callable[[], Node], args=None) -> int:
         done = getattr(node, "done", None)
         if done is not None:
             executor.spin_until_future_complete(done)
+            if rclpy.ok():               # finished on its own, not stopped by a signal
+                flush_publishers(node)
         else:
             executor.spin()
         exit_code = int(getattr(node, "exit_code", 0))
