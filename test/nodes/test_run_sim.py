@@ -1,4 +1,5 @@
-"""scripts/run_sim.sh: completes a run, stops every node it started on SIGINT, and names a node that dies.
+"""scripts/run_sim.sh: completes a run, stops every node it started on SIGINT, and names a node that dies;
+where a `ros2` command exists it starts the nodes with `ros2 run`.
 
 Every process run_sim.sh starts inherits a marker in its environment; after the script has
 exited, no process carrying the marker may be left.
@@ -83,6 +84,43 @@ def test_run_sim_completes_and_leaves_nothing_behind(tmp_path, ros_domain):
     assert "plant: run complete: 1.500 s simulated" in out
     for node in ("plant_node", "controller_node", "trajectory_node"):
         assert (tmp_path / "run" / "logs" / f"{node}.log").is_file()
+    assert_no_orphans(marker, log)
+
+
+# ros2cli is not published on PyPI, so this machine has no `ros2` command. This shim stands in for
+# it: `ros2 run PKG EXE ARGS...` resolved as ros2 run does (ament index prefix + lib/PKG/EXE), and
+# each call logged, so the test sees which command run_sim.sh used.
+ROS2_SHIM = """#!/usr/bin/env bash
+echo "ros2 $*" >> "$AFFINE_NH_ROS2_SHIM_LOG"
+[ "$1" = run ] || { echo "ros2 shim: only 'ros2 run' is implemented" >&2; exit 2; }
+pkg="$2"; exe="$3"; shift 3
+prefix="$(python -c 'import sys; from ament_index_python.packages import get_package_prefix; print(get_package_prefix(sys.argv[1]))' "$pkg")" || exit 1
+exec "$prefix/lib/$pkg/$exe" "$@"
+"""
+
+
+def test_run_sim_uses_ros2_run_where_the_command_exists(tmp_path, ros_domain, monkeypatch):
+    shim_dir = tmp_path / "bin"
+    shim_dir.mkdir()
+    (shim_dir / "ros2").write_text(ROS2_SHIM)
+    (shim_dir / "ros2").chmod(0o755)
+    shim_log = tmp_path / "ros2_calls.log"
+    monkeypatch.setenv("PATH", f"{shim_dir}:{os.environ['PATH']}")
+    monkeypatch.setenv("AFFINE_NH_ROS2_SHIM_LOG", str(shim_log))
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--duration", "1.0")
+    try:
+        rc = proc.wait(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    out = log.read_text(errors="replace")
+    assert rc == 0, out
+    assert "plant: run complete: 1.000 s simulated" in out
+    calls = shim_log.read_text().splitlines()
+    for package, executable in (("affine_nh_sim", "plant_node"), ("affine_nh_controller", "controller_node"),
+                                ("affine_nh_controller", "trajectory_node")):
+        assert any(c.startswith(f"ros2 run {package} {executable} --ros-args") for c in calls), calls
+        assert f"ros2 run {package} {executable}" in out, out
     assert_no_orphans(marker, log)
 
 
