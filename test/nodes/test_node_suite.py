@@ -4,6 +4,7 @@
 - real-time run at 1 kHz converges; the controller's measured periods are printed
 - stale state -> tau = 0 and the stale status, recovery when states return
 - trigger arrival: one command per timer period, computed as the state arrives
+- realtime plant: zero tau after command_timeout without commands (said once), commands again after
 - NaN / inf / wrong-length messages rejected (field named), last good state kept, tau finite
 - a rejected gain change leaves the old gains in force; an accepted one applies; ~/reset
 - invalid start-up parameters stop the node with a message naming the parameter
@@ -20,7 +21,8 @@ pytest.importorskip("rclpy")
 pytest.importorskip("affine_nh_msgs.msg")
 
 from affine_nh_core.closed_loop import run_closed_loop  # noqa: E402
-from affine_nh_core.config import build_controller, build_gains, build_reference, load_config  # noqa: E402
+from affine_nh_core.config import build_controller, build_gains, build_model, build_reference, load_config  # noqa: E402
+from affine_nh_core.plant import ConstrainedPlant  # noqa: E402
 from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
@@ -296,6 +298,62 @@ def test_arrival_trigger_one_command_per_period_computed_on_the_state(ros_proces
         # computed on arrival, not at the next tick (with trigger timer a state waits for the tick, up to a
         # period: 11.8 ms for every state in one run here, where arrival gave a median of 1.06 ms)
         assert np.mean(delays < 0.5 / rate) >= 0.8, f"delays {np.round(delays * 1e3, 2)} ms"
+
+
+def test_plant_applies_zero_tau_after_command_timeout_and_logs_it_once(ros_process):
+    """Realtime plant_node: no ControlInput for command_timeout -> zero tau (checked against the core's plant
+    from a published state), said once per silence, not every period; commands are applied again when they return."""
+    config = load_config()
+    model = build_model(config)
+    with Probe() as probe:
+        probe.record(STATE, ConstrainedState)
+        control_pub = probe.publisher(ControlInput, CONTROL)
+        command = ControlInput()
+        command.tau = [2.0, 0.5]
+        sending = [True]
+
+        def send() -> None:
+            if sending[0]:
+                stamp_from_ns(probe.now_ns(), command.header.stamp)
+                stamp_from_ns(probe.now_ns(), command.state_stamp)
+                control_pub.publish(command)
+
+        probe.timer(0.01, send)          # the probe is the plant's controller (it waits for one)
+        plant = ros_process("affine_nh_sim", "plant_node", "--ros-args", "-p", "mode:=realtime",
+                            "-p", "run.duration:=60.0", "-p", "command_timeout:=0.2", "-p", "pose_rate_hz:=0.0")
+        plant.wait_for_output(r"controller found: running", 30)
+        time.sleep(1.0)
+        for episode in range(2):
+            sending[0] = False           # silence: longer than the timeout
+            silence = time.monotonic()
+            time.sleep(1.2)
+            quiet = [m for m in probe.messages(STATE, silence + 0.5)]
+            sending[0] = True
+            time.sleep(0.6)
+            assert len(quiet) > 100, f"only {len(quiet)} states in the silence"
+            first, last = quiet[0], quiet[-1]
+            steps = round((ns_of(last.header.stamp) - ns_of(first.header.stamp)) * 1e-9 * config.run.control_rate_hz)
+            offline = ConstrainedPlant(model, first.q, first.z, first.z_dot, config.run.integrator_dt,
+                                       method=config.plant.integrator)
+            for _ in range(steps):
+                offline.advance(np.zeros(model.r), 1.0 / config.run.control_rate_hz)
+            err = max(np.max(np.abs(offline.state.q - np.array(last.q))),
+                      np.max(np.abs(offline.state.z_dot - np.array(last.z_dot))))
+            print(f"\nsilence {episode + 1}: {steps} plant periods integrated with zero tau; "
+                  f"|core - plant_node| = {err:.3g}")
+            assert err <= 1e-9, f"the plant did not apply zero tau during the silence (difference {err:.3g})"
+        out = plant.output()
+        assert out.count("applying zero tau") == 2, out        # once per silence of ~1200 periods
+        assert out.count("control_input resumed") == 2, out
+        # and the commands were applied again after each silence: not the zero-tau motion
+        after = [m for m in probe.messages(STATE, time.monotonic() - 0.4)]
+        first, last = after[0], after[-1]
+        steps = round((ns_of(last.header.stamp) - ns_of(first.header.stamp)) * 1e-9 * config.run.control_rate_hz)
+        coasting = ConstrainedPlant(model, first.q, first.z, first.z_dot, config.run.integrator_dt,
+                                    method=config.plant.integrator)
+        for _ in range(steps):
+            coasting.advance(np.zeros(model.r), 1.0 / config.run.control_rate_hz)
+        assert np.max(np.abs(coasting.state.z_dot - np.array(last.z_dot))) > 1e-3
 
 
 def test_bad_messages_rejected_last_good_state_kept(ros_process):

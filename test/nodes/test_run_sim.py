@@ -50,6 +50,16 @@ def start_run_sim(tmp_path: Path, ros_domain: int, *args: str) -> tuple[subproce
     return proc, marker, log
 
 
+def wait_run_sim(proc: subprocess.Popen, log: Path, timeout: float = 240) -> tuple[int, str]:
+    """Wait for run_sim.sh to exit (killing its process group if it does not); (exit code, its output)."""
+    try:
+        rc = proc.wait(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    return rc, log.read_text(errors="replace")
+
+
 def wait_until(condition, timeout: float, what: str, log: Path) -> None:
     deadline = time.monotonic() + timeout
     while not condition():
@@ -73,12 +83,7 @@ def assert_no_orphans(marker: str, log: Path) -> None:
 
 def test_run_sim_completes_and_leaves_nothing_behind(tmp_path, ros_domain):
     proc, marker, log = start_run_sim(tmp_path, ros_domain, "--duration", "1.5")
-    try:
-        rc = proc.wait(timeout=240)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    out = log.read_text(errors="replace")
+    rc, out = wait_run_sim(proc, log)
     assert rc == 0, out
     assert "run complete" in out
     assert "plant: run complete: 1.500 s simulated" in out
@@ -108,12 +113,7 @@ def test_run_sim_uses_ros2_run_where_the_command_exists(tmp_path, ros_domain, mo
     monkeypatch.setenv("PATH", f"{shim_dir}:{os.environ['PATH']}")
     monkeypatch.setenv("AFFINE_NH_ROS2_SHIM_LOG", str(shim_log))
     proc, marker, log = start_run_sim(tmp_path, ros_domain, "--duration", "1.0")
-    try:
-        rc = proc.wait(timeout=240)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    out = log.read_text(errors="replace")
+    rc, out = wait_run_sim(proc, log)
     assert rc == 0, out
     assert "plant: run complete: 1.000 s simulated" in out
     calls = shim_log.read_text().splitlines()
