@@ -7,6 +7,7 @@
 - realtime plant: zero tau after command_timeout without commands (said once), commands again after
 - NaN / inf / wrong-length messages rejected (field named), last good state kept, tau finite
 - a rejected gain change leaves the old gains in force; an accepted one applies; ~/reset
+- --params-file and -p override the YAML configuration, under the same key names
 - invalid start-up parameters stop the node with a message naming the parameter
 """
 from __future__ import annotations
@@ -514,6 +515,33 @@ def test_gain_changes_validated_and_applied_atomically(ros_process):
 
 
 # ---------------------------------------------------------------------------------------------
+def test_params_file_and_p_override_the_yaml_configuration(ros_process, tmp_path):
+    """One configuration: config_file gives the defaults, --params-file and -p override them, same key names."""
+    config_file = tmp_path / "boat.yaml"
+    config_file.write_text("controller:\n  alpha2: 3.0\n  gamma: 4.0\nrun:\n  duration: 7.0\n")
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(f"/affine_nh/controller_node:\n  ros__parameters:\n    config_file: {config_file}\n"
+                           f"    controller:\n      ks: 2.5\n      gamma: 6.0\n")
+    node = f"{NS}/controller_node"
+    with Probe() as probe:
+        ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=lockstep",
+                    "--params-file", str(params_file), "-p", "controller.k_lambda:=3.5")
+        names = ["controller.alpha1", "controller.alpha2", "controller.ks", "controller.gamma",
+                 "controller.k_lambda", "run.duration", "config_file"]
+        res = probe.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names), timeout=30.0)
+        values = dict(zip(names, res.values))
+        got = {name: (v.string_value if v.type == ParameterType.PARAMETER_STRING else v.double_value)
+               for name, v in values.items()}
+    default = load_config().controller
+    assert got == {"controller.alpha1": default.alpha1,      # neither file nor -p: config/paper.yaml's
+                   "controller.alpha2": 3.0,                 # config_file
+                   "controller.ks": 2.5,                     # --params-file
+                   "controller.gamma": 6.0,                  # --params-file over config_file
+                   "controller.k_lambda": 3.5,               # -p
+                   "run.duration": 7.0,
+                   "config_file": str(config_file)}, got
+
+
 @pytest.mark.parametrize("package, executable, parameter, name", [
     ("affine_nh_controller", "controller_node", "controller.alpha1:=0.3", "controller.alpha1"),
     ("affine_nh_sim", "plant_node", "run.integrator_dt:=0.0003", "run.integrator_dt"),
