@@ -245,6 +245,22 @@ trap 'on_signal TERM' TERM
 trap 'on_signal HUP' HUP
 
 label_of() { local i; for i in "${!NODE_PIDS[@]}"; do [ "${NODE_PIDS[$i]}" = "$1" ] && echo "${NODE_LABELS[$i]}"; done; }
+report_exit() {  # report_exit LABEL PID RC: which node ended, with what status, and its last log lines
+    echo "run_sim.sh: $1 (pid ${2:-?}) exited with status $3; last lines of $LOG_DIR/$1.log:" >&2
+    tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&2
+}
+fail_if_a_node_died() {  # while waiting before the run: a node that already ended fails the run at once
+    local i rc
+    for i in "${!NODE_PIDS[@]}"; do
+        group_alive "${NODE_PIDS[$i]}" && continue
+        wait "${NODE_PIDS[$i]}"; rc=$?
+        report_exit "${NODE_LABELS[$i]}" "${NODE_PIDS[$i]}" "$rc"
+        stop_nodes
+        stop_recorder
+        say "failed before the run started; the other nodes were stopped; logs in $LOG_DIR"
+        exit 1
+    done
+}
 
 # ---- the run ----------------------------------------------------------------------------------
 PARAMS=(-p "mode:=$MODE")
@@ -298,6 +314,7 @@ if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has e
             grep -q "matched /affine_nh/$t: [1-9]" "$LOG_DIR/recorder_node.log" 2>/dev/null && n=$((n + 1)); done
         [ "$n" = 3 ] && break
         [ "$MODE" = realtime ] && grep -q "matched /affine_nh/control_input: [1-9]" "$LOG_DIR/recorder_node.log" && break
+        fail_if_a_node_died
         sleep 0.1
     done
     [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
@@ -372,8 +389,7 @@ while [ -z "$RESULT" ]; do
     if [ "${DONE_PID:-}" = "$PLANT_PID" ] && [ "$rc" = 0 ]; then
         RESULT=ok
     else
-        echo "run_sim.sh: $label (pid ${DONE_PID:-?}) exited with status $rc; last lines of $LOG_DIR/$label.log:" >&2
-        tail -n 15 "$LOG_DIR/$label.log" | sed 's/^/  | /' >&2
+        report_exit "$label" "${DONE_PID:-}" "$rc"
         RESULT=failed
     fi
 done

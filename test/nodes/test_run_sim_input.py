@@ -1,5 +1,6 @@
-"""scripts/run_sim.sh as a user meets it: bad --set/--config rejected before any node starts, and
-Ctrl-C during a recorded run leaves a finalised, readable bag and no process behind."""
+"""scripts/run_sim.sh as a user meets it: bad --set/--config rejected before any node starts, a node
+that cannot start fails the run at once, and Ctrl-C during a recorded run leaves a finalised,
+readable bag and no process behind."""
 from __future__ import annotations
 
 import os
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from test_run_sim import RUN_SIM, assert_no_orphans, start_run_sim, wait_until
+from test_run_sim import RUN_SIM, assert_no_orphans, start_run_sim, wait_run_sim, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -40,6 +41,17 @@ def test_config_with_unknown_key_is_rejected(tmp_path, ros_domain):
                          capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
     assert res.returncode == 2, res.stdout + res.stderr
     assert str(cfg) in res.stderr and "run.bogus: unknown key" in res.stderr, res.stderr
+
+
+def test_a_node_that_cannot_start_fails_the_run_before_the_plant(tmp_path, ros_domain):
+    """A node parameter rejected at start-up: run_sim.sh names the node and its message, starts no plant."""
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--set", "trigger=foo")
+    rc, out = wait_run_sim(proc, log, timeout=150)
+    assert rc == 1, out
+    assert "controller_node (pid" in out and "exited with status 2" in out, out
+    assert "parameter trigger: must be one of timer, arrival, state, got 'foo'" in out, out
+    assert "started plant_node" not in out, out     # it used to wait 60 s for the recorder, then start it
+    assert_no_orphans(marker, log)
 
 
 def test_ctrl_c_during_a_recorded_run_finalises_the_bag(tmp_path, ros_domain):
