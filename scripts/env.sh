@@ -3,8 +3,9 @@
 #
 # ROS 2 Jazzy (/opt/ros/jazzy when installed, otherwise the PyPI wheels in .venv/), the .venv/,
 # then the colcon overlay ros2_ws/install. Safe to source repeatedly; never exits your shell.
-# Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_PYTHON_CHECK_FIELDS=1 (message field type
-# and range checks) unless you set them yourself.
+# Sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, ROS_PYTHON_CHECK_FIELDS=1 (message field type
+# and range checks) and FASTRTPS_DEFAULT_PROFILES_FILE=config/fastdds_profiles.xml (writer
+# heartbeat 0.1 s) unless you set them yourself.
 # Build the environment first with scripts/setup.sh.
 
 _affine_nh_prepend() {  # _affine_nh_prepend VAR DIR: put DIR first in the :-list VAR unless it is there
@@ -27,6 +28,9 @@ _affine_nh_env() {
     # Generated message classes check field types and ranges only with this set: without it a
     # uint8 of 300 is sent as 44 and a str in a float64 field aborts the process inside rosidl's C.
     export ROS_PYTHON_CHECK_FIELDS="${ROS_PYTHON_CHECK_FIELDS:-1}"
+    # Fast DDS writer heartbeat 0.1 s instead of 3 s: a sample a reader missed is repaired in time
+    # (config/fastdds_profiles.xml says why and what was measured).
+    export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$repo/config/fastdds_profiles.xml}"
 
     if [ -f "$ros_setup" ] && [ "${AFFINE_NH_FORCE_VENV:-0}" != "1" ]; then
         mode=system

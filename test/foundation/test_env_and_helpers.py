@@ -21,7 +21,7 @@ ENV_SH = REPO / "scripts" / "env.sh"
 
 def bash(script: str, cwd: Path = REPO, env: dict | None = None) -> subprocess.CompletedProcess:
     base = {k: v for k, v in os.environ.items()
-            if not k.startswith(("AMENT_", "COLCON_", "ROS_", "_ROS_WHEELS", "AFFINE_NH_"))
+            if not k.startswith(("AMENT_", "COLCON_", "ROS_", "_ROS_WHEELS", "AFFINE_NH_", "FASTRTPS_"))
             and k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "CMAKE_PREFIX_PATH", "VIRTUAL_ENV")}
     base.update(env or {})
     return subprocess.run(["bash", "-c", script], cwd=cwd, env=base, capture_output=True, text=True,
@@ -46,6 +46,37 @@ def test_env_sh_is_idempotent_and_keeps_shell_options(tmp_path):
     assert "e" in opts and "u" in opts, opts
     assert "RANGE=LOCALHOST CHECK=1" in result.stdout
     assert "IMPORTED" in result.stdout
+
+
+NODE_WITH_PUBLISHER = """
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import String
+rclpy.init()
+node = Node("profile_check")
+node.create_publisher(String, "profile_check", 10)
+print("NODE OK")
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+def test_env_sh_sets_the_fastdds_profile_and_fastdds_parses_it(tmp_path, ros_domain):
+    script = tmp_path / "node.py"
+    script.write_text(NODE_WITH_PUBLISHER)
+    result = bash(f"source '{ENV_SH}'; echo PROFILES=$FASTRTPS_DEFAULT_PROFILES_FILE; python '{script}'",
+                  env={"ROS_DOMAIN_ID": str(ros_domain)})
+    assert f"PROFILES={REPO}/config/fastdds_profiles.xml" in result.stdout, result.stdout + result.stderr
+    assert "NODE OK" in result.stdout and "XMLPARSER" not in result.stdout + result.stderr, \
+        result.stdout + result.stderr
+    # the user's own profile file is kept, and a broken one is what this check would see
+    broken = tmp_path / "broken.xml"
+    broken.write_text(REPO.joinpath("config", "fastdds_profiles.xml").read_text().replace("<sec>0</sec>",
+                                                                                          "<sec>zero</sec>"))
+    result = bash(f"source '{ENV_SH}'; echo PROFILES=$FASTRTPS_DEFAULT_PROFILES_FILE; python '{script}'",
+                  env={"ROS_DOMAIN_ID": str(ros_domain), "FASTRTPS_DEFAULT_PROFILES_FILE": str(broken)})
+    assert f"PROFILES={broken}" in result.stdout
+    assert "XMLPARSER" in result.stdout + result.stderr, result.stdout + result.stderr
 
 
 def test_env_sh_keeps_the_users_discovery_range():
