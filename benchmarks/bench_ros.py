@@ -71,6 +71,13 @@ class Proc:
         return self.log.read_text(errors="replace")
 
 
+def require_samples(label: str, values: np.ndarray, log_dir: Path) -> None:
+    """A baseline that measured nothing stops the benchmark with a message (not a numpy error)."""
+    if len(values) == 0:
+        raise SystemExit(f"bench_ros: baseline '{label}': no round trip came back within 60 s "
+                         f"(the echo process's log is in {log_dir})")
+
+
 def stats_ms(x: np.ndarray) -> str:
     return (f"p50 {np.percentile(x, 50) * 1e3:.3f} ms, p99 {np.percentile(x, 99) * 1e3:.3f} ms, "
             f"max {x.max() * 1e3:.3f} ms")
@@ -356,11 +363,14 @@ def main(argv=None) -> int:
     try:
         base_periods = baseline_timer(node, executor, rate, min(args.duration, 10.0))
         rtt = baseline_round_trip(node, executor, log_dir, args.round_trips)
+        require_samples("publish -> echo process -> receive", rtt, log_dir)
         print(f"[baseline] empty rclpy timer at 1 kHz ({len(base_periods)} periods): "
               f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
         print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
               f"reliable): {stats_ms(rtt)}", flush=True)
         lean_rtt, paced_rtt = lean_round_trips(log_dir, args.round_trips, rate)
+        require_samples("LeanExecutor back to back", lean_rtt, log_dir)
+        require_samples("LeanExecutor at 1 kHz", paced_rtt, log_dir)
         print(f"[baseline] the same on the nodes' LeanExecutor, no work ({len(lean_rtt)} back to back): "
               f"{stats_ms(lean_rtt)}; one per period at 1 kHz ({len(paced_rtt)}): {stats_ms(paced_rtt)}",
               flush=True)
