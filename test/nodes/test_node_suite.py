@@ -306,6 +306,17 @@ def test_plant_applies_zero_tau_after_command_timeout_and_logs_it_once(ros_proce
     from a published state), said once per silence, not every period; commands are applied again when they return."""
     config = load_config()
     model = build_model(config)
+    period = 1.0 / config.run.control_rate_hz
+
+    def coast(first: ConstrainedState, last: ConstrainedState):
+        """(periods, state): the core's plant from `first` with tau = 0 up to the stamp of `last`."""
+        steps = round((ns_of(last.header.stamp) - ns_of(first.header.stamp)) * 1e-9 / period)
+        plant = ConstrainedPlant(model, first.q, first.z, first.z_dot, config.run.integrator_dt,
+                                 method=config.plant.integrator)
+        for _ in range(steps):
+            plant.advance(np.zeros(model.r), period)
+        return steps, plant.state
+
     with Probe() as probe:
         probe.record(STATE, ConstrainedState)
         control_pub = probe.publisher(ControlInput, CONTROL)
@@ -332,14 +343,9 @@ def test_plant_applies_zero_tau_after_command_timeout_and_logs_it_once(ros_proce
             sending[0] = True
             time.sleep(0.6)
             assert len(quiet) > 100, f"only {len(quiet)} states in the silence"
-            first, last = quiet[0], quiet[-1]
-            steps = round((ns_of(last.header.stamp) - ns_of(first.header.stamp)) * 1e-9 * config.run.control_rate_hz)
-            offline = ConstrainedPlant(model, first.q, first.z, first.z_dot, config.run.integrator_dt,
-                                       method=config.plant.integrator)
-            for _ in range(steps):
-                offline.advance(np.zeros(model.r), 1.0 / config.run.control_rate_hz)
-            err = max(np.max(np.abs(offline.state.q - np.array(last.q))),
-                      np.max(np.abs(offline.state.z_dot - np.array(last.z_dot))))
+            last = quiet[-1]
+            steps, offline = coast(quiet[0], last)
+            err = max(np.max(np.abs(offline.q - np.array(last.q))), np.max(np.abs(offline.z_dot - np.array(last.z_dot))))
             print(f"\nsilence {episode + 1}: {steps} plant periods integrated with zero tau; "
                   f"|core - plant_node| = {err:.3g}")
             assert err <= 1e-9, f"the plant did not apply zero tau during the silence (difference {err:.3g})"
@@ -348,13 +354,8 @@ def test_plant_applies_zero_tau_after_command_timeout_and_logs_it_once(ros_proce
         assert out.count("control_input resumed") == 2, out
         # and the commands were applied again after each silence: not the zero-tau motion
         after = [m for m in probe.messages(STATE, time.monotonic() - 0.4)]
-        first, last = after[0], after[-1]
-        steps = round((ns_of(last.header.stamp) - ns_of(first.header.stamp)) * 1e-9 * config.run.control_rate_hz)
-        coasting = ConstrainedPlant(model, first.q, first.z, first.z_dot, config.run.integrator_dt,
-                                    method=config.plant.integrator)
-        for _ in range(steps):
-            coasting.advance(np.zeros(model.r), 1.0 / config.run.control_rate_hz)
-        assert np.max(np.abs(coasting.state.z_dot - np.array(last.z_dot))) > 1e-3
+        _, coasting = coast(after[0], after[-1])
+        assert np.max(np.abs(coasting.z_dot - np.array(after[-1].z_dot))) > 1e-3
 
 
 def test_bad_messages_rejected_last_good_state_kept(ros_process):
