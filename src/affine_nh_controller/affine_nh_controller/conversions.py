@@ -73,11 +73,7 @@ def field_array(msg, field: str, length: int | Sequence[int], where: str) -> np.
     if values.ndim != 1 or values.size not in lengths:
         expected = " or ".join(str(n) for n in lengths)
         raise InvalidInputError(f"{where}.{field}: expected {expected} values, got {values.size}")
-    finite = np.isfinite(values)
-    if not finite.all():
-        i = int(np.argmin(finite))
-        raise InvalidInputError(f"{where}.{field}[{i}] = {float(values[i])!r} is not finite")
-    return values
+    return _require_finite(values, f"{where}.{field}")
 
 
 def check_finite_vector(values, name: str, length: int) -> np.ndarray:
@@ -85,11 +81,16 @@ def check_finite_vector(values, name: str, length: int) -> np.ndarray:
     vec = np.asarray(values, dtype=np.float64)
     if vec.shape != (length,):
         raise InvalidInputError(f"{name}: expected {length} values, got shape {vec.shape}")
-    finite = np.isfinite(vec)
+    return _require_finite(vec, name)
+
+
+def _require_finite(values: np.ndarray, name: str) -> np.ndarray:
+    """`values`, or InvalidInputError naming the first non-finite component ("state.q[1] = nan ...")."""
+    finite = np.isfinite(values)
     if not finite.all():
         i = int(np.argmin(finite))
-        raise InvalidInputError(f"{name}[{i}] = {float(vec[i])!r} is not finite")
-    return vec
+        raise InvalidInputError(f"{name}[{i}] = {float(values[i])!r} is not finite")
+    return values
 
 
 # ---------------------------------------------------------------------------------------------

@@ -215,16 +215,22 @@ class PlantNode(Node):
             self.k += 1
             self.finish()
             return
-        try:
-            self.plant.advance(tau, self.Ts)
-        except SimulationDivergedError as exc:
-            self.get_logger().error(f"simulation diverged: {exc}")
-            self.exit_code = 1
-            self.done.set_result(True)
+        if not self.advance(tau, self.Ts):
             return
         self.k += 1
         self.publish_state()
         self.log_progress()
+
+    def advance(self, tau: np.ndarray, duration: float) -> bool:
+        """The core's plant over `duration` with tau held; a divergence ends the node (exit 1) and gives False."""
+        try:
+            self.plant.advance(tau, duration)
+        except SimulationDivergedError as exc:
+            self.get_logger().error(f"simulation diverged: {exc}")
+            self.exit_code = 1
+            self.done.set_result(True)
+            return False
+        return True
 
     def check_retry(self) -> None:
         """Lockstep: re-publish the current state when nobody answered (a message lost at start-up)."""
@@ -253,12 +259,7 @@ class PlantNode(Node):
             steps = self.MAX_CATCH_UP
         publish = False
         for _ in range(steps):
-            try:
-                self.plant.advance(self.tau, self.plant_period)
-            except SimulationDivergedError as exc:
-                self.get_logger().error(f"simulation diverged: {exc}")
-                self.exit_code = 1
-                self.done.set_result(True)
+            if not self.advance(self.tau, self.plant_period):
                 return
             self.k += 1
             publish = publish or self.k % self.publish_every == 0
