@@ -20,16 +20,7 @@ if ! { source "$REPO/scripts/env.sh" >/dev/null 2>&1 && python -c 'import rclpy,
     source "$REPO/scripts/env.sh" || exit 1
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-if [ -z "${ROS_DOMAIN_ID:-}" ]; then
-    dir=/tmp/affine_nh_domains
-    mkdir -p "$dir" 2>/dev/null && chmod 1777 "$dir" 2>/dev/null
-    start=$(( RANDOM % 49 ))
-    for i in $(seq 0 48); do
-        id=$(( (start + i) % 49 + 1 ))
-        exec {fd}>>"$dir/run_sim-$id.lock" 2>/dev/null || continue
-        if flock -n "$fd"; then ROS_DOMAIN_ID=$id; break; fi
-        exec {fd}>&-
-    done
-    export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( RANDOM % 49 + 1 ))}"
-fi
+# shellcheck disable=SC1091
+source "$REPO/scripts/ros_domain.sh"
+affine_nh_pick_domain
 exec python "$REPO/benchmarks/bench_ros.py" "$@"

@@ -142,23 +142,9 @@ export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0
 export ROS_LOG_DIR="$LOG_DIR/ros"   # rcl's own per-process log files
 
-DOMAIN_LOCK_FD=""
-pick_domain() {  # a ROS_DOMAIN_ID in 1-49 that no other run_sim.sh holds (flock), kept until exit
-    local dir=/tmp/affine_nh_domains id start i fd
-    mkdir -p "$dir" 2>/dev/null && chmod 1777 "$dir" 2>/dev/null
-    start=$(( RANDOM % 49 ))
-    for i in $(seq 0 48); do
-        id=$(( (start + i) % 49 + 1 ))
-        exec {fd}>>"$dir/run_sim-$id.lock" 2>/dev/null || continue
-        if flock -n "$fd"; then DOMAIN_LOCK_FD=$fd; echo "$id"; return 0; fi
-        exec {fd}>&-
-    done
-    echo $(( RANDOM % 49 + 1 ))
-}
-if [ -z "${ROS_DOMAIN_ID:-}" ]; then
-    ROS_DOMAIN_ID="$(pick_domain)"
-fi
-export ROS_DOMAIN_ID
+# shellcheck disable=SC1091
+source "$REPO/scripts/ros_domain.sh"
+affine_nh_pick_domain
 
 # ---- starting and stopping nodes --------------------------------------------------------------
 NODE_PIDS=()      # one process group per node (setsid), group id = pid

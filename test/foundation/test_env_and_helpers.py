@@ -79,6 +79,22 @@ def test_env_sh_sets_the_fastdds_profile_and_fastdds_parses_it(tmp_path, ros_dom
     assert "XMLPARSER" in result.stdout + result.stderr, result.stdout + result.stderr
 
 
+def test_picked_ros_domain_stays_locked_while_the_shell_runs():
+    """scripts/ros_domain.sh (run_sim.sh, bench_ros.sh): the picked id's lock is held by the calling shell."""
+    result = bash(textwrap.dedent(f"""\
+        source '{REPO}/scripts/ros_domain.sh'
+        affine_nh_pick_domain
+        echo "ID=$ROS_DOMAIN_ID"
+        if flock -n /tmp/affine_nh_domains/run_sim-$ROS_DOMAIN_ID.lock true; then echo FREE; else echo HELD; fi
+        """))
+    assert result.returncode == 0, result.stdout + result.stderr
+    picked = int(result.stdout.split("ID=")[1].split()[0])
+    assert 1 <= picked <= 49 and "HELD" in result.stdout, result.stdout
+    kept = bash(f"source '{REPO}/scripts/ros_domain.sh'; affine_nh_pick_domain; echo ID=$ROS_DOMAIN_ID",
+                env={"ROS_DOMAIN_ID": "77"})
+    assert "ID=77" in kept.stdout, kept.stdout + kept.stderr
+
+
 def test_env_sh_keeps_the_users_discovery_range():
     result = bash(f"source '{ENV_SH}'; echo RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE",
                   env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
