@@ -10,11 +10,10 @@ mode:=realtime  a wall-clock timer at run.control_rate_hz sets the periods; a st
     older than state_timeout (reference_timeout) gives tau = 0 and the stale status, and control
     resumes when fresh data returns. When a period's command is computed is `trigger`:
     timer (default)  at the timer tick, with the latest state.
-    arrival  once per timer period: as soon as a state sampled in it arrives, or at the timer
-        tick (its deadline, with the latest state) when none did; a state sampled before the
-        period began (late for the last tick) is kept but does not use up the period. Lower
-        latency (one delivery after the sample instead of timer_phase periods), but the command
-        instants then follow the deliveries (docs/interfaces.md has the measured trade-off).
+    arrival  once per timer period: as soon as a new state arrives in it, or at the timer tick
+        (its deadline, with the latest state) when none did. Lower latency (one delivery after
+        the sample instead of timer_phase periods), but the command instants then jitter with
+        the deliveries (docs/interfaces.md has the measured trade-off).
     state  once per new state, whatever the timer: for a vehicle whose telemetry sets the pace
         (set run.control_rate_hz to its rate: the integrals of eq. 19 and Remark 4 use that
         period); the timer then only watches for stale input.
@@ -106,7 +105,6 @@ class ControllerNode(Node):
         self.zero_tau = np.zeros(self.r)
         self.last_waiting_status = 0.0
         self.computed_in_period = False   # realtime, trigger arrival: this timer period's command is out
-        self.period_start_ns = 0          # realtime, trigger arrival: wall time of the last tick
 
         self.timer = None
         if self.mode == "realtime":
@@ -143,12 +141,8 @@ class ControllerNode(Node):
                 self.control_pub.publish(self.control_msg)   # the plant re-published: answer again
             else:
                 self.lockstep_step()
-        elif not repeated and self.trigger == "state":
-            self.realtime_step(compute=True)
-        elif not repeated and self.trigger == "arrival" and not self.computed_in_period \
-                and stamp_ns >= self.period_start_ns:
-            # a state sampled before this period began was due in the last one, whose tick has
-            # already answered: it is kept as the latest, and this period waits for its own state
+        elif not repeated and (self.trigger == "state"
+                               or (self.trigger == "arrival" and not self.computed_in_period)):
             self.computed_in_period = self.realtime_step(compute=True)
 
     def on_reference(self, msg: Reference) -> None:
@@ -184,7 +178,6 @@ class ControllerNode(Node):
     # ---- realtime ---------------------------------------------------------------------------
     def on_timer(self) -> None:
         if self.trigger == "arrival":
-            self.period_start_ns = self.get_clock().now().nanoseconds
             if self.computed_in_period:    # this period's command went out when its state arrived
                 self.computed_in_period = False
                 return
