@@ -26,11 +26,12 @@ from affine_nh_core.config import build_controller, build_gains, build_model, bu
 from affine_nh_core.plant import ConstrainedPlant  # noqa: E402
 from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from nav_msgs.msg import Path  # noqa: E402
+from nav_msgs.msg import Odometry, Path  # noqa: E402
 from nodes_probe import NS, Probe  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -60,6 +61,8 @@ def test_lockstep_paper_run_equals_offline_loop(ros_process):
         probe.record(STATUS, ControllerStatus)
         probe.record(STATE, ConstrainedState)
         probe.record(f"{NS}/pose", PoseStamped)
+        probe.record(f"{NS}/odom", Odometry)
+        probe.record("/clock", Clock)
         probe.record(f"{NS}/desired_path", Path, latched=True)
         ros_process("affine_nh_controller", "controller_node", "--ros-args", "-p", "mode:=lockstep")
         ros_process("affine_nh_controller", "trajectory_node", "--ros-args", "-p", "mode:=lockstep")
@@ -67,10 +70,17 @@ def test_lockstep_paper_run_equals_offline_loop(ros_process):
         probe.wait_for_publisher(REFERENCE)
         time.sleep(1.0)                          # let the controller's writer match the probe too
         t0 = time.monotonic()
-        plant = ros_process("affine_nh_sim", "plant_node", "--ros-args", "-p", "mode:=lockstep")
+        # the probe records like recorder_node, so the plant starts time only once the probe's readers on
+        # state, pose, odom and /clock are matched too (volatile: a state sent before would be lost to it)
+        plant = ros_process("affine_nh_sim", "plant_node", "--ros-args", "-p", "mode:=lockstep",
+                            "-p", "wait_for_recorder:=true")
         assert plant.wait(timeout=240) == 0, plant.describe()
         wall = time.monotonic() - t0
-        probe.wait_for(lambda: probe.count(STATUS) >= K and probe.count(STATE) >= K, 10.0, "the last messages")
+        try:
+            probe.wait_for(lambda: probe.count(STATUS) >= K and probe.count(STATE) >= K, 10.0, "the last messages")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}: received {probe.count(STATE)} states, {probe.count(CONTROL)} controls, "
+                                 f"{probe.count(STATUS)} statuses of {K}") from None
         controls = probe.messages(CONTROL)
         statuses = probe.messages(STATUS)
         states = probe.messages(STATE)
