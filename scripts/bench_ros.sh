@@ -9,7 +9,7 @@
 # >= 2), against the offline closed loop. A short smoke run: --duration 3 --lockstep-duration 2.
 # --scheduling auto (default): the real-time run's nodes under SCHED_FIFO and pinned to CPUs when
 # permitted (it prints which); off: normal scheduling.
-# Uses ROS_DOMAIN_ID if set, else a free one in 1-49 (locked like run_sim.sh's).
+# Holds ROS_DOMAIN_ID if set, else a free one in 1-49, like run_sim.sh (a domain another run holds: exit 2).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
@@ -22,5 +22,5 @@ fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 # shellcheck disable=SC1091
 source "$REPO/scripts/ros_domain.sh"
-affine_nh_pick_domain
+affine_nh_pick_domain bench_ros.sh "bench_ros.sh $*" || exit 2
 exec python "$REPO/benchmarks/bench_ros.py" "$@"

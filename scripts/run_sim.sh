@@ -29,9 +29,11 @@
 #
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
-# prefix + lib/<package>/). Uses its own ROS_DOMAIN_ID (a free one in 1-49, locked under
-# /tmp/affine_nh_domains) unless ROS_DOMAIN_ID is set. Every node it started is stopped on exit,
-# Ctrl-C or SIGTERM; if a node dies the script stops the others and exits 1 naming it.
+# prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
+# 1-49 (flock under /tmp/affine_nh_domains), and refuses a domain another run holds (exit 2); a node of
+# another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
+# node it started is stopped on exit, Ctrl-C or SIGTERM; if a node or the recorder dies the script
+# stops the others and exits 1 naming it.
 # Exit status: 0 run complete, 1 a node failed, 2 bad arguments, 130/143 interrupted.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -94,7 +96,17 @@ for kv in "${SETS[@]+"${SETS[@]}"}"; do
         || die_usage "--set expects KEY=VALUE (a configuration key such as controller.ks, or a node parameter such as state_timeout), got '$kv'"
 done
 [ -n "$OUT" ] || OUT="$REPO/runs/$(date -u +%Y%m%dT%H%M%SZ)-$MODE$([ "$PLANT" = mavlink ] && echo -mavlink)"
-mkdir -p "$OUT/logs" || { echo "run_sim.sh: cannot create $OUT" >&2; exit 2; }
+if [ "$RECORD" = 1 ] && [ -e "$OUT/bag" ]; then
+    echo "run_sim.sh: --out $OUT: $OUT/bag already exists; a recording never overwrites a bag (use another --out, or --no-record)" >&2; exit 2
+fi
+[ -e "$OUT" ] && [ ! -d "$OUT" ] && { echo "run_sim.sh: --out $OUT: exists and is not a directory" >&2; exit 2; }
+
+# One run per ROS domain: hold ROS_DOMAIN_ID (the caller's, or a free one in 1-49) until the last node exits.
+# shellcheck disable=SC1091
+source "$REPO/scripts/ros_domain.sh"
+affine_nh_pick_domain run_sim.sh "run_sim.sh --out $OUT" || exit 2
+
+mkdir -p "$OUT/logs" 2>/dev/null || { echo "run_sim.sh: --out $OUT: cannot create the directory $OUT/logs (a missing permission or a read-only file system?)" >&2; exit 2; }
 OUT="$(cd "$OUT" && pwd)"
 LOG_DIR="$OUT/logs"
 
@@ -109,27 +121,35 @@ if ! env_ok; then
     bash "$REPO/scripts/setup.sh" || { echo "run_sim.sh: scripts/setup.sh failed" >&2; exit 1; }
     env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; exit 1; }
 fi
-# Check --config and the configuration keys of --set (plant.*, controller.*, reference.*, run.*)
-# with affine_nh_core before any node starts: ROS would silently ignore a misspelt parameter.
-# mavlink.* / vehicle.* and undotted names (state_timeout, ...) are node parameters, checked by the nodes.
-python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+# Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
+# parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,
+# undotted node parameters against affine_nh_controller.parameters.NODE_PARAMETERS; mavlink.* and
+# vehicle.* are the vehicle bridge's, checked by it at start-up.
+if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
+else RUN_NODES=plant_node,controller_node,trajectory_node; fi
+python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import sys
+from affine_nh_controller.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
-config, duration, default_config, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+config, duration, default_config, nodes, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
 overrides, scenario = {}, None
 for kv in sets:
     key, value = kv.split("=", 1)
     head = key.split(".", 1)[0]
+    problem = check_parameter_key(key, nodes.split(","))
+    if problem:
+        sys.exit(f"run_sim.sh: --set {kv}: {problem}")
     if key == "scenario":
         scenario = value
     elif key == "config_file":
         config = value
     elif "." in key and head in SECTIONS:
         overrides[key] = value
-    elif "." in key and head not in ("mavlink", "vehicle"):
+    elif "." in key and head not in NODE_PARAMETER_SECTIONS:
         sys.exit(f"run_sim.sh: --set {kv}: unknown section '{head}' (configuration sections: "
-                 f"{', '.join(SECTIONS)}; node parameters: mavlink.*, vehicle.* or undotted names such as state_timeout)")
+                 f"{', '.join(SECTIONS)}; node parameters: {', '.join(s + '.*' for s in NODE_PARAMETER_SECTIONS)} "
+                 "or undotted names such as state_timeout)")
 if duration:
     overrides["run.duration"] = duration
 try:
@@ -141,10 +161,6 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST
 export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0
 export ROS_LOG_DIR="$LOG_DIR/ros"   # rcl's own per-process log files
-
-# shellcheck disable=SC1091
-source "$REPO/scripts/ros_domain.sh"
-affine_nh_pick_domain
 
 # ---- starting and stopping nodes --------------------------------------------------------------
 NODE_PIDS=()      # one process group per node (setsid), group id = pid
@@ -231,15 +247,34 @@ trap 'on_signal TERM' TERM
 trap 'on_signal HUP' HUP
 
 label_of() { local i; for i in "${!NODE_PIDS[@]}"; do [ "${NODE_PIDS[$i]}" = "$1" ] && echo "${NODE_LABELS[$i]}"; done; }
+status_text() {  # status_text RC: "status 1", "status 137 (killed by SIGKILL)"
+    local text="status $1"
+    [ "$1" -gt 128 ] 2>/dev/null && text+=" (killed by SIG$(kill -l "$(($1 - 128))" 2>/dev/null || echo "?"))"
+    echo "$text"
+}
 report_exit() {  # report_exit LABEL PID RC: which node ended, with what status, and its last log lines
-    echo "run_sim.sh: $1 (pid ${2:-?}) exited with status $3; last lines of $LOG_DIR/$1.log:" >&2
+    echo "run_sim.sh: $1 (pid ${2:-?}) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&2
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&2
+}
+report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
+    echo "run_sim.sh: recorder_node (pid $RECORDER_PID) exited with $(status_text "$1") before the run ended: the bag" \
+         "$OUT/bag holds only what was written until then; the run was stopped. Recover the complete chunks:" \
+         "scripts/bag.sh repair $OUT/bag   (log: $LOG_DIR/recorder_node.log)" >&2
+    tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&2
+    RECORDER_PID=""
 }
 fail_if_a_node_died() {  # while waiting before the run: a node that already ended fails the run at once
     local i rc
+    if [ -n "$RECORDER_PID" ] && ! group_alive "$RECORDER_PID"; then
+        wait "$RECORDER_PID" 2>/dev/null; rc=$?
+        report_recorder_exit "$rc"
+        stop_nodes
+        say "failed before the run started; the other nodes were stopped; logs in $LOG_DIR"
+        exit 1
+    fi
     for i in "${!NODE_PIDS[@]}"; do
         group_alive "${NODE_PIDS[$i]}" && continue
-        wait "${NODE_PIDS[$i]}"; rc=$?
+        wait "${NODE_PIDS[$i]}" 2>/dev/null; rc=$?
         report_exit "${NODE_LABELS[$i]}" "${NODE_PIDS[$i]}" "$rc"
         stop_nodes
         stop_recorder
@@ -259,7 +294,6 @@ for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
 say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
 if [ "$RECORD" = 1 ]; then
-    [ -e "$OUT/bag" ] && { echo "run_sim.sh: $OUT/bag already exists; a recording never overwrites a bag (use another --out)" >&2; exit 2; }
     node_command affine_nh_bag recorder_node || exit 1
     setsid "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
@@ -293,7 +327,8 @@ sched_args() {  # sched_args NODE: the scheduling parameters of that node (none 
 # shellcheck disable=SC2046  # sched_args prints words without spaces inside them
 start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
 # shellcheck disable=SC2046
-start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" $(sched_args trajectory_node) || exit 1
+start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" $(sched_args trajectory_node) \
+    -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" || exit 1   # GraphGuard: no foreign endpoint
 if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
     for i in $(seq 1 600); do
         n=0; for t in control_input controller_status reference; do
@@ -363,7 +398,7 @@ RESULT=""
 while [ -z "$RESULT" ]; do
     sleep 1 &
     TICKER=$!
-    wait -n -p DONE_PID "${NODE_PIDS[@]}" "$TICKER"
+    wait -n -p DONE_PID "${NODE_PIDS[@]}" ${RECORDER_PID:+"$RECORDER_PID"} "$TICKER" 2>/dev/null  # no job notice: report_exit says it
     rc=$?
     if [ "${DONE_PID:-}" = "$TICKER" ]; then
         show_progress
@@ -374,6 +409,9 @@ while [ -z "$RESULT" ]; do
     show_progress
     if [ "${DONE_PID:-}" = "$PLANT_PID" ] && [ "$rc" = 0 ]; then
         RESULT=ok
+    elif [ -n "$RECORDER_PID" ] && [ "${DONE_PID:-}" = "$RECORDER_PID" ]; then
+        report_recorder_exit "$rc"
+        RESULT=recorder
     else
         report_exit "$label" "${DONE_PID:-}" "$rc"
         RESULT=failed
@@ -381,17 +419,22 @@ while [ -z "$RESULT" ]; do
 done
 stop_nodes
 stop_recorder
+if [ "$RESULT" = recorder ]; then
+    say "failed: the recorder died; the nodes were stopped; logs in $LOG_DIR"
+    exit 1
+fi
 if [ "$RESULT" != ok ]; then
     say "failed; the other nodes were stopped; logs in $LOG_DIR"
     [ "$RECORD" = 1 ] && say "bag of the run so far: $OUT/bag"
     exit 1
 fi
+if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ]; then
+    echo "run_sim.sh: recorder_node exited with $(status_text "${RECORDER_RC:-1}") while finalising $OUT/bag;" \
+         "the bag may be incomplete (scripts/bag.sh repair $OUT/bag recovers the complete chunks); see $LOG_DIR/recorder_node.log" >&2
+    exit 1
+fi
 say "run complete; logs in $LOG_DIR"
 if [ "$RECORD" = 1 ]; then
-    if [ "${RECORDER_RC:-1}" != 0 ]; then
-        echo "run_sim.sh: recorder_node exited with status ${RECORDER_RC:-?}; see $LOG_DIR/recorder_node.log" >&2
-        exit 1
-    fi
     grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
     say "analysing the bag (scripts/analyze.sh)"
     SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done

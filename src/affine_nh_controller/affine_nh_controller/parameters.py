@@ -8,6 +8,7 @@ validated by `RunConfig.from_flat_dict`, whose errors name the key.
 """
 from __future__ import annotations
 
+import difflib
 import math
 import os
 from pathlib import Path
@@ -61,6 +62,81 @@ KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
     "run.control_rate_hz": ("Hz, control rate 1/Ts (controller timer; lock-step period)", 0.0, _INF),
     "run.integrator_dt": ("s, fixed RK4 substep of the plant; must divide 1/control_rate_hz", 0.0, _INF),
 }
+
+
+_PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE = "plant_node", "controller_node", "trajectory_node", "vehicle_bridge"
+_EVERY_NODE = (_PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE)
+#: Every undotted (node-specific) parameter of the suite's nodes, and the nodes that declare it. The one
+#: list that `scripts/run_sim.sh --set` and `replay.sh --controller --set` are checked against;
+#: declare_node_parameter refuses a name (or a node) missing here, so it cannot fall behind the nodes.
+NODE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "config_file": _EVERY_NODE,
+    "scenario": _EVERY_NODE,
+    "mode": (_PLANT, _CONTROLLER, _TRAJECTORY),
+    "realtime_priority": (_PLANT, _CONTROLLER, _TRAJECTORY),
+    "cpu_affinity": (_PLANT, _CONTROLLER, _TRAJECTORY),
+    "frame_id": (_PLANT, _TRAJECTORY, _BRIDGE),
+    "child_frame_id": (_PLANT, _BRIDGE),
+    "stop_at_duration": (_PLANT, _BRIDGE),
+    "plant_rate_hz": (_PLANT,),
+    "state_rate_hz": (_PLANT,),
+    "pose_rate_hz": (_PLANT,),
+    "command_timeout": (_PLANT,),
+    "lockstep_retry_period": (_PLANT,),
+    "wait_for_recorder": (_PLANT,),
+    "state_timeout": (_CONTROLLER,),
+    "reference_timeout": (_CONTROLLER,),
+    "trigger": (_CONTROLLER,),
+    "timer_phase": (_CONTROLLER,),
+    "log_period": (_CONTROLLER,),
+    "publish_rate_hz": (_TRAJECTORY,),
+    "path_rate_hz": (_TRAJECTORY,),
+    "start_on_first_state": (_TRAJECTORY,),
+    "run_nodes": (_TRAJECTORY,),
+    "status_rate_hz": (_BRIDGE,),
+    "vehicle_config": (_BRIDGE,),
+}
+#: dotted node parameters (the vehicle bridge's), checked by that node at start-up
+NODE_PARAMETER_SECTIONS = ("mavlink", "vehicle")
+
+
+def require_registered(node: Node, name: str) -> None:
+    """A suite node's undotted parameter must be listed for it in NODE_PARAMETERS (a programming error otherwise)."""
+    if "." in name or node.get_name() not in _EVERY_NODE:
+        return      # configuration / mavlink.* / vehicle.* keys, or a node outside the suite
+    if node.get_name() not in NODE_PARAMETERS.get(name, ()):
+        raise StartupError(f"parameter {name}: not listed for {node.get_name()} in "
+                           "affine_nh_controller.parameters.NODE_PARAMETERS (add it there)")
+
+
+def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | None:
+    """Why `--set KEY=...` names no parameter of `nodes` (with the nearest valid names), or None.
+
+    Undotted keys must be node parameters of `nodes`; a dotted key in a configuration section whose
+    last part is a node parameter (controller.trigger) is pointed at that parameter. Other dotted keys
+    are left to the core's configuration check (which names the keys of the section).
+    """
+    nodes = tuple(nodes)
+    own = sorted(name for name, declared in NODE_PARAMETERS.items() if set(declared) & set(nodes))
+    head, _, leaf = key.rpartition(".")
+    if head:
+        if head.split(".", 1)[0] in SECTIONS and leaf in own and key not in RunConfig().to_flat_dict():
+            return (f"{key} is not a configuration key; {leaf} is a parameter of "
+                    f"{', '.join(n for n in NODE_PARAMETERS[leaf] if n in nodes)}: --set {leaf}=VALUE")
+        return None
+    if key in own:
+        return None
+    config_keys = sorted(RunConfig().to_flat_dict())
+    by_leaf: dict[str, list[str]] = {}
+    for dotted in config_keys:
+        by_leaf.setdefault(dotted.rsplit(".", 1)[1], []).append(dotted)
+    close = difflib.get_close_matches(key, own + sorted(by_leaf), n=3, cutoff=0.6)
+    nearest = []
+    for name in close:
+        nearest += [name] if name in own else by_leaf[name]
+    hint = (f"did you mean {' or '.join(nearest)}?" if nearest else f"node parameters: {', '.join(own)}")
+    return (f"no node of the run ({', '.join(nodes)}) has a parameter '{key}'; {hint} "
+            "(configuration keys are section.key, e.g. controller.ks)")
 
 
 def default_config_path() -> str | None:
@@ -128,6 +204,7 @@ def declare_node_parameter(node: Node, name: str, default: Any, description: str
                            low: float | None = None, high: float | None = None,
                            read_only: bool = True, choices: Iterable[str] | None = None) -> Any:
     """Declare a node-specific parameter with a descriptor, check its range or choices, return its value."""
+    require_registered(node, name)
     descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
                                      dynamic_typing=isinstance(default, float))
     if low is not None and isinstance(default, float):

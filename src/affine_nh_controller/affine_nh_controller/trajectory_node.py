@@ -9,6 +9,8 @@ mode:=lockstep (default)  on /clock at t_k makes sure the References for t_k ...
 mode:=realtime  a timer at publish_rate_hz publishes the sample t_k = k Ts nearest to now - t0
     (stamped t0 + t_k), where t0 is the stamp of the first state received (so the reference starts
     with the plant; start_on_first_state:=false starts it when the node starts).
+run_nodes (scripts/run_sim.sh sets it): the node names of the run; an endpoint of any other node on
+    the suite's topics ends this node with exit 1 (node_support.GraphGuard: two runs never mix).
 """
 from __future__ import annotations
 
@@ -19,12 +21,13 @@ from affine_nh_msgs.msg import ConstrainedState, Reference
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from .conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
                           step_index, step_time_ns, yaw_to_quaternion)
 from .node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, apply_scheduling, output_qos, run_node)
+                           REFERENCE_TOPIC, STATE_TOPIC, GraphGuard, apply_scheduling, output_qos, run_node)
 from .parameters import ConfigParameters, declare_node_parameter
 
 
@@ -72,6 +75,13 @@ class TrajectoryNode(Node):
                 self.t0_ns = self.get_clock().now().nanoseconds
             self.timer = self.create_timer(1.0 / self.publish_rate_hz, self.on_timer)
         self.publish_path()
+        run_nodes = declare_node_parameter(
+            self, "run_nodes", "", "node names of this run, comma-separated ('' = not watched): an endpoint "
+            "of any other node on the suite's topics stops the run (exit 1)")
+        self.exit_code = 0
+        self.done = Future()
+        if run_nodes:
+            self.guard = GraphGuard(self, [n.strip() for n in run_nodes.split(",") if n.strip()], self.fail)
         self.get_logger().info(f"reference {type(self.reference).__name__} ({config.reference.type}), "
                                f"mode={self.mode}, {self.samples} samples over {config.run.duration:g} s")
 
@@ -121,6 +131,13 @@ class TrajectoryNode(Node):
         if k < 0:
             return
         self.publish_k(k, self.t0_ns + step_time_ns(k, self.rate_hz))
+
+    def fail(self, message: str) -> None:
+        """End the node with exit 1 (GraphGuard: the run's data would mix)."""
+        self.get_logger().error(message)
+        self.exit_code = 1
+        if not self.done.done():
+            self.done.set_result(True)
 
     # ---- path -------------------------------------------------------------------------------
     def publish_path(self) -> None:
