@@ -6,11 +6,12 @@
 #   scripts/replay.sh BAG --controller [--config FILE] [--set KEY=VALUE ...]
 #       replays the recorded state and reference, lock-step, into a fresh controller_node and
 #       compares its tau with the recorded control_input: prints the max |difference|;
-#       exit 0 when reproduced bit for bit, 1 when any period differs.
+#       exit 0 when reproduced bit for bit, 1 when any period differs or the controller died. It runs
+#       on ROS_DOMAIN_ID if set, else on a free domain in 1-49, held like run_sim.sh's.
 # Exit 2 on an unreadable bag or bad arguments. Needs the built workspace (scripts/setup.sh).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,10p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,11p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 [ $# -ge 1 ] || { usage >&2; exit 2; }
 case "$1" in -h|--help) usage; exit 0 ;; esac
 # shellcheck disable=SC1091
@@ -35,8 +36,12 @@ while [ $# -gt 0 ]; do
     esac
     shift
 done
-if [ "$CONTROLLER" = 1 ]; then
-    exec "$EXE" --controller "$BAG" "${CONTROLLER_ARGS[@]}"
+if [ "$CONTROLLER" = 1 ]; then  # a check of its own: on a domain no other run uses (held like run_sim.sh's)
+    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    # shellcheck disable=SC1091
+    source "$REPO/scripts/ros_domain.sh"
+    affine_nh_pick_domain "replay.sh --controller" "replay.sh --controller $BAG" || exit 2
+    exec "$EXE" --controller "$BAG" "${CONTROLLER_ARGS[@]+"${CONTROLLER_ARGS[@]}"}"
 fi
 if [ ${#TOPICS[@]} -gt 0 ]; then
     LIST="$(printf "'%s'," "${TOPICS[@]}")"

@@ -146,6 +146,32 @@ def main(args=None) -> None:
 
 # ------------------------------------------------------------------------ controller regression
 
+class ControllerFailed(Exception):
+    """The fresh controller_node could not start (exit_code 2: bad --set/--config) or died (1)."""
+
+    def __init__(self, message: str, exit_code: int):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def _controller_output(output: list[str], lines: int = 30) -> str:
+    return ''.join(output[-lines:]).rstrip()
+
+
+def _stop_controller(controller: subprocess.Popen) -> None:
+    """SIGINT to the controller's process group (if it still runs), SIGKILL after 10 s."""
+    if controller.poll() is not None:
+        return
+    try:
+        os.killpg(controller.pid, signal.SIGINT)
+        controller.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        os.killpg(controller.pid, signal.SIGKILL)
+        controller.wait()
+    except ProcessLookupError:      # ended between poll() and killpg()
+        controller.wait()
+
+
 def _executable(package: str, executable: str) -> Path:
     from ament_index_python.packages import get_package_prefix
     return Path(get_package_prefix(package)) / 'lib' / package / executable
@@ -218,8 +244,10 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
         while (pub_state.get_subscription_count() == 0 or pub_ref.get_subscription_count() == 0
                or node.count_publishers(names['control']) == 0):
             if controller.poll() is not None:
-                raise BagError(f'controller_node exited with {controller.returncode} before matching:\n'
-                               + ''.join(output))
+                time.sleep(0.1)   # the reader thread takes its last lines
+                code = controller.returncode
+                raise ControllerFailed(f'the fresh controller_node did not start (exit status {code}):\n'
+                                       + _controller_output(output), 2 if code == 2 else 1)
             if time.monotonic() > deadline:
                 raise BagError('controller_node did not subscribe to state/reference within 60 s:\n' + ''.join(output))
             time.sleep(0.05)
@@ -231,20 +259,18 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
             wait_until = time.monotonic() + timeout_s
             while stamp not in replies:
                 if controller.poll() is not None:
-                    raise BagError(f'controller_node exited with {controller.returncode} at step {i}:\n'
-                                   + ''.join(output[-30:]))
+                    time.sleep(0.1)
+                    raise ControllerFailed(f'controller_node exited with status {controller.returncode} at step {i} '
+                                           f'of {len(steps)}; nothing compared:\n' + _controller_output(output), 1)
                 if time.monotonic() > wait_until:
                     raise BagError(f'no control_input for the state stamped {stamp * 1e-9:.9f} s (step {i}) '
                                    f'within {timeout_s} s')
                 arrived.wait(0.05)
                 arrived.clear()
     finally:
+        _stop_controller(controller)
         executor.shutdown(timeout_sec=1.0)
-        os.killpg(controller.pid, signal.SIGINT)
-        try:
-            controller.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(controller.pid, signal.SIGKILL)
+        spinner.join(timeout=2.0)
         node.destroy_node()
         rclpy.try_shutdown()
     max_diff, first_diff, differing = 0.0, None, 0
@@ -275,14 +301,17 @@ def replay_controller_main(argv: list[str]) -> int:
                    help='controller parameter override, e.g. --set controller.ks=2 (repeatable)')
     p.add_argument('--timeout', type=float, default=10.0, help='s to wait for each control_input')
     a = p.parse_args(argv)
+    from affine_nh_controller.parameters import check_parameter_key  # the node parameters' one list
     controller_args = []
     if a.config:
         controller_args += ['-p', f'config_file:={Path(a.config).resolve()}']
     for item in a.set:
-        if '=' not in item:
-            print(f'replay.sh --controller: error: --set {item}: expected KEY=VALUE', file=sys.stderr)
+        key, _, value = item.partition('=')
+        problem = (f'expected KEY=VALUE, got {item!r}' if not key or not value
+                   else check_parameter_key(key, ['controller_node']))
+        if problem:
+            print(f'replay.sh --controller: error: --set {item}: {problem}', file=sys.stderr)
             return 2
-        key, value = item.split('=', 1)
         controller_args += ['-p', f'{key}:={value}']
     try:
         result = replay_controller(a.bag, controller_args, a.timeout,
@@ -290,6 +319,9 @@ def replay_controller_main(argv: list[str]) -> int:
     except BagError as exc:
         print(f'replay.sh --controller: error: {exc}', file=sys.stderr)
         return 2
+    except ControllerFailed as exc:
+        print(f'replay.sh --controller: error: {exc}', file=sys.stderr)
+        return exc.exit_code
     except KeyboardInterrupt:  # Ctrl-C: replay_controller's cleanup has stopped the controller
         print('[replay] interrupted (SIGINT): the fresh controller was stopped; nothing compared', file=sys.stderr)
         return 130
