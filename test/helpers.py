@@ -234,3 +234,37 @@ def stop_all(processes: Iterable[RosProcess]) -> None:
     """Stop processes in reverse start order, ignoring any that have already exited."""
     for proc in reversed(list(processes)):
         proc.stop()
+
+
+def marked_processes(marker: str) -> list[tuple[int, str]]:
+    """(pid, command line) of every live process whose environment holds `marker`."""
+    found = []
+    needle = f"AFFINE_NH_TEST_MARKER={marker}".encode()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if needle not in (entry / "environ").read_bytes():
+                continue
+            stat = (entry / "stat").read_text()
+            if stat.rsplit(")", 1)[1].split()[0] == "Z":
+                continue
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError):
+            continue
+        found.append((int(entry.name), cmdline))
+    return found
+
+
+def assert_no_orphans(marker: str, log: Path) -> None:
+    """No live process carries `marker` (any found is killed, then the test fails showing `log`)."""
+    deadline = time.monotonic() + 2.0          # processes being reaped right now
+    while marked_processes(marker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = marked_processes(marker)
+    for pid, _ in left:                        # never leave them running for the next test
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, f"processes left behind: {left}\n{log.read_text(errors='replace')}"

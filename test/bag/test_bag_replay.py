@@ -79,3 +79,26 @@ def test_replay_rejects_bad_input(tmp_path, ros_process):
     result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(tmp_path), '--controller'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and 'missing metadata.yaml' in result.stderr and 'Traceback' not in result.stderr
+
+
+@pytest.mark.parametrize('setting, named', [
+    ('controller.kss=2', 'controller_node: cannot start: parameter controller.kss: unknown key'),  # the node refuses it
+    ('ks=2', "--set ks=2: no node of the run (controller_node) has a parameter 'ks'; did you mean controller.ks?"),
+])
+def test_replay_controller_with_a_bad_set_says_why(offline_bag, tmp_path, setting, named):
+    """The message and exit 2: no traceback, no abort (exit 134), no controller left running; no ROS_DOMAIN_ID set."""
+    import os
+    import uuid
+
+    from helpers import assert_no_orphans
+
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    env['AFFINE_NH_TEST_MARKER'] = marker
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(offline_bag), '--controller', '--set', setting],
+                            capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    (tmp_path / 'replay.log').write_text(result.stdout + result.stderr)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert 'replay.sh --controller: error: ' in result.stderr and named in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr and 'terminate called' not in result.stderr, result.stderr
+    assert_no_orphans(marker, tmp_path / 'replay.log')

@@ -14,31 +14,12 @@ import uuid
 from pathlib import Path
 
 import pytest
+from helpers import assert_no_orphans, marked_processes  # noqa: F401  (used here and by the other run_sim tests)
 
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[2]
 RUN_SIM = REPO / "scripts" / "run_sim.sh"
-
-
-def marked_processes(marker: str) -> list[tuple[int, str]]:
-    """(pid, command line) of every live process whose environment holds `marker`."""
-    found = []
-    needle = f"AFFINE_NH_TEST_MARKER={marker}".encode()
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            if needle not in (entry / "environ").read_bytes():
-                continue
-            stat = (entry / "stat").read_text()
-            if stat.rsplit(")", 1)[1].split()[0] == "Z":
-                continue
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except (OSError, IndexError):
-            continue
-        found.append((int(entry.name), cmdline))
-    return found
 
 
 def start_run_sim(tmp_path: Path, ros_domain: int, *args: str) -> tuple[subprocess.Popen, str, Path]:
@@ -66,19 +47,6 @@ def wait_until(condition, timeout: float, what: str, log: Path) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}:\n{log.read_text(errors='replace')}")
         time.sleep(0.1)
-
-
-def assert_no_orphans(marker: str, log: Path) -> None:
-    deadline = time.monotonic() + 2.0          # processes being reaped right now
-    while marked_processes(marker) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    left = marked_processes(marker)
-    for pid, _ in left:                        # never leave them running for the next test
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    assert not left, f"processes left behind: {left}\n{log.read_text(errors='replace')}"
 
 
 def test_run_sim_completes_and_leaves_nothing_behind(tmp_path, ros_domain):

@@ -1,0 +1,210 @@
+"""run_sim.sh's failure paths as a user meets them (issue 10): no ROS_DOMAIN_ID set (unless the test is
+about setting it), the message read from stderr, the exit code, and no process left behind.
+
+- a failure message reaches stderr (the domain picker once sent it to /dev/null for the whole script)
+- one run per domain: a second run on a held ROS_DOMAIN_ID is refused and the first is unharmed;
+  a foreign publisher on the run's topics stops the run, which is never reported complete
+- a dead recorder stops the run at once and points at scripts/bag.sh repair
+- a --set key that no node declares is refused before any node starts, with the nearest valid name
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import pytest
+from helpers import RosProcess, assert_no_orphans, marked_processes
+from test_run_sim import REPO, RUN_SIM, wait_until
+
+pytestmark = pytest.mark.ros
+PUBLISHER = REPO / "test" / "bag" / "publisher.py"
+
+
+class Run:
+    """scripts/run_sim.sh started as a user would, with stdout and stderr kept apart."""
+
+    def __init__(self, tmp_path: Path, *args: str, domain: int | None = None, out: str = "run"):
+        self.marker = uuid.uuid4().hex
+        env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+        env["AFFINE_NH_TEST_MARKER"] = self.marker
+        if domain is not None:
+            env["ROS_DOMAIN_ID"] = str(domain)
+        self.out = tmp_path / out
+        self.stdout_path, self.stderr_path = tmp_path / f"{out}.stdout", tmp_path / f"{out}.stderr"
+        self.proc = subprocess.Popen([str(RUN_SIM), "--out", str(self.out), *args], stdout=open(self.stdout_path, "wb"),
+                                     stderr=open(self.stderr_path, "wb"), stdin=subprocess.DEVNULL, env=env,
+                                     start_new_session=True)
+
+    @property
+    def stdout(self) -> str:
+        return self.stdout_path.read_text(errors="replace")
+
+    @property
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors="replace")
+
+    def wait(self, timeout: float = 240) -> int:
+        try:
+            return self.proc.wait(timeout=timeout)
+        finally:
+            if self.proc.poll() is None:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+
+    def wait_for(self, text: str, timeout: float = 120, log: str | None = None) -> None:
+        path = self.out / "logs" / log if log else self.stdout_path
+        wait_until(lambda: path.is_file() and text in path.read_text(errors="replace"), timeout, text, self.stderr_path)
+
+    def node_pids(self, name: str) -> list[int]:
+        return [pid for pid, cmd in marked_processes(self.marker) if f"/{name} " in cmd or cmd.endswith(f"/{name}")]
+
+    def assert_nothing_left(self) -> None:
+        assert_no_orphans(self.marker, self.stderr_path)
+
+
+def _default_environment(monkeypatch):
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+
+
+# ---- item 1: the messages reach stderr ----------------------------------------------------------
+def test_failure_messages_reach_stderr_without_ros_domain_id(tmp_path, monkeypatch):
+    _default_environment(monkeypatch)
+    (tmp_path / "run" / "bag").mkdir(parents=True)         # an existing run
+    run = Run(tmp_path, "--duration", "1")
+    assert run.wait(60) == 2, run.stdout + run.stderr
+    assert f"{tmp_path / 'run' / 'bag'} already exists" in run.stderr, run.stderr
+    run.assert_nothing_left()
+
+    run = Run(tmp_path, "--mode", "realtime", "--duration", "120", "--no-record", out="killed")
+    try:
+        run.wait_for("running (realtime)", log="plant_node.log")
+        plants = run.node_pids("plant_node")
+        assert plants, marked_processes(run.marker)
+        for pid in plants:
+            os.kill(pid, signal.SIGKILL)
+        rc = run.wait(60)
+    finally:
+        run.wait(1) if run.proc.poll() is None else None
+    assert rc == 1, run.stdout + run.stderr
+    log = run.out / "logs" / "plant_node.log"
+    assert f"plant_node (pid {plants[0]}) exited with status 137 (killed by SIGKILL); last lines of {log}" \
+        in run.stderr, run.stderr
+    assert "Killed" not in run.stderr.replace("killed by SIGKILL", "")   # no bash job notice besides
+    run.assert_nothing_left()
+
+
+# ---- item 2: one run per domain ------------------------------------------------------------------
+def test_second_run_on_a_held_domain_is_refused_and_the_first_is_unharmed(tmp_path, ros_domain):
+    first = Run(tmp_path, "--duration", "2", domain=ros_domain, out="first")
+    try:
+        first.wait_for(f"ROS_DOMAIN_ID={ros_domain}")             # it holds the domain from here on
+        second = Run(tmp_path, "--duration", "2", domain=ros_domain, out="second")
+        assert second.wait(60) == 2, second.stdout + second.stderr
+        assert (f"ROS_DOMAIN_ID={ros_domain} is in use by another run (pid {first.proc.pid}: run_sim.sh --out "
+                f"{first.out}" in second.stderr), second.stderr
+        assert "unset ROS_DOMAIN_ID" in second.stderr, second.stderr
+        assert not (tmp_path / "second").exists()
+        second.assert_nothing_left()
+        assert first.wait() == 0, first.stdout + first.stderr
+    finally:
+        first.wait(1) if first.proc.poll() is None else None
+    first.assert_nothing_left()
+    offline = tmp_path / "offline"
+    sim = subprocess.run([str(REPO / "scripts" / "simulate.sh"), "--duration", "2", "--out", str(offline), "--quiet"],
+                         capture_output=True, text=True, timeout=300)
+    assert sim.returncode == 0, sim.stderr
+    a = json.loads((first.out / "summary.json").read_text())
+    b = json.loads((offline / "summary.json").read_text())
+    assert set(a) == set(b)
+    for key, value in b.items():
+        if key != "wall_time_s":
+            assert a[key] == (pytest.approx(value, abs=1e-9, rel=0) if isinstance(value, (float, list)) else value), key
+
+
+def test_a_foreign_publisher_stops_the_run(tmp_path, ros_domain):
+    """A stray node on the run's domain (which the lock cannot see) fails the run; nothing is reported complete."""
+    run = Run(tmp_path, "--duration", "60", domain=ros_domain)
+    stray = None
+    try:
+        run.wait_for("plant: t = 1.000 s")
+        stray = RosProcess([sys.executable, str(PUBLISHER), "/affine_nh/state", "state", "10", "100000"],
+                           domain_id=ros_domain, log_path=tmp_path / "stray.log", name="stray")
+        rc = run.wait(120)
+    finally:
+        run.wait(1) if run.proc.poll() is None else None
+        if stray is not None:
+            stray.stop()
+    assert rc == 1, run.stdout + run.stderr
+    assert "trajectory_node (pid" in run.stderr and "exited with status 1" in run.stderr, run.stderr
+    assert "foreign publisher on /affine_nh/state" in run.stderr and "is not part of this run" in run.stderr, run.stderr
+    assert "run complete" not in run.stdout.replace("plant: run complete", ""), run.stdout
+    assert not (run.out / "summary.json").exists()
+    run.assert_nothing_left()
+
+
+# ---- item 3: a dead recorder --------------------------------------------------------------------
+def test_a_dead_recorder_stops_the_run(tmp_path, monkeypatch):
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "60")
+    try:
+        run.wait_for("plant: t = 1.000 s")
+        recorders = run.node_pids("recorder_node")
+        assert recorders, marked_processes(run.marker)
+        for pid in recorders:
+            os.kill(pid, signal.SIGKILL)
+        rc = run.wait(60)
+    finally:
+        run.wait(1) if run.proc.poll() is None else None
+    assert rc == 1, run.stdout + run.stderr
+    bag = run.out / "bag"
+    assert f"recorder_node (pid {recorders[0]}) exited with status 137 (killed by SIGKILL) before the run ended" \
+        in run.stderr, run.stderr
+    assert f"scripts/bag.sh repair {bag}" in run.stderr, run.stderr
+    assert "run complete" not in run.stdout and "plant: t = 50" not in run.stdout, run.stdout   # stopped at once
+    run.assert_nothing_left()
+
+
+# ---- item 5: --set keys no node declares ----------------------------------------------------------
+@pytest.mark.parametrize("setting, named", [
+    ("ks=2", "has a parameter 'ks'; did you mean controller.ks?"),
+    ("state_timeot=0.1", "has a parameter 'state_timeot'; did you mean state_timeout"),
+    ("controller.trigger=foo", "controller.trigger is not a configuration key; trigger is a parameter of "
+                               "controller_node: --set trigger=VALUE"),
+])
+def test_a_set_key_no_node_declares_is_refused_with_the_nearest_name(tmp_path, monkeypatch, setting, named):
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--set", setting)
+    assert run.wait(120) == 2, run.stdout + run.stderr
+    assert f"run_sim.sh: --set {setting}: " in run.stderr and named in run.stderr, run.stderr
+    assert "started" not in run.stdout, run.stdout
+    assert not run.out.exists()
+    run.assert_nothing_left()
+
+
+def test_node_parameters_list_matches_what_the_nodes_declare(ros_domain):
+    """NODE_PARAMETERS (what --set is checked against) lists exactly the undotted parameters each node declares."""
+    import rclpy
+    from affine_nh_controller.controller_node import ControllerNode
+    from affine_nh_controller.parameters import NODE_PARAMETERS
+    from affine_nh_controller.trajectory_node import TrajectoryNode
+    from affine_nh_sim.plant_node import PlantNode
+
+    rclpy.init()
+    try:
+        plain = rclpy.create_node("plain")
+        builtin = set(plain._parameters)         # use_sim_time, ...: rclpy's own
+        plain.destroy_node()
+        for node_class in (PlantNode, ControllerNode, TrajectoryNode):
+            node = node_class()
+            try:
+                declared = {n for n in node._parameters if "." not in n and n not in builtin}
+                listed = {n for n, nodes in NODE_PARAMETERS.items() if node.get_name() in nodes}
+                assert declared == listed, (node.get_name(), declared ^ listed)
+            finally:
+                node.destroy_node()
+    finally:
+        rclpy.shutdown()
