@@ -27,8 +27,10 @@ PUBLISHER = REPO / "test" / "bag" / "publisher.py"
 
 class Run:
     """scripts/run_sim.sh started as a user would, with stdout and stderr kept apart."""
+    started: list["Run"] = []
 
     def __init__(self, tmp_path: Path, *args: str, domain: int | None = None, out: str = "run"):
+        Run.started.append(self)
         self.marker = uuid.uuid4().hex
         env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
         env["AFFINE_NH_TEST_MARKER"] = self.marker
@@ -66,6 +68,21 @@ class Run:
         assert_no_orphans(self.marker, self.stderr_path)
 
 
+@pytest.fixture(autouse=True)
+def _kill_leftovers():
+    """Whatever a test asserted first: no node of its runs survives it (the tests assert that too)."""
+    yield
+    for run in Run.started:
+        if run.proc.poll() is None:
+            os.killpg(run.proc.pid, signal.SIGKILL)
+        for pid, _ in marked_processes(run.marker):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    Run.started.clear()
+
+
 def _default_environment(monkeypatch):
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
 
@@ -80,15 +97,12 @@ def test_failure_messages_reach_stderr_without_ros_domain_id(tmp_path, monkeypat
     run.assert_nothing_left()
 
     run = Run(tmp_path, "--mode", "realtime", "--duration", "120", "--no-record", out="killed")
-    try:
-        run.wait_for("running (realtime)", log="plant_node.log")
-        plants = run.node_pids("plant_node")
-        assert plants, marked_processes(run.marker)
-        for pid in plants:
-            os.kill(pid, signal.SIGKILL)
-        rc = run.wait(60)
-    finally:
-        run.wait(1) if run.proc.poll() is None else None
+    run.wait_for("running (realtime)", log="plant_node.log")
+    plants = run.node_pids("plant_node")
+    assert plants, marked_processes(run.marker)
+    for pid in plants:
+        os.kill(pid, signal.SIGKILL)
+    rc = run.wait(60)
     assert rc == 1, run.stdout + run.stderr
     log = run.out / "logs" / "plant_node.log"
     assert f"plant_node (pid {plants[0]}) exited with status 137 (killed by SIGKILL); last lines of {log}" \
@@ -100,18 +114,15 @@ def test_failure_messages_reach_stderr_without_ros_domain_id(tmp_path, monkeypat
 # ---- item 2: one run per domain ------------------------------------------------------------------
 def test_second_run_on_a_held_domain_is_refused_and_the_first_is_unharmed(tmp_path, ros_domain):
     first = Run(tmp_path, "--duration", "2", domain=ros_domain, out="first")
-    try:
-        first.wait_for(f"ROS_DOMAIN_ID={ros_domain}")             # it holds the domain from here on
-        second = Run(tmp_path, "--duration", "2", domain=ros_domain, out="second")
-        assert second.wait(60) == 2, second.stdout + second.stderr
-        assert (f"ROS_DOMAIN_ID={ros_domain} is in use by another run (pid {first.proc.pid}: run_sim.sh --out "
-                f"{first.out}" in second.stderr), second.stderr
-        assert "unset ROS_DOMAIN_ID" in second.stderr, second.stderr
-        assert not (tmp_path / "second").exists()
-        second.assert_nothing_left()
-        assert first.wait() == 0, first.stdout + first.stderr
-    finally:
-        first.wait(1) if first.proc.poll() is None else None
+    first.wait_for(f"ROS_DOMAIN_ID={ros_domain}")             # it holds the domain from here on
+    second = Run(tmp_path, "--duration", "2", domain=ros_domain, out="second")
+    assert second.wait(60) == 2, second.stdout + second.stderr
+    assert (f"ROS_DOMAIN_ID={ros_domain} is in use by another run (pid {first.proc.pid}: run_sim.sh --out "
+            f"{first.out}" in second.stderr), second.stderr
+    assert "unset ROS_DOMAIN_ID" in second.stderr, second.stderr
+    assert not (tmp_path / "second").exists()
+    second.assert_nothing_left()
+    assert first.wait() == 0, first.stdout + first.stderr
     first.assert_nothing_left()
     offline = tmp_path / "offline"
     sim = subprocess.run([str(REPO / "scripts" / "simulate.sh"), "--duration", "2", "--out", str(offline), "--quiet"],
@@ -135,7 +146,6 @@ def test_a_foreign_publisher_stops_the_run(tmp_path, ros_domain):
                            domain_id=ros_domain, log_path=tmp_path / "stray.log", name="stray")
         rc = run.wait(120)
     finally:
-        run.wait(1) if run.proc.poll() is None else None
         if stray is not None:
             stray.stop()
     assert rc == 1, run.stdout + run.stderr
@@ -150,15 +160,12 @@ def test_a_foreign_publisher_stops_the_run(tmp_path, ros_domain):
 def test_a_dead_recorder_stops_the_run(tmp_path, monkeypatch):
     _default_environment(monkeypatch)
     run = Run(tmp_path, "--duration", "60")
-    try:
-        run.wait_for("plant: t = 1.000 s")
-        recorders = run.node_pids("recorder_node")
-        assert recorders, marked_processes(run.marker)
-        for pid in recorders:
-            os.kill(pid, signal.SIGKILL)
-        rc = run.wait(60)
-    finally:
-        run.wait(1) if run.proc.poll() is None else None
+    run.wait_for("plant: t = 1.000 s")
+    recorders = run.node_pids("recorder_node")
+    assert recorders, marked_processes(run.marker)
+    for pid in recorders:
+        os.kill(pid, signal.SIGKILL)
+    rc = run.wait(60)
     assert rc == 1, run.stdout + run.stderr
     bag = run.out / "bag"
     assert f"recorder_node (pid {recorders[0]}) exited with status 137 (killed by SIGKILL) before the run ended" \
