@@ -34,7 +34,7 @@
 # another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
 # node it started is stopped on exit, Ctrl-C or SIGTERM; if a node or the recorder dies the script
 # stops the others and exits 1 naming it.
-# Exit status: 0 run complete, 1 a node failed, 2 bad arguments, 130/143 interrupted.
+# Exit status: 0 run complete, 1 a node failed, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -190,8 +190,11 @@ start_node() {  # start_node LABEL PACKAGE EXECUTABLE [ARG ...]: own process gro
     say "started $label (pid $!): ${CMD[*]} $*"
 }
 
-group_alive() {  # any live (non-zombie) process in process group $1
-    ps -o stat= -g "$1" 2>/dev/null | grep -qv '^Z'
+group_alive() {  # any live (non-zombie) process in process group $1 (or $1 itself, before its setsid)
+    ps -o stat= -g "$1" 2>/dev/null | grep -qv '^Z' || ps -o stat= -p "$1" 2>/dev/null | grep -qv '^Z'
+}
+signal_group() {  # signal_group SIG PID: the node's process group, or the node itself if setsid has not run yet
+    kill "-$1" -- "-$2" 2>/dev/null || kill "-$1" "$2" 2>/dev/null
 }
 
 stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, then SIGKILL
@@ -201,7 +204,7 @@ stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, 
     for sig in INT TERM KILL; do
         alive=0
         for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do
-            if group_alive "$pid"; then kill "-$sig" -- "-$pid" 2>/dev/null; alive=1; fi
+            if group_alive "$pid"; then signal_group "$sig" "$pid"; alive=1; fi
         done
         [ "$alive" = 1 ] || break
         for i in $(seq 1 50); do   # up to 5 s per signal
@@ -217,12 +220,17 @@ stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, 
 }
 
 RECORDER_PID=""
-stop_recorder() {  # after the nodes: SIGINT finalises the bag (summary, index, metadata.yaml)
+stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (summary, index, metadata.yaml)
     local i
     [ -n "$RECORDER_PID" ] || return 0
-    kill -INT -- "-$RECORDER_PID" 2>/dev/null
-    for i in $(seq 1 300); do group_alive "$RECORDER_PID" || break; sleep 0.1; done
-    group_alive "$RECORDER_PID" && { say "recorder still running after 30 s; SIGKILL (scripts/bag.sh repair can complete the bag)"; kill -KILL -- "-$RECORDER_PID" 2>/dev/null; }
+    signal_group INT "$RECORDER_PID"
+    for i in $(seq 1 300); do
+        group_alive "$RECORDER_PID" || break
+        # a SIGINT that came before the recorder's handler was lost (a background job starts with SIGINT ignored)
+        [ "$i" = 50 ] && signal_group TERM "$RECORDER_PID"
+        sleep 0.1
+    done
+    group_alive "$RECORDER_PID" && { say "recorder still running after 30 s; SIGKILL (scripts/bag.sh repair can complete the bag)"; signal_group KILL "$RECORDER_PID"; }
     wait "$RECORDER_PID" 2>/dev/null
     RECORDER_RC=$?
     RECORDER_PID=""
@@ -230,6 +238,8 @@ stop_recorder() {  # after the nodes: SIGINT finalises the bag (summary, index, 
 on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; }
 on_signal() {
     trap - INT TERM HUP
+    trap '' PIPE                          # a closed stdout/stderr must not end the script before the nodes
+    [ "$1" = PIPE ] && exec >/dev/null    # stdout went away (run_sim.sh | head): stop quietly
     say "interrupted (SIG$1): stopping the nodes"
     stop_nodes
     stop_recorder
@@ -238,13 +248,14 @@ on_signal() {
         grep -hE "bag finalised" "$LOG_DIR/recorder_node.log" 2>/dev/null | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
         say "bag of the run so far: $OUT/bag   (plot it: scripts/analyze.sh $OUT/bag)"
     fi
-    [ "$1" = INT ] && exit 130
+    case "$1" in INT) exit 130 ;; HUP) exit 129 ;; PIPE) exit 141 ;; esac
     exit 143
 }
 trap on_exit EXIT
 trap 'on_signal INT' INT
 trap 'on_signal TERM' TERM
 trap 'on_signal HUP' HUP
+trap 'on_signal PIPE' PIPE
 
 label_of() { local i; for i in "${!NODE_PIDS[@]}"; do [ "${NODE_PIDS[$i]}" = "$1" ] && echo "${NODE_LABELS[$i]}"; done; }
 status_text() {  # status_text RC: "status 1", "status 137 (killed by SIGKILL)"
@@ -279,6 +290,7 @@ fail_if_a_node_died() {  # while waiting before the run: a node that already end
         stop_nodes
         stop_recorder
         say "failed before the run started; the other nodes were stopped; logs in $LOG_DIR"
+        [ "$rc" = 2 ] && exit 2     # the node refused a parameter (run_node: "cannot start"): bad input
         exit 1
     done
 }
@@ -415,6 +427,7 @@ while [ -z "$RESULT" ]; do
     else
         report_exit "$label" "${DONE_PID:-}" "$rc"
         RESULT=failed
+        [ "$rc" = 2 ] && RESULT=refused   # the node refused a parameter at start-up: bad input
     fi
 done
 stop_nodes
@@ -426,6 +439,7 @@ fi
 if [ "$RESULT" != ok ]; then
     say "failed; the other nodes were stopped; logs in $LOG_DIR"
     [ "$RECORD" = 1 ] && say "bag of the run so far: $OUT/bag"
+    [ "$RESULT" = refused ] && exit 2
     exit 1
 fi
 if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ]; then

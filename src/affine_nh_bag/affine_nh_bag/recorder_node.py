@@ -287,7 +287,6 @@ def _import_type(type_name: str):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     received_signal = []
 
@@ -295,8 +294,10 @@ def main(args=None) -> None:
         received_signal.append(signal.Signals(signum).name)
         stop.set()
 
+    # before rclpy.init: a signal during start-up still ends the recorder cleanly once it is built
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = RecorderNode()
     except (BagError, ValueError, re.error) as exc:  # ValueError: a parameter of the wrong type
