@@ -19,6 +19,7 @@ Every process is started the way `ros2 run` resolves it, in the ROS_DOMAIN_ID of
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import signal
@@ -69,6 +70,15 @@ class Proc:
 
     def text(self) -> str:
         return self.log.read_text(errors="replace")
+
+
+def require_alive(procs: list[Proc], what: str) -> None:
+    """A node of the run that ended early stops the benchmark, naming it: no figures from a partial run."""
+    for proc in procs:
+        rc = proc.popen.poll()
+        if rc is not None:
+            raise SystemExit(f"bench_ros: {what}: {proc.label} exited with status {rc} before the run ended "
+                             f"(log {proc.log}):\n{proc.text()[-2000:]}")
 
 
 def require_samples(label: str, values: np.ndarray, log_dir: Path) -> None:
@@ -284,7 +294,12 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
                      log_dir, "realtime_plant")
         procs.append(plant)
         while plant.popen.poll() is None:
+            require_alive(procs[:-1], "real-time run")
             executor.spin_once(timeout_sec=0.1)
+        require_alive(procs[:-1], "real-time run")
+        if plant.popen.returncode != 0:
+            raise SystemExit(f"bench_ros: real-time run: plant_node exited with status {plant.popen.returncode} "
+                             f"(log {plant.log}):\n{plant.text()[-2000:]}")
         end = time.monotonic() + 0.3
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
@@ -319,7 +334,11 @@ def lockstep_run(duration: float, log_dir: Path) -> tuple[float, float]:
         plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
                       "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")
         procs.append(plant)
-        rc = plant.popen.wait(timeout=max(600.0, 60 * duration))
+        deadline = time.monotonic() + max(600.0, 60 * duration)
+        while plant.popen.poll() is None and time.monotonic() < deadline:
+            require_alive(procs[:-1], "lock-step run")
+            time.sleep(0.1)
+        rc = plant.popen.poll()
     finally:
         for p in reversed(procs):
             p.stop()
@@ -350,8 +369,16 @@ def main(argv=None) -> int:
     ap.add_argument("--trigger", choices=("arrival", "timer", "state"), default=None,
                     help="realtime run: the controller's trigger parameter (default: the node's, timer)")
     args = ap.parse_args(argv)
+    for name, value in (("--duration", args.duration), ("--lockstep-duration", args.lockstep_duration)):
+        if not (math.isfinite(value) and value > 0):
+            ap.error(f"{name} must be a positive number of seconds, got {value!r}")
+    if args.round_trips < 1:
+        ap.error(f"--round-trips must be at least 1, got {args.round_trips}")
     log_dir = Path(args.out or tempfile.mkdtemp(prefix="affine_nh_bench_ros_"))
-    log_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        log_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        ap.error(f"--out {args.out}: cannot create the directory ({exc.strerror})")
     rate = 1000.0
     print(f"bench_ros: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {log_dir}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}", flush=True)
