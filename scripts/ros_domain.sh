@@ -31,7 +31,7 @@ _affine_nh_free_domain() {  # a domain in 1-49 that no run holds now (a suggesti
 }
 
 affine_nh_pick_domain() {  # affine_nh_pick_domain NAME [WHAT]: NAME prefixes the messages (run_sim.sh)
-    local name="$1" what="${2:-$1}" id start i holder free
+    local name="${1:-ros_domain.sh}" what="${2:-${1:-ros_domain.sh}}" id start i holder free
     mkdir -p "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null && chmod 1777 "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null
     if [ -n "${ROS_DOMAIN_ID:-}" ]; then
         if ! [[ "$ROS_DOMAIN_ID" =~ ^[0-9]+$ ]] || [ "$ROS_DOMAIN_ID" -gt 232 ]; then

@@ -86,10 +86,12 @@ def test_picked_ros_domain_stays_locked_while_the_shell_runs():
         affine_nh_pick_domain
         echo "ID=$ROS_DOMAIN_ID"
         if flock -n /tmp/affine_nh_domains/run_sim-$ROS_DOMAIN_ID.lock true; then echo FREE; else echo HELD; fi
+        echo "stderr still reaches the caller" >&2
         """))
     assert result.returncode == 0, result.stdout + result.stderr
     picked = int(result.stdout.split("ID=")[1].split()[0])
     assert 1 <= picked <= 49 and "HELD" in result.stdout, result.stdout
+    assert "stderr still reaches the caller" in result.stderr    # the picker once sent it to /dev/null for good
     kept = bash(f"source '{REPO}/scripts/ros_domain.sh'; affine_nh_pick_domain; echo ID=$ROS_DOMAIN_ID",
                 env={"ROS_DOMAIN_ID": "77"})
     assert "ID=77" in kept.stdout, kept.stdout + kept.stderr

@@ -260,8 +260,10 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
             while stamp not in replies:
                 if controller.poll() is not None:
                     time.sleep(0.1)
-                    raise ControllerFailed(f'controller_node exited with status {controller.returncode} at step {i} '
-                                           f'of {len(steps)}; nothing compared:\n' + _controller_output(output), 1)
+                    code = controller.returncode
+                    how = f'was killed by {signal.Signals(-code).name}' if code < 0 else f'exited with status {code}'
+                    raise ControllerFailed(f'controller_node {how} at step {i} of {len(steps)}; nothing compared:\n'
+                                           + _controller_output(output), 1)
                 if time.monotonic() > wait_until:
                     raise BagError(f'no control_input for the state stamped {stamp * 1e-9:.9f} s (step {i}) '
                                    f'within {timeout_s} s')
