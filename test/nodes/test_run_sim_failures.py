@@ -64,6 +64,14 @@ class Run:
     def node_pids(self, name: str) -> list[int]:
         return [pid for pid, cmd in marked_processes(self.marker) if f"/{name} " in cmd or cmd.endswith(f"/{name}")]
 
+    def kill_node(self, name: str) -> int:
+        """SIGKILL the run's node `name` (what a crash looks like); its pid."""
+        pids = self.node_pids(name)
+        assert pids, marked_processes(self.marker)
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        return pids[0]
+
     def assert_nothing_left(self) -> None:
         assert_no_orphans(self.marker, self.stderr_path)
 
@@ -98,14 +106,11 @@ def test_failure_messages_reach_stderr_without_ros_domain_id(tmp_path, monkeypat
 
     run = Run(tmp_path, "--mode", "realtime", "--duration", "120", "--no-record", out="killed")
     run.wait_for("running (realtime)", log="plant_node.log")
-    plants = run.node_pids("plant_node")
-    assert plants, marked_processes(run.marker)
-    for pid in plants:
-        os.kill(pid, signal.SIGKILL)
+    plant = run.kill_node("plant_node")
     rc = run.wait(60)
     assert rc == 1, run.stdout + run.stderr
     log = run.out / "logs" / "plant_node.log"
-    assert f"plant_node (pid {plants[0]}) exited with status 137 (killed by SIGKILL); last lines of {log}" \
+    assert f"plant_node (pid {plant}) exited with status 137 (killed by SIGKILL); last lines of {log}" \
         in run.stderr, run.stderr
     assert "Killed" not in run.stderr.replace("killed by SIGKILL", "")   # no bash job notice besides
     run.assert_nothing_left()
@@ -161,14 +166,11 @@ def test_a_dead_recorder_stops_the_run(tmp_path, monkeypatch):
     _default_environment(monkeypatch)
     run = Run(tmp_path, "--duration", "60")
     run.wait_for("plant: t = 1.000 s")
-    recorders = run.node_pids("recorder_node")
-    assert recorders, marked_processes(run.marker)
-    for pid in recorders:
-        os.kill(pid, signal.SIGKILL)
+    recorder = run.kill_node("recorder_node")
     rc = run.wait(60)
     assert rc == 1, run.stdout + run.stderr
     bag = run.out / "bag"
-    assert f"recorder_node (pid {recorders[0]}) exited with status 137 (killed by SIGKILL) before the run ended" \
+    assert f"recorder_node (pid {recorder}) exited with status 137 (killed by SIGKILL) before the run ended" \
         in run.stderr, run.stderr
     assert f"scripts/bag.sh repair {bag}" in run.stderr, run.stderr
     assert "run complete" not in run.stdout and "plant: t = 50" not in run.stdout, run.stdout   # stopped at once
