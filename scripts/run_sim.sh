@@ -12,8 +12,9 @@
 #   --config    YAML configuration (default config/paper.yaml)
 #   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
 #   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
-#               (configuration keys plant.*, controller.*, reference.*, run.* are checked before any
-#               node starts; node parameters too: --set state_timeout=0.1, ignored by a node without it)
+#               (configuration keys plant.*, controller.*, reference.*, run.* and undotted node parameters
+#               such as --set state_timeout=0.1 are checked before any node starts: a key no node
+#               declares is refused with the nearest valid name; a node without that parameter ignores it)
 #   --no-record do not record; by default recorder_node (started before the nodes, stopped after
 #               them) writes every topic to DIR/bag/ (MCAP, rosbag2 layout), and scripts/analyze.sh
 #               then writes DIR/fig2..fig5 PNGs, DIR/trajectory.png and DIR/summary.json
