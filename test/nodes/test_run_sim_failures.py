@@ -217,3 +217,30 @@ def test_node_parameters_list_matches_what_the_nodes_declare(ros_domain):
                 node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+# ---- found trying it: a closed stdout (run_sim.sh | head) -----------------------------------------
+def test_a_closed_stdout_stops_every_node(tmp_path, monkeypatch):
+    """SIGPIPE once ended the script alone and left every node running. The progress lines come from sed,
+    so the script itself meets the closed pipe at its next own line (here: at the end of the run)."""
+    _default_environment(monkeypatch)
+    marker = uuid.uuid4().hex
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "2"],
+                            stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"), stdin=subprocess.DEVNULL,
+                            env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
+    try:
+        for line in proc.stdout:                      # like `head`: read a little, then go away
+            if b"started plant_node" in line:
+                break
+        proc.stdout.close()
+        rc = proc.wait(180)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    try:
+        assert rc == 141, (tmp_path / "stderr").read_text()
+        assert_no_orphans(marker, tmp_path / "stderr")
+        assert "bag finalised" in (tmp_path / "run" / "logs" / "recorder_node.log").read_text()
+    finally:
+        for pid, _ in marked_processes(marker):       # whatever failed first, no node outlives the test
+            os.kill(pid, signal.SIGKILL)
