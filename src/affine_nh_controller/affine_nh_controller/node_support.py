@@ -364,5 +364,6 @@ class GraphGuard:
             if name not in self.run_nodes:
                 found.append(f"node {fqn} is not part of this run")
             elif seen[name] == 2:
-                found.append(f"a second node named {fqn} (another run?)")
+                found.append(f"a second node named {fqn} (another run, or one killed less than about 20 s "
+                             "ago: DDS keeps a dead process's endpoints until its lease ends)")
         return found, waiting
