@@ -6,7 +6,8 @@
 # them exits: call it directly, not in $(...), where a subshell would drop the lock. A ROS_DOMAIN_ID
 # that another run holds is refused (two runs on one domain mix their messages): the function says
 # which run holds it and how to choose another, on stderr, and returns 2. WHAT (e.g. the output
-# directory) is written into the lock file, so that a refused run can name the holder.
+# directory) is written into the lock file, so that a refused run can name the holder; its mtime says
+# when a run last took or left the domain (affine_nh_release_domain).
 AFFINE_NH_DOMAIN_DIR=/tmp/affine_nh_domains
 
 _affine_nh_hold_domain() {  # _affine_nh_hold_domain ID WHAT: 0 this shell now holds ID, 1 held by another run, 3 no lock file
@@ -31,7 +32,7 @@ _affine_nh_free_domain() {  # a domain in 1-49 that no run holds now (a suggesti
 }
 
 affine_nh_pick_domain() {  # affine_nh_pick_domain NAME [WHAT]: NAME prefixes the messages (run_sim.sh)
-    local name="${1:-ros_domain.sh}" what="${2:-${1:-ros_domain.sh}}" id start i holder free
+    local name="${1:-ros_domain.sh}" what="${2:-${1:-ros_domain.sh}}" id start i pass holder free
     mkdir -p "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null && chmod 1777 "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null
     if [ -n "${ROS_DOMAIN_ID:-}" ]; then
         if ! [[ "$ROS_DOMAIN_ID" =~ ^[0-9]+$ ]] || [ "$ROS_DOMAIN_ID" -gt 232 ]; then
@@ -50,11 +51,23 @@ affine_nh_pick_domain() {  # affine_nh_pick_domain NAME [WHAT]: NAME prefixes th
         export ROS_DOMAIN_ID   # no usable lock file here: run unlocked (the nodes still watch the graph)
         return 0
     fi
+    # first a domain no run has held for 30 s (a node killed there leaves endpoints in the graph for
+    # about 20 s, which GraphGuard would take for another run's), then any free one
     start=$(( RANDOM % 49 ))
-    for i in $(seq 0 48); do
-        id=$(( (start + i) % 49 + 1 ))
-        if _affine_nh_hold_domain "$id" "$what"; then export ROS_DOMAIN_ID=$id; return 0; fi
+    for pass in rested any; do
+        for i in $(seq 0 48); do
+            id=$(( (start + i) % 49 + 1 ))
+            if [ "$pass" = rested ] && [ -n "$(find "$AFFINE_NH_DOMAIN_DIR/run_sim-$id.lock" -newermt '-30 seconds' 2>/dev/null)" ]; then
+                continue
+            fi
+            if _affine_nh_hold_domain "$id" "$what"; then export ROS_DOMAIN_ID=$id; return 0; fi
+        done
     done
     echo "$name: every ROS domain in 1-49 is held by another run (locks in $AFFINE_NH_DOMAIN_DIR); set ROS_DOMAIN_ID to a free domain above 49" >&2
     return 2
+}
+
+affine_nh_release_domain() {  # at the end of a run: mark when the domain was left (the picker rests it 30 s)
+    [ -n "${ROS_DOMAIN_ID:-}" ] && touch "$AFFINE_NH_DOMAIN_DIR/run_sim-$ROS_DOMAIN_ID.lock" 2>/dev/null
+    return 0
 }

@@ -163,6 +163,9 @@ export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0
 export ROS_LOG_DIR="$LOG_DIR/ros"   # rcl's own per-process log files
 
+# From here the script's own messages go to ERR (the caller's stderr); fd 2 is /dev/null, so that
+# bash's job notices ("line N: PID Killed ...") for a node that died do not interleave: report_exit says it.
+exec {ERR}>&2 2>/dev/null
 # ---- starting and stopping nodes --------------------------------------------------------------
 NODE_PIDS=()      # one process group per node (setsid), group id = pid
 NODE_LABELS=()
@@ -176,8 +179,8 @@ node_command() {  # node_command PACKAGE EXECUTABLE: fill CMD with what `ros2 ru
         return 0
     fi
     prefix="$(python -c 'import sys; from ament_index_python.packages import get_package_prefix; print(get_package_prefix(sys.argv[1]))' "$pkg" 2>/dev/null)" \
-        || { echo "run_sim.sh: package $pkg is not in the ament index (run scripts/setup.sh)" >&2; return 1; }
-    [ -x "$prefix/lib/$pkg/$exe" ] || { echo "run_sim.sh: no executable $prefix/lib/$pkg/$exe" >&2; return 1; }
+        || { echo "run_sim.sh: package $pkg is not in the ament index (run scripts/setup.sh)" >&"$ERR"; return 1; }
+    [ -x "$prefix/lib/$pkg/$exe" ] || { echo "run_sim.sh: no executable $prefix/lib/$pkg/$exe" >&"$ERR"; return 1; }
     CMD=("$prefix/lib/$pkg/$exe")
 }
 
@@ -236,7 +239,7 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
     RECORDER_RC=$?
     RECORDER_PID=""
 }
-on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; }
+on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     trap - INT TERM HUP
     trap '' PIPE                          # a closed stdout/stderr must not end the script before the nodes
@@ -265,14 +268,14 @@ status_text() {  # status_text RC: "status 1", "status 137 (killed by SIGKILL)"
     echo "$text"
 }
 report_exit() {  # report_exit LABEL PID RC: which node ended, with what status, and its last log lines
-    echo "run_sim.sh: $1 (pid ${2:-?}) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&2
-    tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&2
+    echo "run_sim.sh: $1 (pid ${2:-?}) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
 report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
     echo "run_sim.sh: recorder_node (pid $RECORDER_PID) exited with $(status_text "$1") before the run ended: the bag" \
          "$OUT/bag holds only what was written until then; the run was stopped. Recover the complete chunks:" \
-         "scripts/bag.sh repair $OUT/bag   (log: $LOG_DIR/recorder_node.log)" >&2
-    tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&2
+         "scripts/bag.sh repair $OUT/bag   (log: $LOG_DIR/recorder_node.log)" >&"$ERR"
+    tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"
     RECORDER_PID=""
 }
 fail_if_a_node_died() {  # while waiting before the run: a node that already ended fails the run at once
@@ -314,8 +317,8 @@ if [ "$RECORD" = 1 ]; then
     for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break
         group_alive "$RECORDER_PID" || break; sleep 0.1; done
     grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null \
-        || { echo "run_sim.sh: recorder_node did not start; last lines of $LOG_DIR/recorder_node.log:" >&2
-             tail -n 15 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&2; exit 1; }
+        || { echo "run_sim.sh: recorder_node did not start; last lines of $LOG_DIR/recorder_node.log:" >&"$ERR"
+             tail -n 15 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
 fi
 # real-time scheduling (node_support.apply_scheduling): realtime mode, simulated plant, when permitted
 SCHED=0
@@ -445,7 +448,7 @@ if [ "$RESULT" != ok ]; then
 fi
 if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ]; then
     echo "run_sim.sh: recorder_node exited with $(status_text "${RECORDER_RC:-1}") while finalising $OUT/bag;" \
-         "the bag may be incomplete (scripts/bag.sh repair $OUT/bag recovers the complete chunks); see $LOG_DIR/recorder_node.log" >&2
+         "the bag may be incomplete (scripts/bag.sh repair $OUT/bag recovers the complete chunks); see $LOG_DIR/recorder_node.log" >&"$ERR"
     exit 1
 fi
 say "run complete; logs in $LOG_DIR"
@@ -454,7 +457,7 @@ if [ "$RECORD" = 1 ]; then
     say "analysing the bag (scripts/analyze.sh)"
     SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done
     "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
-        || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&2; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&2; exit 1; }
+        || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"
     say "figures: $OUT/fig2_e1.png $OUT/fig3_e1_dot.png $OUT/fig4_theta_hat_e_lambda.png $OUT/fig5_tau.png $OUT/trajectory.png"
