@@ -15,12 +15,16 @@ import sys
 from typing import Sequence
 
 from affine_nh_bag.bagfile import BagError, BagReader, format_info, repair
+from affine_nh_bag.gaps import GapFinder, format_gaps
 
 
-def topic_spans(reader: BagReader) -> dict[str, tuple[int, int, int]]:
-    """Per topic (first log time, last log time, count), by scanning the messages."""
+def topic_spans(reader: BagReader, gaps: GapFinder | None = None) -> dict[str, tuple[int, int, int]]:
+    """Per topic (first log time, last log time, count), by scanning the messages; gaps (by
+    publish time, the header stamp where there is one) go into `gaps` when given."""
     spans: dict[str, list[int]] = {}
-    for topic, log_time, _, _ in reader.messages():
+    for topic, log_time, publish_time, _ in reader.messages():
+        if gaps is not None:
+            gaps.add(topic, publish_time or log_time)
         s = spans.get(topic)
         if s is None:
             spans[topic] = [log_time, log_time, 1]
@@ -33,7 +37,10 @@ def topic_spans(reader: BagReader) -> dict[str, tuple[int, int, int]]:
 def cmd_info(args) -> int:
     reader = BagReader(args.bag)
     info = reader.info()
-    spans = topic_spans(reader)
+    gaps = GapFinder()
+    spans = topic_spans(reader, gaps)
+    info['gaps'] = gaps.as_list()
+    first_stamp = min(gaps.first.values(), default=0)
     for t in info['topics']:
         first, last, count = spans.get(t['name'], (0, 0, 0))
         t['rate_hz'] = (count - 1) / ((last - first) * 1e-9) if count > 1 and last > first else 0.0
@@ -41,6 +48,7 @@ def cmd_info(args) -> int:
         print(json.dumps(info, indent=2))
     else:
         print(format_info(info))
+        print(format_gaps(info['gaps'], first_stamp))
     return 0
 
 

@@ -12,12 +12,17 @@ Parameters: output (bag directory; default rosbag2_<UTC time>), topics (string l
 (default: every topic of the suite, ``^/affine_nh/.*`` and ``/clock``), suite (subscribe at once to
 the topics of docs/architecture.md under ``namespace``, before their publishers exist, so that a
 run started after the recorder is recorded from its first message), discovery_period,
-queue_size, qos_depth, chunk_size, compression, max_chunk_interval, status_period, status_topic.
+queue_size, qos_depth, chunk_size, compression, max_chunk_interval, status_period, status_topic,
+gap_min (s; a topic silent for longer than max(gap_min, 10 of its intervals) is reported as a gap in
+RecorderStatus, the log and metadata.yaml), if_exists (fail: an existing output is an error; new:
+record to the first free <output>_2, <output>_3, ... instead, so that a restarted recorder makes a
+second bag and never touches the first).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import queue
 import re
 import signal
@@ -36,6 +41,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagWriter
+from affine_nh_bag.gaps import GAP_MIN_S, GapFinder
 from affine_nh_bag.ros_qos import profile_to_dict, request_for_offers
 
 def _declare(node: Node, name: str, default):
@@ -92,6 +98,8 @@ class RecorderNode(Node):
         chunk_size = int(_declare(self, 'chunk_size', 512 * 1024).value)
         compression = _declare(self, 'compression', 'zstd').value
         max_chunk_interval = float(_declare(self, 'max_chunk_interval', 1.0).value)
+        self.gaps = GapFinder(float(_declare(self, 'gap_min', GAP_MIN_S).value))
+        self.output = free_output(self.output, str(_declare(self, 'if_exists', 'fail').value))
 
         self.writer = BagWriter(self.output, chunk_size=chunk_size, compression=compression,
                                 max_chunk_interval_s=max_chunk_interval)
@@ -238,6 +246,10 @@ class RecorderNode(Node):
                 writer.write(self._channel[index], data, log_time,
                              source_time if publish_time is None else publish_time)
                 self.written[index] += 1
+                gap = self.gaps.add(self.topics[index], publish_time or source_time or log_time)
+                if gap is not None:
+                    self.get_logger().warning(f'gap in {self.topics[index]}: no message for '
+                                              f'{(gap[1] - gap[0]) * 1e-9:.3f} s (stamps {gap[0]} to {gap[1]} ns)')
                 self.timing[1] = time.time_ns()
         except BaseException as exc:  # keep the error for the final report; stop writing
             self._writer_error = exc
@@ -253,6 +265,10 @@ class RecorderNode(Node):
         msg.written = list(self.written)
         msg.lost = list(self.lost)
         msg.bytes_written = int(self.writer.bytes_written)
+        gaps = self.gaps.as_list()
+        msg.gap_topics = [g['topic'] for g in gaps]
+        msg.gap_starts = [_time_msg(g['start_ns']) for g in gaps]
+        msg.gap_ends = [_time_msg(g['end_ns']) for g in gaps]
         self._status_pub.publish(msg)
 
     def custom_data(self) -> dict[str, str]:
@@ -264,6 +280,7 @@ class RecorderNode(Node):
             'affine_nh.queue_size': str(self.queue_size),
             'affine_nh.first_take_ns': str(self.timing[0] or 0),
             'affine_nh.last_write_ns': str(self.timing[1] or 0),
+            'affine_nh.gaps': json.dumps(self.gaps.as_list()),
         }
 
     def finish(self) -> dict:
@@ -278,6 +295,24 @@ class RecorderNode(Node):
         self._queue.put(_STOP)
         self._thread.join()
         return self.writer.close(self.custom_data())
+
+
+def free_output(output: str, if_exists: str) -> str:
+    """The bag directory to write: `output`, or with if_exists 'new' the first free output_2, output_3, ..."""
+    if if_exists not in ('fail', 'new'):
+        raise ValueError(f"parameter if_exists: must be 'fail' or 'new', got {if_exists!r}")
+    if if_exists == 'fail' or not os.path.exists(output):
+        return output
+    n = 2
+    while os.path.exists(f'{output.rstrip("/")}_{n}'):
+        n += 1
+    return f'{output.rstrip("/")}_{n}'
+
+
+def _time_msg(ns: int):
+    from builtin_interfaces.msg import Time
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def _import_type(type_name: str):
