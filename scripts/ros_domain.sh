@@ -10,7 +10,7 @@ affine_nh_pick_domain() {
     start=$(( RANDOM % 49 ))
     for i in $(seq 0 48); do
         id=$(( (start + i) % 49 + 1 ))
-        exec {fd}>>"$dir/run_sim-$id.lock" 2>/dev/null || continue
+        { exec {fd}>>"$dir/run_sim-$id.lock"; } 2>/dev/null || continue   # (a bare exec 2>/dev/null would silence the caller's stderr for good)
         if flock -n "$fd"; then export ROS_DOMAIN_ID=$id; return 0; fi
         exec {fd}>&-
     done
