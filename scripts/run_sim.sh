@@ -33,6 +33,7 @@
 # /tmp/affine_nh_domains) unless ROS_DOMAIN_ID is set. Every node it started is stopped on exit,
 # Ctrl-C or SIGTERM; if a node dies the script stops the others and exits 1 naming it.
 # Exit status: 0 run complete, 1 a node failed, 2 bad arguments, 130/143 interrupted.
+# Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -164,10 +165,21 @@ node_command() {  # node_command PACKAGE EXECUTABLE: fill CMD with what `ros2 ru
     CMD=("$prefix/lib/$pkg/$exe")
 }
 
+place_on_host() {  # place_on_host EXECUTABLE: prefix CMD with `ip netns exec` when AFFINE_NH_NODE_HOSTS places it
+    local place host="" ns
+    for place in ${AFFINE_NH_NODE_HOSTS:-}; do [ "${place%%=*}" = "$1" ] && host="${place#*=}"; done
+    [ -n "$host" ] || return 0
+    ns="${AFFINE_NH_HOSTS_PREFIX:-anh-}$host"
+    ip netns list 2>/dev/null | awk '{print $1}' | grep -qxF "$ns" \
+        || { echo "run_sim.sh: $1 is placed on host '$host', but no network namespace $ns exists (scripts/hosts.sh up $host)" >&2; return 1; }
+    CMD=(ip netns exec "$ns" "${CMD[@]}")
+}
+
 start_node() {  # start_node LABEL PACKAGE EXECUTABLE [ARG ...]: own process group, log in $LOG_DIR
     local label="$1" pkg="$2" exe="$3"
     shift 3
     node_command "$pkg" "$exe" || return 1
+    place_on_host "$exe" || return 1
     setsid "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
     NODE_PIDS+=("$!")
     NODE_LABELS+=("$label")
@@ -261,6 +273,7 @@ say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
 if [ "$RECORD" = 1 ]; then
     [ -e "$OUT/bag" ] && { echo "run_sim.sh: $OUT/bag already exists; a recording never overwrites a bag (use another --out)" >&2; exit 2; }
     node_command affine_nh_bag recorder_node || exit 1
+    place_on_host recorder_node || exit 1
     setsid "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
