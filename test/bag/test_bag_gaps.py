@@ -1,0 +1,68 @@
+"""Gaps (affine_nh_bag.gaps): the one rule used by recorder_node and bag.sh info, on synthetic
+stamps and on a bag; recorder_node's if_exists:=new never reuses an existing bag directory."""
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from affine_nh_bag.gaps import GapFinder, format_gaps
+
+MS = 1_000_000
+T0 = 1_800_000_000 * 1_000_000_000          # a wall-clock stamp (2027)
+
+
+def test_gap_is_a_silence_longer_than_the_minimum_and_ten_intervals():
+    finder = GapFinder(min_gap_s=0.5)
+    stamps = [T0 + k * MS for k in range(1000)] + [T0 + (2000 + k) * MS for k in range(100)]  # 1 kHz, 1.001 s hole
+    found = [g for s in stamps if (g := finder.add("/a", s)) is not None]
+    assert found == [(T0 + 999 * MS, T0 + 2000 * MS)]
+    # 1 Hz topic: a 3 s silence is 3 intervals, not a gap; 12 s is
+    for s in [T0 + k * 1000 * MS for k in (0, 1, 2, 3, 6, 18)]:
+        finder.add("/slow", s)
+    assert finder.gaps["/slow"] == [(T0 + 6000 * MS, T0 + 18000 * MS)]
+    # a jitter of 0.3 s at 1 kHz is below the 0.5 s minimum; a repeated or older stamp is ignored
+    for s in [T0 + k * MS for k in range(10)] + [T0 + 309 * MS, T0 + 309 * MS, T0 + 5 * MS]:
+        assert finder.add("/b", s) is None
+    rows = finder.as_list()
+    assert [r["topic"] for r in rows] == ["/a", "/slow"] and rows[0]["seconds"] == pytest.approx(1.001)
+    text = format_gaps(rows, T0)
+    assert "/a" in text and "1.001 s missing" in text and "UTC" in text and "t = 0.999 to 2.000 s" in text
+    assert format_gaps([], T0).startswith("Gaps:         none")
+    with pytest.raises(ValueError, match="gap_min"):
+        GapFinder(0.0)
+
+
+def test_bag_info_reports_the_missing_span(tmp_path):
+    from affine_nh_bag.bagfile import BagWriter
+    from affine_nh_msgs.msg import ControlInput
+    from rclpy.serialization import serialize_message
+
+    writer = BagWriter(tmp_path / "bag")
+    channel = writer.add_topic("/affine_nh/control_input", "affine_nh_msgs/msg/ControlInput")
+    msg = ControlInput()
+    for k in list(range(200)) + list(range(1200, 1400)):   # 200 Hz (5 ms), 5 s missing after 1 s
+        stamp = T0 + k * 5 * MS
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        writer.write(channel, serialize_message(msg), stamp, stamp)
+    writer.close()
+    result = subprocess.run(["bash", "scripts/bag.sh", "info", str(tmp_path / "bag")], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    gaps = result.stdout.split("Gaps:")[1]
+    assert "/affine_nh/control_input" in gaps and "5.005 s missing" in gaps and "t = 0.995 to 6.000 s" in gaps, \
+        result.stdout
+
+
+def test_recorder_if_exists_new_picks_a_free_name(tmp_path):
+    from affine_nh_bag.recorder_node import free_output
+
+    out = str(tmp_path / "bag")
+    assert free_output(out, "new") == out
+    (tmp_path / "bag").mkdir()
+    assert free_output(out, "fail") == out               # BagWriter then refuses it, naming it
+    assert free_output(out, "new") == out + "_2"
+    (tmp_path / "bag_2").mkdir()
+    assert free_output(out, "new") == out + "_3"
+    with pytest.raises(ValueError, match="if_exists"):
+        free_output(out, "overwrite")
