@@ -103,7 +103,7 @@ def main(argv=None) -> int:
                 f = recorder_scenario(workdir, domain_id, fault, outage, windows)
             else:
                 f = loop_scenario(workdir, domain_id, fault, outage, windows, rate_hz=rate_hz,
-                                  state_timeout=state_timeout)
+                                  state_timeout=state_timeout, fifo=rate_hz <= 200.0)
         except Exception as exc:  # noqa: BLE001 - report it, run the others
             print(f"[bench_faults] {name}: FAILED: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             failed.append(name)

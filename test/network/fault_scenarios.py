@@ -80,6 +80,7 @@ class Run:
     host_names: tuple = ("plant", "ctrl")
     rate_hz: float = LOOP_RATE_HZ
     state_timeout: float = STATE_TIMEOUT
+    fifo: bool = True          # the loop's nodes under SCHED_FIFO (run_sim.sh's realtime default)
     hosts: NetHosts = None
     procs: dict = field(default_factory=dict)
     t_fault: float = 0.0       # wall s: the fault applied (link down, kill, rate on)
@@ -114,25 +115,28 @@ class Run:
         return self.start("controller", "ctrl", "affine_nh_controller", "controller_node", *self.loop_params(80),
                           "-p", f"state_timeout:={self.state_timeout}")
 
-    def start_plant(self):
+    def start_plant(self, wait_for_recorder: bool = False):
         return self.start("plant", "plant", "affine_nh_sim", "plant_node", *self.loop_params(80),
-                          "-p", "wait_for_recorder:=true")
+                          "-p", f"wait_for_recorder:={str(wait_for_recorder).lower()}")
 
     def loop_params(self, priority: int = 70) -> list[str]:
-        """Realtime at rate_hz, under SCHED_FIFO as scripts/run_sim.sh runs a realtime loop (we are root)."""
+        """Realtime at rate_hz; with fifo under SCHED_FIFO, as scripts/run_sim.sh runs a realtime loop."""
         return ["-p", "mode:=realtime", "-p", "run.duration:=1000.0", "-p", f"run.control_rate_hz:={self.rate_hz}",
-                "-p", f"realtime_priority:={priority}"]
+                "-p", f"realtime_priority:={priority if self.fifo else 0}"]
 
     def start_loop(self, recorders: dict[str, str]) -> None:
-        """Recorders (key -> host; 'plant_rec' records only control_input and state), controller,
-        trajectory, then the plant; returns once the plant runs and the controller reports OK."""
+        """Recorders (key -> host), controller, trajectory, then the plant; returns once the plant runs
+        and the controller reports. The measuring recorders take only the topics the figures need
+        (less load at 1 kHz): 'ctrl_rec' status, commands and states, 'plant_rec' commands and states;
+        'rec' (a recorder under test) the whole suite."""
+        topics = {"ctrl_rec": ["controller_status", "control_input", "state"], "plant_rec": ["control_input", "state"]}
         for key, host in recorders.items():
-            params = (["-p", f"topics:=['{NS}/control_input', '{NS}/state']"] if key == "plant_rec"
+            params = (["-p", "topics:=[" + ", ".join(f"'{NS}/{t}'" for t in topics[key]) + "]"] if key in topics
                       else ["-p", "suite:=true"])
             self.start_recorder(key, host, self.workdir / f"bag_{key}", *params, "-p", "if_exists:=new")
         self.start_controller()
         self.start("trajectory", "ctrl", "affine_nh_controller", "trajectory_node", *self.loop_params(70))
-        plant = self.start_plant()
+        plant = self.start_plant(wait_for_recorder="rec" in recorders)
         plant.wait_for_output(r"controller found: running", 90)
         self.procs["controller"].wait_for_output(r"\|e1\| =", 30)
 
@@ -172,6 +176,10 @@ def control_figures(run: Run, bag: Path, after_ns: int = 0) -> dict:
     seq = np.array([m.sequence for m in statuses])
     commands = [m for _, m in data[f"{NS}/control_input"]]
     f = {"statuses": len(statuses)}
+    from affine_nh_bag.bagfile import BagReader
+    lost = {t["name"]: t["lost"] for t in BagReader(bag).info()["topics"]}
+    # the controller host's own topics: anything lost there means the measurement is incomplete
+    f["measure_lost"] = lost.get(f"{NS}/controller_status", 0) + lost.get(f"{NS}/control_input", 0)
     f["all_tau_finite"] = bool(all(np.all(np.isfinite(np.asarray(m.tau))) for m in commands))
     f["commands_sent"] = len(commands)
     # every stale period's command (same stamp as its status) must be tau = 0
@@ -181,6 +189,9 @@ def control_figures(run: Run, bag: Path, after_ns: int = 0) -> dict:
     f["stale_commands_nonzero"] = sum(1 for s in stale_stamps if s in tau_at and np.any(tau_at[s]))
     f["stale_commands_missing"] = sum(1 for s in stale_stamps if s not in tau_at)
     pre = (t >= run.t_fault - 1.5) & (t < run.t_fault) & (code == STATUS_OK)
+    if not pre.any():
+        raise AssertionError(f"{bag} holds no OK controller status in the 1.5 s before the fault "
+                             f"({len(statuses)} statuses; the recorder lost {f['measure_lost']}): nothing to compare with")
     f["pre_median_e1"] = float(np.median(e1[pre]))
     f["pre_peak_tau"] = float(np.max(tau[pre]))
     during = (t >= run.t_fault) & (t < run.t_clear)
@@ -190,9 +201,6 @@ def control_figures(run: Run, bag: Path, after_ns: int = 0) -> dict:
     f["peak_e1_during"] = float(np.max(e1[ok_during])) if ok_during.any() else math.nan
     if ok_during.any():
         f["state_age_p50_during"], f["state_age_p99_during"] = map(float, np.percentile(age[ok_during], [50, 99]))
-    first_ok = t[code == STATUS_OK][0]
-    start = (code == STATUS_OK) & (t < first_ok + 1.0)
-    f["start_peak_tau"] = float(np.max(tau[start]))
     resumed = np.flatnonzero((code == STATUS_OK) & (t >= run.t_clear))
     f["resumed"] = bool(resumed.size)
     # the stale stretch of the outage: the consecutive stale periods that end where control resumes
@@ -283,10 +291,14 @@ def lost_vs_sent(sent: list, received: list, lo=None, hi=None) -> tuple[int, int
 
 
 def loop_scenario(workdir: Path, domain_id: int, fault: str, outage: float, windows: Windows = SHORT,
-                  rate: str = "1mbit", rate_hz: float = LOOP_RATE_HZ, state_timeout: float = STATE_TIMEOUT) -> dict:
-    """partition / controller_kill / plant_kill / rate_limit between controller and plant."""
+                  rate: str = "1mbit", rate_hz: float = LOOP_RATE_HZ, state_timeout: float = STATE_TIMEOUT,
+                  fifo: bool = True) -> dict:
+    """partition / controller_kill / plant_kill / rate_limit between controller and plant.
+
+    fifo=False for a 1 kHz loop: on 2 cores its three nodes under SCHED_FIFO leave the measuring
+    recorders about 5% of a CPU (measured: 19503 messages lost in one run)."""
     workdir.mkdir(parents=True, exist_ok=True)
-    with Run(workdir, domain_id, rate_hz=rate_hz, state_timeout=state_timeout) as run:
+    with Run(workdir, domain_id, rate_hz=rate_hz, state_timeout=state_timeout, fifo=fifo) as run:
         run.start_loop({"ctrl_rec": "ctrl", "plant_rec": "plant"})
         time.sleep(windows.pre)
         if fault == "partition":
@@ -318,7 +330,8 @@ def loop_scenario(workdir: Path, domain_id: int, fault: str, outage: float, wind
                       if not p.name.startswith("plant_rec")]
         ctrl = control_figures(run, workdir / "bag_ctrl_rec")
         plant = plant_figures(run, workdir / "bag_plant_rec", plant_logs)
-    figures = {"fault": fault, "outage": outage, "rate_hz": rate_hz, "state_timeout": state_timeout, "t_fault": run.t_fault, "t_clear": run.t_clear,
+    figures = {"fault": fault, "outage": outage, "rate_hz": rate_hz, "state_timeout": state_timeout, "fifo": fifo,
+               "t_fault": run.t_fault, "t_clear": run.t_clear,
                **ctrl, **plant, **leftovers(run)}
     plant_states = figures.pop("_state_stamps_plant")
     ctrl_states = figures.pop("_state_stamps")

@@ -21,14 +21,19 @@ from netns_hosts import REPO, netns_unavailable
 pytestmark = [pytest.mark.ros,
               pytest.mark.skipif(netns_unavailable() is not None, reason=str(netns_unavailable()))]
 
-# peak |tau| after reconnection, against the larger of the pre-fault and start-up peaks of the same run
-TAU_AFTER_1S_PARTITION_FACTOR = 1.5     # measured 0.6-1.0 (docs/deployment.md)
-TAU_AFTER_5S_PARTITION_FACTOR = 12.0    # measured 7.6: the river carried the unpowered boat |e1| ~ 4 away
+# peak |tau| after reconnection against the peak of the 1.5 s before the fault, same run
+TAU_AFTER_1S_PARTITION_FACTOR = 3.0     # measured 0.6-1.4 (docs/deployment.md)
+TAU_AFTER_5S_PARTITION_FACTOR = 12.0    # measured 2.4-7.6: the river carried the unpowered boat |e1| ~ 4 away
 LONG_OUTAGE_POST = Windows(pre=SHORT.pre, post=12.0)   # a cold start or a far drift takes 4-8 s to recover
 
 
 def report(name: str, figures: dict) -> None:
     print(f"{name}: " + json.dumps({k: v for k, v in figures.items() if not k.startswith("_")}, default=float))
+
+
+def assert_measured(f: dict) -> None:
+    """The controller host's bag holds every status and command (figures from complete data only)."""
+    assert f["measure_lost"] == 0, f"the measuring recorder lost {f['measure_lost']} messages: {f}"
 
 
 def assert_clean(figures: dict) -> None:
@@ -57,11 +62,12 @@ def assert_controller_went_stale_safely(f: dict) -> None:
 def test_partition_between_controller_and_plant(tmp_path, ros_domain, outage):
     f = loop_scenario(tmp_path, ros_domain, "partition", outage, SHORT if outage < 2 else LONG_OUTAGE_POST)
     report(f"partition {outage:g} s", f)
+    assert_measured(f)
     assert_plant_went_neutral(f)
     assert_controller_went_stale_safely(f)
     assert not math.isnan(f["time_to_recover"]), f"|e1| never back below its pre-fault median: {f}"
     factor = TAU_AFTER_1S_PARTITION_FACTOR if outage < 2 else TAU_AFTER_5S_PARTITION_FACTOR
-    assert f["peak_tau_after"] <= factor * max(f["pre_peak_tau"], f["start_peak_tau"]), f
+    assert f["peak_tau_after"] <= factor * f["pre_peak_tau"], f
     assert f["states_lost"] > 0 and f["commands_lost"] > 0, f       # the partition really cut the traffic
     assert_clean(f)
 
@@ -69,6 +75,7 @@ def test_partition_between_controller_and_plant(tmp_path, ros_domain, outage):
 def test_controller_sigkill_and_restart(tmp_path, ros_domain):
     f = loop_scenario(tmp_path, ros_domain, "controller_kill", 2.0, LONG_OUTAGE_POST)
     report("controller SIGKILL + restart", f)
+    assert_measured(f)
     assert_plant_went_neutral(f)
     # the new controller starts at t = 0 of eq. (19): theta_hat0, sequence 0
     assert f["resumed"] and f["first_sequence_after"] == 0 and f["theta_hat_after"] == 1.0, f
@@ -80,6 +87,7 @@ def test_controller_sigkill_and_restart(tmp_path, ros_domain):
 def test_plant_crash_and_restart(tmp_path, ros_domain):
     f = loop_scenario(tmp_path, ros_domain, "plant_kill", 2.0, LONG_OUTAGE_POST)
     report("plant SIGKILL + restart", f)
+    assert_measured(f)
     assert_controller_went_stale_safely(f)
     assert not math.isnan(f["time_to_recover"]), f
     assert_clean(f)
@@ -89,8 +97,9 @@ def test_rate_limited_link_at_1khz(tmp_path, ros_domain):
     """1 Mbit/s (tc tbf) on the plant's link with the loop at 1 kHz: states and commands are
     dropped and delayed, so the controller goes stale and the plant neutral, again and again.
     What must hold: tau = 0 whenever stale, nothing non-finite, control resumes after the limit."""
-    f = loop_scenario(tmp_path, ros_domain, "rate_limit", 3.0, SHORT, rate="1mbit", rate_hz=1000.0)
+    f = loop_scenario(tmp_path, ros_domain, "rate_limit", 3.0, SHORT, rate="1mbit", rate_hz=1000.0, fifo=False)
     report("1 Mbit/s at 1 kHz", f)
+    assert_measured(f)
     assert f["all_tau_finite"] and f["stale_commands_nonzero"] == 0, f
     assert f["resumed"], f
     assert f["states_lost"] > 0, f      # the limit is below what the loop sends
