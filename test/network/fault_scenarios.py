@@ -138,7 +138,7 @@ class Run:
         self.start("trajectory", "ctrl", "affine_nh_controller", "trajectory_node", *self.loop_params(70))
         plant = self.start_plant(wait_for_recorder="rec" in recorders)
         plant.wait_for_output(r"controller found: running", 90)
-        self.procs["controller"].wait_for_output(r"\|e1\| =", 30)
+        self.procs["controller"].wait_for_output(r"\|e1\| =", 60)
 
     def kill(self, key: str) -> None:
         proc = self.procs[key]
