@@ -40,6 +40,8 @@ LOOP_RATE_HZ = 200.0          # the loop of the fault scenarios (see FAULTS in d
 STATE_TIMEOUT = 0.05          # controller_node's default
 COMMAND_TIMEOUT = 0.1         # plant_node's default
 STATUS_OK, STATUS_STALE_STATE = 0, 2
+# longer than any scenario (the plant ends there); trajectory_node precomputes every sample of it at start
+RUN_DURATION = 120.0
 LOG_LINE = re.compile(r"^\[(\w+)\] \[(\d+\.\d+)\] \[[^\]]+\]: (.*)$", re.MULTILINE)
 
 
@@ -121,7 +123,7 @@ class Run:
 
     def loop_params(self, priority: int = 70) -> list[str]:
         """Realtime at rate_hz; with fifo under SCHED_FIFO, as scripts/run_sim.sh runs a realtime loop."""
-        return ["-p", "mode:=realtime", "-p", "run.duration:=1000.0", "-p", f"run.control_rate_hz:={self.rate_hz}",
+        return ["-p", "mode:=realtime", "-p", f"run.duration:={RUN_DURATION}", "-p", f"run.control_rate_hz:={self.rate_hz}",
                 "-p", f"realtime_priority:={priority if self.fifo else 0}"]
 
     def start_loop(self, recorders: dict[str, str]) -> None:
