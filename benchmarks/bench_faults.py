@@ -48,7 +48,8 @@ def row(name: str, f: dict) -> list[str]:
         sent = sum(f[f"{t}_sent"] for t in ("state", "control_input", "controller_status"))
         gaps = [g["end"] - g["start"] for g in f.get("status_gaps", [])]
         return [name, "-", "-", "-", "-", "-",
-                f"{lost}/{sent} not in bag" + (f"; gap reported {max(gaps):.2f} s" if gaps else ""),
+                f"{lost}/{sent} not in bag" + (f"; gap reported {max(gaps):.2f} s" if gaps else "")
+                + (f"; {f['restart_gap_s']:.2f} s between the bags" if "restart_gap_s" in f else ""),
                 "first bag unchanged" if f.get("first_bag_unchanged") else
                 ("nothing lost outside the gap" if all(f[f"{t}_lost_before"] == f[f"{t}_lost_after"] == 0
                                                       for t in ("state", "control_input")) else "LOST outside gap")]
@@ -57,7 +58,8 @@ def row(name: str, f: dict) -> list[str]:
             fmt(f.get("time_to_recover"), 2),
             f"{fmt(f.get('peak_tau_after'), 2)} ({fmt(ratio, 2)}x)",
             f"states {f['states_lost']}/{f['states_sent']}, commands {f['commands_lost']}/{f['commands_sent']}",
-            f"stale {f.get('stale_share_during', math.nan) * 100:.0f}% of periods during; "
+            (f"stale {f['stale_share_during'] * 100:.0f}% of periods during; "
+             if not math.isnan(f.get("stale_share_during", math.nan)) else "") +
             f"tau finite {f['all_tau_finite']}, tau=0 when stale {f['stale_commands_nonzero'] == 0}"]
 
 

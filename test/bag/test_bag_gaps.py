@@ -17,15 +17,21 @@ def test_gap_is_a_silence_longer_than_the_minimum_and_ten_intervals():
     stamps = [T0 + k * MS for k in range(1000)] + [T0 + (2000 + k) * MS for k in range(100)]  # 1 kHz, 1.001 s hole
     found = [g for s in stamps if (g := finder.add("/a", s)) is not None]
     assert found == [(T0 + 999 * MS, T0 + 2000 * MS)]
-    # 1 Hz topic: a 3 s silence is 3 intervals, not a gap; 12 s is
-    for s in [T0 + k * 1000 * MS for k in (0, 1, 2, 3, 6, 18)]:
+    # 1 Hz topic: a 3 s silence is 3 intervals, not a gap; 14 s is
+    for s in [T0 + k * 1000 * MS for k in list(range(12)) + [14, 28]]:
         finder.add("/slow", s)
-    assert finder.gaps["/slow"] == [(T0 + 6000 * MS, T0 + 18000 * MS)]
+    assert finder.gaps["/slow"] == [(T0 + 14000 * MS, T0 + 28000 * MS)]
+    # two 1 Hz publishers 5 ms apart on one topic: intervals of 5 ms and 995 ms, no gap
+    for k in range(30):
+        assert finder.add("/two", T0 + k * 1000 * MS) is None and finder.add("/two", T0 + (k * 1000 + 5) * MS) is None
+    # fewer than MIN_MESSAGES messages: nothing to judge by
+    assert finder.add("/c", T0) is None and finder.add("/c", T0 + MS) is None and finder.add("/c", T0 + 9000 * MS) is None
     # a jitter of 0.3 s at 1 kHz is below the 0.5 s minimum; a repeated or older stamp is ignored
     for s in [T0 + k * MS for k in range(10)] + [T0 + 309 * MS, T0 + 309 * MS, T0 + 5 * MS]:
         assert finder.add("/b", s) is None
     rows = finder.as_list()
     assert [r["topic"] for r in rows] == ["/a", "/slow"] and rows[0]["seconds"] == pytest.approx(1.001)
+    assert "/two" not in finder.gaps and "/c" not in finder.gaps
     text = format_gaps(rows, T0)
     assert "/a" in text and "1.001 s missing" in text and "UTC" in text and "t = 0.999 to 2.000 s" in text
     assert format_gaps([], T0).startswith("Gaps:         none")

@@ -384,6 +384,9 @@ def recorder_scenario(workdir: Path, domain_id: int, fault: str, outage: float, 
     if fault == "recorder_restart":
         now = b"".join(p.read_bytes() for p in sorted(rec_bag.glob("*")))
         f["first_bag_unchanged"] = now == first_bag_bytes
+        first_end = max(stamp_ns(m.header.stamp) for _, m in recorded[0][f"{NS}/state"])
+        second_start = min(stamp_ns(m.header.stamp) for _, m in recorded[1][f"{NS}/state"])
+        f["restart_gap_s"] = (second_start - first_end) * 1e-9
     key = {f"{NS}/control_input": lambda m: m.sequence, f"{NS}/state": lambda m: stamp_ns(m.header.stamp),
            f"{NS}/controller_status": lambda m: stamp_ns(m.header.stamp)}
     fault_ns, clear_ns = int(run.t_fault * 1e9), int(run.t_clear * 1e9)

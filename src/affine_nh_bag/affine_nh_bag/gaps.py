@@ -3,9 +3,10 @@ partition, a publisher that died and came back), found from the message stamps.
 
 One rule, used by recorder_node while it records (RecorderStatus, metadata.yaml) and by
 `bag.sh info` on any bag: the interval between two consecutive messages of a topic is a gap when
-it is longer than max(min_gap, GAP_PERIODS x the topic's typical interval), the typical interval
-being a running mean of the intervals that were not gaps. A topic's first interval only sets its
-typical interval, and a topic published once (a latched path) has none.
+it is longer than max(min_gap, GAP_PERIODS x the topic's mean interval so far), judged once the
+topic has MIN_MESSAGES messages. The mean over the whole topic, not a recent one, so that a topic
+with two publishers (intervals of 5 ms and 995 ms alternating) has no gaps, and an early short
+interval does not make every later one look long.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from datetime import datetime, timezone
 
 GAP_MIN_S = 0.5          # shorter silences are scheduling hiccups, not lost links
 GAP_PERIODS = 10.0       # ... and so are silences of fewer than this many typical intervals
-_MEAN_WEIGHT = 1.0 / 16.0
+MIN_MESSAGES = 10       # fewer messages give no mean interval to judge by
 _YEAR_2001_NS = 978_307_200 * 10**9
 
 
@@ -27,24 +28,23 @@ class GapFinder:
         self.gaps: dict[str, list[tuple[int, int]]] = {}
         self.first: dict[str, int] = {}      # topic -> time of its first message
         self._last: dict[str, int] = {}
-        self._interval: dict[str, float] = {}
+        self._count: dict[str, int] = {}
 
     def add(self, topic: str, time_ns: int) -> tuple[int, int] | None:
         """Account one message; returns (start_ns, end_ns) when it ends a gap."""
         last = self._last.get(topic)
         if last is None:
-            self.first[topic] = time_ns
-        if last is None or time_ns > last:
-            self._last[topic] = time_ns
-        if last is None or time_ns <= last:
+            self.first[topic], self._last[topic], self._count[topic] = time_ns, time_ns, 1
             return None
-        dt = time_ns - last
-        interval = self._interval.get(topic)
-        if interval is not None and dt > max(self.min_gap_ns, GAP_PERIODS * interval):
+        if time_ns <= last:           # a repeated or older stamp (a second publisher's, a re-send)
+            return None
+        count = self._count[topic]
+        mean_interval = (last - self.first[topic]) / (count - 1) if count > 1 else 0.0
+        self._last[topic], self._count[topic] = time_ns, count + 1
+        if count >= MIN_MESSAGES and time_ns - last > max(self.min_gap_ns, GAP_PERIODS * mean_interval):
             gap = (last, time_ns)
             self.gaps.setdefault(topic, []).append(gap)
             return gap
-        self._interval[topic] = dt if interval is None else interval + _MEAN_WEIGHT * (dt - interval)
         return None
 
     def as_list(self) -> list[dict]:
