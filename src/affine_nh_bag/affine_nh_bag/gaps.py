@@ -49,8 +49,9 @@ class GapFinder:
 
     def as_list(self) -> list[dict]:
         """Every gap, in time order: {'topic', 'start_ns', 'end_ns', 'seconds'}."""
+        # copies first: recorder_node's status timer reads while its writer thread adds
         rows = [{'topic': topic, 'start_ns': start, 'end_ns': end, 'seconds': (end - start) * 1e-9}
-                for topic, spans in self.gaps.items() for start, end in spans]
+                for topic, spans in list(self.gaps.items()) for start, end in list(spans)]
         return sorted(rows, key=lambda r: (r['start_ns'], r['topic']))
 
 
