@@ -51,10 +51,13 @@ HOSTS_SH=(bash "$REPO/scripts/hosts.sh" --prefix "$PREFIX")
 "${HOSTS_SH[@]}" up --owner $$ "${HOSTS[@]}" | sed 's/^/[run_hosts] host /' || exit 2
 [ "${PIPESTATUS[0]}" = 0 ] || exit 2
 CHILD=""
+SIGNALLED=""
 cleanup() { "${HOSTS_SH[@]}" down; }
 trap cleanup EXIT
-trap '[ -n "$CHILD" ] && kill -INT "$CHILD" 2>/dev/null' INT
-trap '[ -n "$CHILD" ] && kill -TERM "$CHILD" 2>/dev/null' TERM
+# run_sim.sh runs in the background (so that this script can act on signals at once), and a
+# background job of a script ignores SIGINT: both signals reach it as SIGTERM (a clean stop)
+trap 'SIGNALLED=130; [ -n "$CHILD" ] && kill -TERM "$CHILD" 2>/dev/null' INT
+trap 'SIGNALLED=143; [ -n "$CHILD" ] && kill -TERM "$CHILD" 2>/dev/null' TERM
 for ((i = 0; i < ${#RATES[@]}; i += 2)); do
     "${HOSTS_SH[@]}" rate "${RATES[i]}" "${RATES[i + 1]}" || exit 2
     echo "[run_hosts] link of ${RATES[i]} limited to ${RATES[i + 1]} (tc tbf)"
@@ -69,4 +72,4 @@ while :; do
     wait "$CHILD"; rc=$?
     kill -0 "$CHILD" 2>/dev/null || break   # wait returned for a trapped signal: wait again
 done
-exit "$rc"
+exit "${SIGNALLED:-$rc}"

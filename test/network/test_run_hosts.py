@@ -59,3 +59,24 @@ def test_run_sim_names_a_missing_host(tmp_path):
                              "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=120, env=env)
     assert result.returncode == 1, result
     assert "controller_node is placed on host 'nohost', but no network namespace anhnone-nohost exists" in result.stderr
+
+
+def test_run_hosts_ctrl_c_stops_the_run_and_removes_the_hosts(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it): exit 130, the bag of the
+    run so far finalised, no namespace and no process left."""
+    import signal
+    import time
+
+    log = tmp_path / "run_hosts.log"
+    proc = subprocess.Popen(["bash", str(RUN_HOSTS), "--mode", "realtime", "--duration", "60", "--set",
+                             "run.control_rate_hz=200", "--out", str(tmp_path / "run")], start_new_session=True,
+                            stdout=open(log, "w"), stderr=subprocess.STDOUT, env=user_env())
+    deadline = time.monotonic() + 120
+    while "plant: t = 1.000" not in log.read_text() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=90) == 130, log.read_text()
+    assert "bag finalised" in log.read_text()
+    assert namespaces(f"anh{proc.pid}-") == []
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert left == [], left
