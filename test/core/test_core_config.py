@@ -107,7 +107,7 @@ def test_flat_dict_round_trip_and_types():
         flat = cfg.to_flat_dict()
         assert all("." in k for k in flat)
         for k, v in flat.items():
-            assert isinstance(v, (float, str, list)), k
+            assert isinstance(v, (float, str, list)) or (k == "run.seed" and type(v) is int), k
             if isinstance(v, list):
                 assert v and all(isinstance(x, float) for x in v), k
         back = RunConfig.from_flat_dict(flat)

@@ -19,7 +19,8 @@ from .reference import desired_path
 REQUIRED_FIELDS = ("t", "q", "q_d", "z", "z_d", "e1", "e1_dot", "tau", "theta_hat", "multiplier",
                    "multiplier_error", "constraint_residual")
 #: Extra signals the offline loop also records (a Timeseries rebuilt from a bag may lack them).
-OPTIONAL_FIELDS = ("q_dot", "z_dot", "e2", "mu", "multiplier_command", "multiplier_d")
+OPTIONAL_FIELDS = ("q_dot", "z_dot", "e2", "mu", "multiplier_command", "multiplier_d", "tau_saturated",
+                   "adaptation_frozen")
 
 SUMMARY_KEYS = ("scenario", "duration_s", "control_rate_hz", "samples", "e1_norm_initial", "e1_norm_at_10s",
                 "e1_norm_final", "e1_dot_norm_final", "theta_hat_final", "theta_hat_max", "tau_max_abs",
@@ -49,6 +50,8 @@ class Timeseries:
     mu: Optional[np.ndarray] = None
     multiplier_command: Optional[np.ndarray] = None
     multiplier_d: Optional[np.ndarray] = None
+    tau_saturated: Optional[np.ndarray] = None       # (K,) 1.0 where controller.tau_limit clipped tau
+    adaptation_frozen: Optional[np.ndarray] = None   # (K,) 1.0 where the dead zone held Theta_hat
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -58,7 +61,7 @@ class Timeseries:
             if v is None:
                 continue
             v = np.asarray(v, dtype=float)
-            if name in ("t", "theta_hat"):
+            if name in ("t", "theta_hat", "tau_saturated", "adaptation_frozen"):
                 v = v.reshape(-1)
             elif v.ndim == 1:
                 v = v.reshape(-1, 1)
@@ -114,8 +117,13 @@ ProgressCallback = Callable[[int, int], None]
 
 
 def simulate(plant, controller, reference, samples: int, control_period: float, q_d0=None,
-             progress: ProgressCallback | None = None, progress_every: int | None = None) -> Timeseries:
+             progress: ProgressCallback | None = None, progress_every: int | None = None,
+             actuation=None, noise=None) -> Timeseries:
     """Run the sampling convention with these objects for `samples` periods (t_k = t0 + k Ts).
+
+    `actuation` (real_loop.Actuation) turns each tau into the plant's delayed, saturated, lagged
+    input; `noise` (real_loop.MeasurementNoise) gives the controller noisy q, q' and the z, z'
+    recovered from them.  The rows hold the true state and the controller's signals.
 
     `progress(k, samples)` is called every `progress_every` steps (default: 1 % of the run)
     and at the end.  A controller or plant error (e.g. SingularInputMatrixError) stops the run:
@@ -142,11 +150,18 @@ def simulate(plant, controller, reference, samples: int, control_period: float, 
             for k in range(k0, k1):
                 j = k - k0
                 q, q_dot, z, z_dot, lam = plant._q, plant._q_dot, plant._z, plant._z_dot, plant._multiplier
-                out = update(q, q_dot, z, z_dot, lam, zd_l[j], zd1_l[j], zd2_l[j], lam_l[j])
+                if noise is None:
+                    out = update(q, q_dot, z, z_dot, lam, zd_l[j], zd1_l[j], zd2_l[j], lam_l[j])
+                else:
+                    out = update(*noise.measure(q, q_dot), lam, zd_l[j], zd1_l[j], zd2_l[j], lam_l[j])
                 rows_q.append(q); rows_qd.append(q_dot); rows_z.append(z); rows_zd.append(z_dot)
                 rows_lam.append(lam); rows_res.append(plant._residual)
                 rows_ctrl.append(out)
-                advance(out[0], Ts)
+                if actuation is None:
+                    advance(out[0], Ts)
+                else:
+                    for tau_applied, steps in actuation.schedule(out[0]):
+                        advance(tau_applied, steps * actuation.h)
                 if progress is not None and (k + 1) % step == 0:
                     progress(k + 1, K)
             _flush(blocks, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl)
@@ -169,12 +184,13 @@ ROW_BLOCK = 10000
 
 def _flush(blocks, *rows):
     """Append the rows so far as arrays [q, q_dot, z, z_dot, lambda, residual, tau, e1, e1_dot, e2, mu,
-    theta_hat, e_lambda, lambda_c] to `blocks` and empty the row lists."""
+    theta_hat, e_lambda, lambda_c, saturated, frozen] to `blocks` and empty the row lists."""
     rows_ctrl = rows[-1]
     if not rows_ctrl:
         return
-    cols = list(zip(*rows_ctrl))  # tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond
-    blocks.append([np.array(r) for r in rows[:-1]] + [np.array(c) for c in cols[:8]])
+    cols = list(zip(*rows_ctrl))  # tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond, saturated, frozen
+    blocks.append([np.array(r) for r in rows[:-1]] + [np.array(c) for c in cols[:8]]
+                  + [np.array(c, dtype=float) for c in cols[9:11]])
     for r in rows:
         r.clear()
 
@@ -187,12 +203,13 @@ def _assemble(model, reference, t, zd, lam_d, q_d0, blocks):
         return Timeseries(np.zeros(0), empty(n), empty(n), empty(k), empty(k), empty(k), empty(k), empty(r),
                           np.zeros(0), empty(m), empty(m), empty(m))
     q_d = desired_path(model, reference, q_d0, t) if q_d0 is not None else np.full((K, n), np.nan)
-    (q, q_dot, z, z_dot, lam, res, tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c) = (
-        np.concatenate([b[i] for b in blocks]) for i in range(14))
+    (q, q_dot, z, z_dot, lam, res, tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, saturated, frozen) = (
+        np.concatenate([b[i] for b in blocks]) for i in range(16))
     return Timeseries(
         t=t, q=q, q_d=q_d, z=z, z_d=zd, e1=e1, e1_dot=e1_dot, tau=tau, theta_hat=theta_hat,
         multiplier=lam, multiplier_error=e_lam, constraint_residual=res, q_dot=q_dot, z_dot=z_dot,
-        e2=e2, mu=mu, multiplier_command=lam_c, multiplier_d=lam_d,
+        e2=e2, mu=mu, multiplier_command=lam_c, multiplier_d=lam_d, tau_saturated=saturated,
+        adaptation_frozen=frozen,
         meta={"system": model.name, "coordinate_names": list(model.coordinate_names),
               "z_names": list(model.z_names), "input_names": list(model.input_names), "model": model.describe()})
 
@@ -204,8 +221,12 @@ def run_closed_loop(config, progress: ProgressCallback | None = None) -> Timeser
     plant = build_plant(config, build_model(config))
     controller = build_controller(config, build_nominal_model(config))
     reference = build_reference(config)
+    from .real_loop import build_actuation, build_noise
+    actuation = build_actuation(config, plant.model.r)
+    noise = build_noise(config, plant.model)
     ts = simulate(plant, controller, reference, config.samples, config.control_period,
-                  q_d0=config.reference.q_d0, progress=progress)
+                  q_d0=config.reference.q_d0, progress=progress,
+                  actuation=None if actuation.identity else actuation, noise=None if noise.identity else noise)
     ts.meta.update({"scenario": config.scenario, "control_rate_hz": config.run.control_rate_hz,
                     "duration_s": config.run.duration})
     return ts

@@ -64,6 +64,9 @@ class PlantConfig:
     z0: list = field(default_factory=lambda: [0.5, 0.5])
     z_dot0: list = field(default_factory=lambda: [0.5, 0.5])
     integrator: str = "rk4"              # rk4 (fixed step, ZOH tau) | scipy (solve_ivp DOP853)
+    # what a vehicle adds (real_loop.py): the thrusters' own saturation and first-order lag
+    tau_limit: list = field(default_factory=lambda: [0.0])   # N, N m per input (one value: all); 0 = none
+    actuator_time_constant: float = 0.0  # s, first-order lag of the applied tau; 0 = none
 
 
 @dataclass
@@ -80,6 +83,12 @@ class ControllerConfig:
     nominal_I: float = 1.0
     # cond(S^T B) above this raises SingularInputMatrixError
     singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX
+    # robust options (RobustOptions; beyond the paper, docs/core.md), all off by default
+    boundary_layer: list = field(default_factory=lambda: [0.0])  # phi of sat(e2/phi) in (19), per e2 or one; 0 = sgn
+    adaptation_dead_zone: float = 0.0    # delta: Theta_hat frozen while |e2|_1 < delta; 0 = off
+    theta_hat_max: float = 0.0           # projection of Theta_hat onto [0, theta_hat_max]; 0 = off
+    leakage: float = 0.0                 # sigma: Theta_hat' += -sigma (Theta_hat - theta_hat0); 0 = off
+    tau_limit: list = field(default_factory=lambda: [0.0])       # N, N m per input (or one), anti-windup; 0 = none
 
 
 @dataclass
@@ -109,6 +118,10 @@ class RunSection:
     duration: float = 20.0               # s
     control_rate_hz: float = 1000.0      # Hz, Ts = 1 / control_rate_hz
     integrator_dt: float = 0.001         # s, plant RK4 step; must divide Ts
+    # what a vehicle adds (real_loop.py)
+    actuation_delay: float = 0.0         # s, tau applied this much later; a whole number of integrator_dt
+    measurement_noise: list = field(default_factory=lambda: [0.0])  # std of q then q' (2n values, or one)
+    seed: int = -1                       # seed of the measurement noise; required (>= 0) with noise
 
 
 SECTIONS = {"plant": PlantConfig, "controller": ControllerConfig, "reference": ReferenceConfig, "run": RunSection}
@@ -164,6 +177,12 @@ def _coerce(key: str, kind, value, from_string: bool = False):
         if not math.isfinite(v):
             raise ConfigError(key, f"must be finite, got {value!r}")
         return v
+    if kind is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, f"must be an integer, got {value!r}")
+        return value
     if kind is list:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value]
@@ -293,6 +312,9 @@ class RunConfig:
                 raise ConfigError(f"controller.{key}", f"must be > 0, got {getattr(c, key)!r}")
         if not c.singularity_condition_max > 1.0:
             raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {c.singularity_condition_max!r}")
+        build_robust_options(self).validate(k, k, c.theta_hat0, 1.0 / run.control_rate_hz
+                                            if run.control_rate_hz > 0 else 1.0)  # ConfigError names the key
+        _validate_real_loop(self, n, k)
         # reference
         if r.type not in REFERENCE_TYPES:
             raise ConfigError("reference.type", f"must be one of {REFERENCE_TYPES}, got {r.type!r}")
@@ -327,6 +349,26 @@ class RunConfig:
         if self.samples < 1:
             raise ConfigError("run.duration", f"gives no sample at {run.control_rate_hz} Hz: {run.duration!r}")
         return self
+
+
+def _validate_real_loop(cfg: RunConfig, n: int, r: int) -> None:
+    """plant.tau_limit, plant.actuator_time_constant, run.actuation_delay, run.measurement_noise, run.seed."""
+    p, run = cfg.plant, cfg.run
+    if len(p.tau_limit) not in (1, r) or any(v < 0.0 for v in p.tau_limit):
+        raise ConfigError("plant.tau_limit", f"must be 1 or {r} values >= 0 (N, N m; 0 = no limit), got {p.tau_limit}")
+    if not p.actuator_time_constant >= 0.0:
+        raise ConfigError("plant.actuator_time_constant", f"must be >= 0 s, got {p.actuator_time_constant!r}")
+    if len(run.measurement_noise) not in (1, 2 * n) or any(v < 0.0 for v in run.measurement_noise):
+        raise ConfigError("run.measurement_noise", f"must be 1 or {2 * n} standard deviations >= 0 (q then q'), "
+                                                   f"got {run.measurement_noise}")
+    if any(v > 0.0 for v in run.measurement_noise) and run.seed < 0:
+        raise ConfigError("run.seed", "must be set (an integer >= 0) with run.measurement_noise, so that a noisy "
+                                      f"run can be repeated; got {run.seed}")
+    delay, dt = run.actuation_delay, run.integrator_dt
+    steps = delay / dt if dt > 0 else 0.0
+    if not delay >= 0.0 or abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ConfigError("run.actuation_delay", f"must be >= 0 and a whole number of plant steps run.integrator_dt="
+                                                 f"{dt!r} s (the delay is exact, never rounded), got {delay!r}")
 
 
 REFERENCE_KEYS = {"paper_sinusoid": (), "sinusoid": ("offset", "slope", "amplitude", "omega", "phase"),
@@ -438,10 +480,19 @@ def build_gains(cfg: RunConfig):
     return ControllerGains(c.alpha1, c.alpha2, c.ks, c.k_lambda, c.gamma, c.theta_hat0).validate()
 
 
+def build_robust_options(cfg: RunConfig):
+    """The controller's RobustOptions from controller.boundary_layer, ... (not yet validated)."""
+    from .controller import RobustOptions
+    c = cfg.controller
+    return RobustOptions(tuple(c.boundary_layer), c.adaptation_dead_zone, c.theta_hat_max, c.leakage,
+                         tuple(c.tau_limit))
+
+
 def build_controller(cfg: RunConfig, nominal_model=None):
     from .controller import AdaptiveController
     return AdaptiveController(nominal_model or build_nominal_model(cfg), build_gains(cfg), cfg.control_period,
-                              singularity_condition_max=cfg.controller.singularity_condition_max)
+                              singularity_condition_max=cfg.controller.singularity_condition_max,
+                              options=build_robust_options(cfg))
 
 
 def build_reference(cfg: RunConfig):

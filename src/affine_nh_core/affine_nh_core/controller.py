@@ -16,6 +16,12 @@ S^T S1^T = I.  Under this projection the -J lambda_c term of (15) vanishes (S^T 
 multiplier is not steered by k_lambda.  lambda_c is reported as `multiplier_command` only; e_lambda
 stays bounded because the physics bounds it (Theorem 1 (iii)).  The integrals are kept in
 incremental (telescoped) form, identical to the closed forms above for constant gains.
+
+RobustOptions (all off by default; beyond the paper, see docs/core.md) change (19), (20) and the
+output: a boundary layer sat(e2/phi) for sgn(e2) in (19), a dead zone and sigma-leakage on the
+increments of Theta_hat, a projection onto [0, theta_hat_max], and a saturation of tau with
+conditional integration of (19) (anti-windup).  With every option off, `_update` runs the exact law
+above, the same floating-point operations.
 """
 from __future__ import annotations
 
@@ -84,6 +90,8 @@ class ControllerOutput:
     multiplier_command: np.ndarray
     condition_number: float = 1.0
     step: int = 0
+    saturated: bool = False            # controller.tau_limit clipped tau (RobustOptions)
+    adaptation_frozen: bool = False    # controller.adaptation_dead_zone held Theta_hat
 
 
 def _sgn(v: float) -> float:
@@ -111,11 +119,166 @@ def integrals_step(gains: ControllerGains, Ts: float, e2: list, previous, sign=_
     return theta_hat, mu, f, e2, l1
 
 
+@dataclass(frozen=True)
+class RobustOptions:
+    """Robust modifications of eq. (19), (20) and of tau (design choices beyond the paper; docs/core.md).
+
+    boundary_layer: phi per component of e2 (one value: all components); 0 means sgn, as in (19).
+    adaptation_dead_zone: delta; Theta_hat is frozen while |e2|_1 < delta.
+    theta_hat_max: projection of Theta_hat onto [0, theta_hat_max]; 0 means no projection.
+    leakage: sigma of the sigma-modification Theta_hat' += -sigma (Theta_hat - Theta_hat0).
+    tau_limit: |tau_i| <= tau_limit_i (N, N m; one value: all inputs), with anti-windup of the mu
+    integral; 0 means no limit on that input."""
+
+    boundary_layer: tuple = ()
+    adaptation_dead_zone: float = 0.0
+    theta_hat_max: float = 0.0
+    leakage: float = 0.0
+    tau_limit: tuple = ()
+
+    @property
+    def active(self) -> bool:
+        """True when any option changes the law (the controller then runs the robust path)."""
+        return (any(v != 0.0 for v in self.boundary_layer) or self.adaptation_dead_zone != 0.0
+                or self.theta_hat_max != 0.0 or self.leakage != 0.0 or any(v != 0.0 for v in self.tau_limit))
+
+    def validate(self, k: int, r: int, theta_hat0: float, control_period: float) -> "RobustOptions":
+        """Return self if every option fits k components of e2, r inputs and the gains; else ConfigError."""
+        for key, values, lengths in (("boundary_layer", self.boundary_layer, (0, 1, k)),
+                                     ("tau_limit", self.tau_limit, (0, 1, r))):
+            _check_numbers(key, values)
+            if len(values) not in lengths:
+                raise ConfigError(f"controller.{key}", f"must have {' or '.join(str(n) for n in lengths[1:])} "
+                                  f"value(s) ({'components of e2' if key == 'boundary_layer' else 'inputs'}), "
+                                  f"got {len(values)}: {list(values)}")
+        for key in ("adaptation_dead_zone", "theta_hat_max", "leakage"):
+            _check_numbers(key, (getattr(self, key),))
+        if 0.0 < self.theta_hat_max < theta_hat0:
+            raise ConfigError("controller.theta_hat_max", f"must be >= controller.theta_hat0={theta_hat0!r} "
+                                                          f"(or 0: no projection), got {self.theta_hat_max!r}")
+        if self.leakage * control_period >= 1.0:
+            raise ConfigError("controller.leakage", f"must be < control_rate_hz={1.0 / control_period:g} "
+                                                    f"(sigma Ts < 1 keeps the discrete leakage monotone), "
+                                                    f"got {self.leakage!r}")
+        return self
+
+    def phi(self, k: int) -> list:
+        """The boundary layer as k floats (0: sgn)."""
+        return _per_component(self.boundary_layer, k, 0.0)
+
+    def limits(self, r: int) -> list:
+        """tau_limit as r floats (inf: no limit)."""
+        return [v if v > 0.0 else math.inf for v in _per_component(self.tau_limit, r, 0.0)]
+
+
+def _per_component(values, count: int, default: float) -> list:
+    """One value for all components, one per component, or none (the default for all)."""
+    values = [float(v) for v in values]
+    return values * count if len(values) == 1 else (values or [default] * count)
+
+
+def _check_numbers(key: str, values) -> None:
+    for v in values:
+        if isinstance(v, (str, bytes, bool)) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
+            raise ConfigError(f"controller.{key}", f"must be finite numbers >= 0, got {v!r}")
+
+
+class ScalarOps:
+    """Elementwise helpers of robust_integrals_step for Python floats (ArrayOps: numpy arrays over runs)."""
+
+    @staticmethod
+    def switch(e: float, phi: float) -> float:
+        """sat(e/phi), or sgn(e) for phi = 0."""
+        if phi == 0.0:
+            return _sgn(e)
+        v = e / phi
+        return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
+
+    @staticmethod
+    def where(condition, a, b):
+        return a if condition else b
+
+    @staticmethod
+    def clip(v, lo, hi):
+        return lo if v < lo else (hi if v > hi else v)
+
+
+class ArrayOps:
+    @staticmethod
+    def switch(e, phi):
+        safe = np.where(phi > 0.0, phi, 1.0)
+        return np.where(phi > 0.0, np.clip(e / safe, -1.0, 1.0), np.sign(e))
+
+    where = staticmethod(np.where)
+    clip = staticmethod(np.clip)
+
+
+def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: list, Ts: float, e2: list,
+                          previous, ops=ScalarOps):
+    """integrals_step with the options (phi: k boundary layers, floats or arrays over runs).
+
+    Returns (theta_hat, mu, f, e2, l1, increments, frozen): increments are the trapezoid terms of
+    the mu integral (what anti-windup may drop), frozen whether the dead zone held Theta_hat."""
+    a2, ks1, gam = gains.alpha2, gains.ks + 1.0, gains.gamma
+    rk = range(len(e2))
+    l1 = sum(abs(v) for v in e2)
+    frozen = False
+    if previous is None:
+        theta_hat = float(gains.theta_hat0)
+    else:
+        theta_p, mu_p, f_p, e2_p, l1_p = previous[:5]
+        increment = (l1 - l1_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_p + l1)     # Remark 4
+        if options.leakage:
+            increment = increment - options.leakage * Ts * (theta_p - gains.theta_hat0)  # sigma-modification
+        if options.adaptation_dead_zone:
+            frozen = l1 < options.adaptation_dead_zone                           # dead zone
+            theta_hat = ops.where(frozen, theta_p, theta_p + increment)
+        else:
+            theta_hat = theta_p + increment
+    if options.theta_hat_max:
+        theta_hat = ops.clip(theta_hat, 0.0, options.theta_hat_max)              # projection
+    f = [ks1 * a2 * e2[i] + theta_hat * ops.switch(e2[i], phi[i]) for i in rk]   # (19), sat(e2/phi)
+    if previous is None:
+        increments = [v - v for v in e2]
+        mu = [v - v for v in e2]
+    else:
+        increments = [0.5 * Ts * (f_p[i] + f[i]) for i in rk]
+        mu = [mu_p[i] + ks1 * (e2[i] - e2_p[i]) + increments[i] for i in rk]     # (19)
+    return theta_hat, mu, f, e2, l1, increments, frozen
+
+
+def saturate(tau: list, limit, ops=ScalarOps) -> tuple:
+    """(tau clipped to +-limit, per-input flags of the clipped inputs)."""
+    clipped = [ops.clip(tau[i], -limit[i], limit[i]) for i in range(len(tau))]
+    return clipped, [abs(tau[i]) > limit[i] for i in range(len(tau))]
+
+
+def anti_windup(mu: list, increments: list, B1_inverse, tau: list, saturated: list, ops=ScalarOps) -> list:
+    """mu without the integral increments that push a saturated input further (conditional integration).
+
+    Increment i drops when, for some saturated input j, sign(tau_j) (B1^-1)_ji increments_i > 0."""
+    out = []
+    for i in range(len(mu)):
+        push = False
+        for j in range(len(tau)):
+            push = push | (saturated[j] & (tau[j] * B1_inverse[j][i] * increments[i] > 0.0))
+        out.append(mu[i] - ops.where(push, increments[i], 0.0 * increments[i]))
+    return out
+
+
+def inverse_small(a) -> list:
+    """Inverse of a small square matrix given as nested lists (columns by solve_small)."""
+    k = len(a)
+    columns = [solve_small(a, [1.0 if i == j else 0.0 for i in range(k)]) for j in range(k)]
+    return [[columns[j][i] for j in range(k)] for i in range(k)]
+
+
 class AdaptiveController:
     """Adaptive tracking controller at a fixed sample period; see the module docstring."""
 
     def __init__(self, nominal_model: ConstrainedModel, gains: ControllerGains, control_period: float,
-                 singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX):
+                 singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX,
+                 options: RobustOptions = RobustOptions()):
         self.nominal_model = nominal_model
         if nominal_model.r != nominal_model.k:
             raise InvalidInputError(f"nominal_model: S^T B must be square, got r={nominal_model.r}, "
@@ -128,6 +291,7 @@ class AdaptiveController:
             raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {singularity_condition_max!r}")
         self.singularity_condition_max = cmax
         self.gains = gains.validate()
+        self.set_options(options)
         self.reset()
 
     # ---- public API -------------------------------------------------------------------------
@@ -137,8 +301,20 @@ class AdaptiveController:
         self._integrals = None  # (theta_hat, mu, f, e2, l1) of the last accepted sample
 
     def set_gains(self, gains: ControllerGains) -> None:
-        """Replace the gains (validated; on ConfigError the old gains stay). Integrals continue."""
-        self.gains = gains.validate()
+        """Replace the gains (validated, also against the options; on ConfigError the old gains stay). Integrals continue."""
+        self.set_options(self.options, gains)
+
+    def set_options(self, options: RobustOptions, gains: ControllerGains | None = None) -> None:
+        """Replace the robust options (and the gains, at once), validated; on ConfigError nothing changes."""
+        gains = (gains or self.gains).validate()
+        mdl = self.nominal_model
+        options = options.validate(mdl.k, mdl.r, gains.theta_hat0, self.control_period)
+        self.gains, self.options = gains, options
+        self._phi = options.phi(mdl.k)
+        self._limits = options.limits(mdl.r)
+        self._robust = options.active
+        if not self._robust and getattr(self, "_integrals", None) is not None:
+            self._integrals = self._integrals[:5]   # the exact law's state (theta_hat, mu, f, e2, l1)
 
     @property
     def step_count(self) -> int:
@@ -168,9 +344,10 @@ class AdaptiveController:
                 as_list("reference z_d_dot", reference_sample.z_d_dot, k),
                 as_list("reference z_d_ddot", reference_sample.z_d_ddot, k),
                 as_list("reference multiplier_d", reference_sample.multiplier_d, m))
-        tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond = self._update(*args)
+        tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond, saturated, frozen = self._update(*args)
         return ControllerOutput(np.array(tau), np.array(e1), np.array(e1_dot), np.array(e2), np.array(mu),
-                                theta_hat, np.array(e_lam), np.array(lam_c), cond, self._step - 1)
+                                theta_hat, np.array(e_lam), np.array(lam_c), cond, self._step - 1,
+                                bool(saturated), bool(frozen))
 
     # ---- fast internals (lists of floats; used by update and by the offline closed loop) -----
     def _update(self, q, q_dot, z, z_dot, lam, z_d, z_d_dot, z_d_ddot, lam_d):
@@ -186,7 +363,10 @@ class AdaptiveController:
         e1 = [z_d[i] - z[i] for i in rk]                                   # (11)
         e1_dot = [z_d_dot[i] - z_dot[i] for i in rk]
         e2 = [e1_dot[i] + a1 * e1[i] for i in rk]                          # (13)
-        integrals = integrals_step(g, self.control_period, e2, self._integrals)  # (19), Remark 4
+        if self._robust:
+            integrals = robust_integrals_step(g, self.options, self._phi, self.control_period, e2, self._integrals)
+        else:
+            integrals = integrals_step(g, self.control_period, e2, self._integrals)  # (19), Remark 4
         theta_hat, mu = integrals[0], integrals[1]
         M1, V1, G1, B1 = self.nominal_model.reduced_terms(q, q_dot)
         cond = condition_number_small(B1)
@@ -197,6 +377,10 @@ class AdaptiveController:
                 q=q, condition_number=cond)
         rhs = [sum(M1[i][j] * z_d_ddot[j] + V1[i][j] * z_d_dot[j] for j in rk) + G1[i] + mu[i] for i in rk]
         tau = solve_small(B1, rhs)                                         # (15) with S^T, S^T S1^T = I
+        saturated = False
+        if self._robust and any(v != math.inf for v in self._limits):
+            tau, mu, saturated = self._limit(tau, mu, integrals, B1, rhs)
+            integrals = (theta_hat, mu) + integrals[2:]
         if not all_finite(tau):
             raise AffineNHError(f"non-finite tau {format_vector(tau)} at q={format_vector(q)}")
         e_lam = [lam[i] - lam_d[i] for i in range(len(lam))]               # (12)
@@ -204,7 +388,17 @@ class AdaptiveController:
         # commit
         self._step += 1
         self._integrals = integrals
-        return tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond
+        return tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond, saturated, self._robust and integrals[6]
+
+    def _limit(self, tau: list, mu: list, integrals: tuple, B1: list, rhs: list) -> tuple:
+        """tau saturated at controller.tau_limit; mu without the increments that wind it up. (tau, mu, any)."""
+        limit = self._limits
+        clipped, flags = saturate(tau, limit)
+        if not any(flags):
+            return tau, mu, False
+        mu_aw = anti_windup(mu, integrals[5], inverse_small(B1), tau, flags)
+        rhs_aw = [rhs[i] - mu[i] + mu_aw[i] for i in range(len(mu))]
+        return saturate(solve_small(B1, rhs_aw), limit)[0], mu_aw, True
 
 
 def with_gain(gains: ControllerGains, **changes) -> ControllerGains:
