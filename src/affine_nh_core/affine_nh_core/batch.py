@@ -1,8 +1,9 @@
 """The closed loop for N parameter sets at once, vectorised over runs (numpy arrays of shape (N,)).
 
 Same equations, same sampling convention and same discretisation as closed_loop.simulate with
-ConstrainedPlant (RK4) and AdaptiveController; only the payload (m0, I0) and the initial state
-(q0, z0, z_dot0) vary per run.  Each run gets a summary with the keys of closed_loop.summarize
+ConstrainedPlant (RK4) and AdaptiveController (with its RobustOptions and the real loop of
+real_loop.py); the payload (m0, I0), the initial state (q0, z0, z_dot0), the actuation delay (s)
+and the boundary layer phi vary per run.  Each run gets a summary with the keys of closed_loop.summarize
 plus `run`, `parameters` and `error` (None, or why the run stopped: singular S^T B, divergence).
 """
 from __future__ import annotations
@@ -15,10 +16,12 @@ import numpy as np
 from .closed_loop import SUMMARY_KEYS
 from .config import RunConfig, build_gains, build_model, build_nominal_model, build_reference
 from .errors import InvalidInputError, format_vector
-from .controller import integrals_step
+from .config import build_robust_options
+from .controller import ArrayOps, anti_windup, integrals_step, robust_integrals_step, saturate
 from .plant import check_z_from_q, rk4_substeps, substeps
+from .real_loop import build_actuation, build_noise
 
-BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
+BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0", "actuation_delay", "boundary_layer")
 
 
 def sample_parameters(config: RunConfig, n_runs: int, ranges: Mapping[str, tuple], seed: int = 0) -> dict:
@@ -56,11 +59,16 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
         sizes[key] = arr.shape[0] if arr.ndim else 1
     N = max(sizes.values()) if sizes else 1
     p = config.plant
-    dims = {"m0": (), "I0": (), "q0": (model.n,), "z0": (model.k,), "z_dot0": (model.k,)}
-    base = {"m0": p.m0, "I0": p.I0, "q0": p.q0, "z0": p.z0, "z_dot0": p.z_dot0}
+    dims = {"m0": (), "I0": (), "q0": (model.n,), "z0": (model.k,), "z_dot0": (model.k,), "actuation_delay": (),
+            "boundary_layer": (model.k,)}
+    base = {"m0": p.m0, "I0": p.I0, "q0": p.q0, "z0": p.z0, "z_dot0": p.z_dot0,
+            "actuation_delay": config.run.actuation_delay,
+            "boundary_layer": build_robust_options(config).phi(model.k)}
     out = {}
     for key, shape in dims.items():
         arr = np.asarray(parameters.get(key, base[key]), float)
+        if key == "boundary_layer" and arr.shape in ((), (N,)) and arr.shape != shape:  # one phi per run
+            arr = np.repeat(np.broadcast_to(arr, (N,))[:, None], model.k, axis=1)
         if arr.shape == shape:
             arr = np.broadcast_to(arr, (N,) + shape).copy()
         if arr.shape != (N,) + shape:
@@ -68,14 +76,24 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
         out[key] = arr
     if np.any(out["m0"] < 0) or np.any(out["I0"] < 0):
         raise InvalidInputError("parameters.m0/I0: must be >= 0")
+    if np.any(out["boundary_layer"] < 0):
+        raise InvalidInputError("parameters.boundary_layer: must be >= 0 (0: sgn)")
+    steps = out["actuation_delay"] / config.run.integrator_dt
+    if np.any(out["actuation_delay"] < 0) or np.any(np.abs(steps - np.round(steps)) > 1e-6 * np.maximum(1.0, steps)):
+        raise InvalidInputError(f"parameters.actuation_delay: must be >= 0 and whole numbers of run.integrator_dt="
+                                f"{config.run.integrator_dt!r} s, got {out['actuation_delay'].tolist()}")
     for j in range(N):
         check_z_from_q("parameters.", out["q0"][j].tolist(), out["z0"][j].tolist(), model, f" (run {j})")
     return N, out
 
 
 def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = None,
-              progress: Callable[[int, int], None] | None = None) -> list:
-    """Run N closed loops at once; returns N summaries (see the module docstring)."""
+              progress: Callable[[int, int], None] | None = None, traces: dict | None = None) -> list:
+    """Run N closed loops at once; returns N summaries (see the module docstring).
+
+    With measurement noise the controller sees the noisy measurements; the statistics are of the
+    true state.  `traces`, when a dict, receives "t" (K,), "e1_norm", "theta_hat", "tau_saturated"
+    and "adaptation_frozen" (K, N)."""
     config.validate()
     if config.plant.integrator != "rk4":
         raise InvalidInputError("plant.integrator: batch runs use the fixed-step rk4 integrator")
@@ -109,7 +127,20 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     errors = [None] * N
     # controller state
     gains = build_gains(config)
+    options = build_robust_options(config).validate(k, r, gains.theta_hat0, Ts)
+    phi = [par["boundary_layer"][:, i] for i in range(k)]
+    robust = options.active or bool(np.any(par["boundary_layer"]))
+    limits = options.limits(r)
+    limited = any(v != np.inf for v in limits)
     integrals = None
+    # the real loop (real_loop.py): per-run delay in plant steps, vehicle limit and lag, noise
+    actuation = build_actuation(config, r, runs=N, delays=np.round(par["actuation_delay"] / h).astype(int))
+    actuation = None if actuation.identity else actuation
+    noise = build_noise(config, model, runs=N, z0=[par["z0"][:, i] for i in range(k)])
+    noise = None if noise.identity else noise
+    if traces is not None:
+        traces.update({"t": t, "e1_norm": np.zeros((K, N)), "theta_hat": np.zeros((K, N)),
+                       "tau_saturated": np.zeros((K, N), dtype=bool), "adaptation_frozen": np.zeros((K, N), dtype=bool)})
     # running statistics
     e1_norm0 = e1_norm10 = e1_norm_last = e1d_norm_last = None
     theta_max = np.full(N, -np.inf)
@@ -130,10 +161,15 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             zdk, zd1k, zd2k, lamdk = zd_all[kk], zd1_all[kk], zd2_all[kk], lam_d_all[kk]
             e1 = [zdk[i] - z[i] for i in range(k)]
             e1d = [zd1k[i] - zd[i] for i in range(k)]
-            e2 = [e1d[i] + a1 * e1[i] for i in range(k)]
-            integrals_new = integrals_step(gains, Ts, e2, integrals, sign=np.sign)  # (19), Remark 4
+            q_c, qd_c, z_c, zd_c = (q, q_dot, z, zd) if noise is None else noise.measure(q, q_dot, np)
+            e1_c = [zdk[i] - z_c[i] for i in range(k)]
+            e2 = [zd1k[i] - zd_c[i] + a1 * e1_c[i] for i in range(k)]
+            if robust:
+                integrals_new = robust_integrals_step(gains, options, phi, Ts, e2, integrals, ArrayOps)
+            else:
+                integrals_new = integrals_step(gains, Ts, e2, integrals, sign=np.sign)  # (19), Remark 4
             th, mu_new = integrals_new[0], integrals_new[1]
-            M1, V1, G1, B1 = terms(q, q_dot, np)
+            M1, V1, G1, B1 = terms(q_c, qd_c, np)
             rhs_c = [sum(M1[i][j] * zd2k[j] + V1[i][j] * zd1k[j] for j in range(k)) + G1[i] + mu_new[i]
                      for i in range(k)]
             b11, b12, b21, b22 = B1[0][0], B1[0][1], B1[1][0], B1[1][1]
@@ -142,6 +178,18 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
             cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
             tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+            saturated = np.zeros(N, dtype=bool)
+            if limited:
+                flags = saturate(tau_new, limits, ArrayOps)[1]
+                saturated = flags[0] | flags[1]
+                if np.any(saturated):
+                    B1_inverse = [[b22 / det, -b12 / det], [-b21 / det, b11 / det]]
+                    mu_aw = anti_windup(mu_new, integrals_new[5], B1_inverse, tau_new, flags, ArrayOps)
+                    rhs_c = [rhs_c[i] - mu_new[i] + mu_aw[i] for i in range(k)]
+                    mu_new = mu_aw
+                    integrals_new = (th, mu_new) + tuple(integrals_new[2:])
+                    tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+                tau_new = saturate(tau_new, limits, ArrayOps)[0]
             finite = np.ones(N, dtype=bool)  # as in the single run: state, q', lambda and tau all finite
             for v in (*tau_new, *q, *z, *zd, *q_dot, *lam):
                 finite &= np.isfinite(v)
@@ -177,11 +225,20 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             res_abs = np.max(np.abs(np.array(res)), axis=0)
             res_max = np.where(upd, np.maximum(res_max, res_abs), res_max)
             samples += upd
+            if traces is not None:
+                traces["e1_norm"][kk], traces["theta_hat"][kk] = e1n, th
+                traces["tau_saturated"][kk] = saturated
+                traces["adaptation_frozen"][kk] = integrals_new[6] if robust else False
             # commit the controller state (stopped runs are frozen with tau = 0)
             integrals = integrals_new
             tau = [np.where(active, v, 0.0) for v in tau_new]
-            # 3. plant: RK4 substeps with tau held
-            q, z, zd = rk4_substeps(lambda qq, vv: rhs(qq, vv, tau, np, p_true), q, z, zd, h, n_sub)
+            # 3. plant: RK4 substeps with tau held (through the real loop's actuation when there is one)
+            if actuation is None:
+                q, z, zd = rk4_substeps(lambda qq, vv: rhs(qq, vv, tau, np, p_true), q, z, zd, h, n_sub)
+            else:
+                for tau_applied, steps in actuation.schedule(tau):
+                    q, z, zd = rk4_substeps(lambda qq, vv: rhs(qq, vv, tau_applied, np, p_true), q, z, zd, h, steps)
+                tau = tau_applied   # the plant's held input, for its multiplier at the next sample
             if progress is not None and (kk + 1) % step == 0:
                 progress(kk + 1, K)
     wall = time.perf_counter() - wall0

@@ -40,20 +40,29 @@ class Actuation:
         return (not np.any(self.delay)) and self.alpha == 1.0 and all(v == math.inf for v in self.limit)
 
     def reset(self) -> None:
-        zero = 0.0 if self.runs is None else np.zeros(self.runs)
-        self.history = [[zero] * self.r for _ in range(self.length)]
-        self.output = [zero] * self.r
+        if self.runs is None:
+            self.history = [[0.0] * self.r for _ in range(self.length)]
+        else:
+            self.history = np.zeros((self.length, self.r, self.runs))
+        self.output = [0.0 if self.runs is None else np.zeros(self.runs)] * self.r
         self.period = 0
 
     def schedule(self, tau_cmd: list) -> list:
         """Accept the command of this control period; return [(tau_applied, steps), ...] covering its
         n_sub plant steps (consecutive equal values merged for a single run)."""
         k = self.period
-        self.history[k % self.length] = list(tau_cmd)
+        self.history[k % self.length] = list(tau_cmd) if self.runs is None else np.array(tau_cmd, dtype=float)
         self.period += 1
-        segments = []
+        segments, source = [], None
         for j in range(self.n_sub):
-            u = self._delayed(k * self.n_sub + j)
+            step = k * self.n_sub + j
+            if self.alpha == 1.0 and self.runs is not None and segments:
+                index = (step - self.delay) // self.n_sub
+                if np.array_equal(index, source):   # same commands as the previous plant step: same input
+                    segments[-1][1] += 1
+                    continue
+            source = (step - self.delay) // self.n_sub
+            u = self._delayed(step)
             u = [min(max(u[i], -self.limit[i]), self.limit[i]) if self.runs is None
                  else np.clip(u[i], -self.limit[i], self.limit[i]) for i in range(self.r)]
             if self.alpha != 1.0:
@@ -70,11 +79,8 @@ class Actuation:
             c = (step - self.delay) // self.n_sub
             return list(self.history[c % self.length]) if c >= 0 else [0.0] * self.r
         c = (step - self.delay) // self.n_sub                 # (N,) command index per run
-        valid = c >= 0
-        slot = c % self.length
-        stacked = np.array([[self.history[s][i] for s in range(self.length)] for i in range(self.r)])  # r, L, N
-        runs = np.arange(self.runs)
-        return [np.where(valid, stacked[i][slot, runs], 0.0) for i in range(self.r)]
+        delayed = self.history[c % self.length, :, np.arange(self.runs)]       # (N, r)
+        return [np.where(c >= 0, delayed[:, i], 0.0) for i in range(self.r)]
 
 
 class MeasurementNoise:
