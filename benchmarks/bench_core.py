@@ -171,9 +171,72 @@ def main(argv=None) -> int:
     print(f"  baseline (per-step numpy)     :              ({thr_base:12.0f} runs*steps/s)")
     print(f"  throughput ratio              : {ratio2:8.1f} x   (target >= 200 x: {'met' if ratio2 >= 200 else 'MISSED'})")
     ok = ratio1 >= 5 and ratio2 >= 200
+    ok = bench_robust(args, ours, bcfg, par, thr_base) and ok
     if args.strict and not ok:
         return 1
     return 0
+
+
+ROBUST_ON = {"controller.boundary_layer": [0.3], "controller.adaptation_dead_zone": 0.03,
+             "controller.theta_hat_max": 5.0, "controller.leakage": 0.05}
+
+
+def _update_time(controller, rows, repeat: int) -> float:
+    """Best-of-`repeat` CPU seconds (process_time: steadier than wall time on a shared machine) for
+    controller._update over the recorded rows (reset before each pass)."""
+    best = float("inf")
+    update = controller._update
+    for _ in range(repeat):
+        controller.reset()
+        t0 = time.process_time()
+        for row in rows:
+            update(*row)
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def bench_robust(args, ours, bcfg, par, thr_base: float) -> bool:
+    """Issue 11: the update with every robust option on against the update with them off (same recorded
+    inputs, interleaved, same run; target <= 1.2x), and the batch with actuation delay and measurement
+    noise against the per-step numpy baseline (target >= 100x)."""
+    from affine_nh_core.config import build_controller, build_reference
+    cfg = load_config(scenario="paper")
+    zd, zd1, zd2, _, lam_d = build_reference(cfg).evaluate(ours.t)
+    rows = list(zip(ours.q.tolist(), ours.q_dot.tolist(), ours.z.tolist(), ours.z_dot.tolist(),
+                    ours.multiplier.tolist(), zd.tolist(), zd1.tolist(), zd2.tolist(), lam_d.tolist()))
+    print(f"[bench_core] robust options (issue 11): controller._update over the {len(rows)} recorded samples "
+          f"of the paper run, best of {2 * args.repeat + 1}, interleaved")
+    ok = True
+    for label, limit in (("tau_limit [10, 3] (never reached)", [10.0, 3.0]),
+                         ("tau_limit [2, 0.5] (anti-windup active)", [2.0, 0.5])):
+        off = build_controller(cfg)
+        on = build_controller(load_config(scenario="paper", overrides={**ROBUST_ON, "controller.tau_limit": limit}))
+        t_off = t_on = float("inf")
+        for _ in range(2 * args.repeat + 1):
+            t_off = min(t_off, _update_time(off, rows, 1))
+            t_on = min(t_on, _update_time(on, rows, 1))
+        ratio = t_on / t_off
+        saturated = sum(1 for row in rows if on._update(*row)[9]) if limit[0] < 3 else 0
+        print(f"  options off                   : {1e6 * t_off / len(rows):8.2f} us per update")
+        print(f"  all on, {label:<38s}: {1e6 * t_on / len(rows):8.2f} us per update   ratio {ratio:5.3f} x "
+              f"(target <= 1.2 x: {'met' if ratio <= 1.2 else 'MISSED'})"
+              + (f"; saturated in {saturated} samples" if saturated else ""))
+        ok = ok and ratio <= 1.2
+    N = args.batch_runs
+    ncfg = load_config(scenario="paper", overrides={"run.duration": bcfg.run.duration, "run.actuation_delay": 0.02,
+                                                    "run.measurement_noise": [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3],
+                                                    "run.seed": 1, **ROBUST_ON})
+    print(f"[bench_core] batch with 20 ms actuation delay, measurement noise and the robust options: "
+          f"{N} runs x {ncfg.samples} steps")
+    t0 = time.perf_counter()
+    res = run_batch(ncfg, par)
+    tbatch = time.perf_counter() - t0
+    thr = N * ncfg.samples / tbatch
+    ratio = thr / thr_base
+    failed = sum(1 for r in res if r["error"])
+    print(f"  run_batch, delay + noise      : {tbatch:8.3f} s   ({thr:12.0f} runs*steps/s), {failed} runs stopped")
+    print(f"  throughput ratio              : {ratio:8.1f} x   (target >= 100 x: {'met' if ratio >= 100 else 'MISSED'})")
+    return ok and ratio >= 100
 
 
 if __name__ == "__main__":

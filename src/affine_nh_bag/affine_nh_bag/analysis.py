@@ -111,7 +111,7 @@ def read_rows(path) -> BagRows:
     cols: dict[str, list] = {name: [] for name in (
         't', 'q', 'q_dot', 'z', 'z_dot', 'multiplier', 'constraint_residual', 'z_d', 'q_d',
         'multiplier_d', 'e1', 'e1_dot', 'e2', 'mu', 'theta_hat', 'multiplier_error',
-        'multiplier_command', 'tau')}
+        'multiplier_command', 'tau', 'tau_saturated', 'adaptation_frozen')}
     no_state = no_ref = 0
     for stamp, status in rows:
         state = states.get(stamp)
@@ -127,7 +127,11 @@ def read_rows(path) -> BagRows:
             for name in ('e1', 'e1_dot', 'e2', 'mu', 'multiplier_error', 'multiplier_command', 'tau'):
                 cols[name].append(_vec(getattr(status, name)))
             cols['theta_hat'].append(float(status.theta_hat))
+            cols['tau_saturated'].append(float(getattr(status, 'saturated', math.nan)))
+            cols['adaptation_frozen'].append(float(getattr(status, 'adaptation_frozen', math.nan)))
         else:
+            cols['tau_saturated'].append(math.nan)
+            cols['adaptation_frozen'].append(math.nan)
             control = controls.get(stamp)
             e1 = (np.subtract(cols['z_d'][-1], cols['z'][-1]).tolist()
                   if cols['z_d'][-1] is not None and cols['z'][-1] is not None else None)
@@ -164,7 +168,8 @@ def read_rows(path) -> BagRows:
         pass
     if not meta and states:
         meta = {'system': next(iter(states.values())).system}
-    arrays = {name: matrix(name) for name in cols if name not in ('t', 'theta_hat')}
+    flags = ('tau_saturated', 'adaptation_frozen')   # (K,) 0/1 per row, NaN without a status
+    arrays = {name: matrix(name) for name in cols if name not in ('t', 'theta_hat') + flags}
     z_width = next((a.shape[1] for n in ('e1', 'z', 'z_d') if (a := arrays[n]) is not None), 1)
     q_width = next((a.shape[1] for n in ('q', 'q_d') if (a := arrays[n]) is not None), 1)
     m_width = next((a.shape[1] for n in ('multiplier', 'multiplier_error', 'multiplier_d')
@@ -181,7 +186,8 @@ def read_rows(path) -> BagRows:
         t = np.array([(stamp - rows[0][0]) * 1e-9 for stamp, _ in rows])
         notes.append('stamps are wall-clock time: t is measured from the first row')
     ts = Timeseries(t=t, theta_hat=np.array(cols['theta_hat'], dtype=float),
-                    meta=meta, **{k: v for k, v in arrays.items()})
+                    meta=meta, **{k: v for k, v in arrays.items()},
+                    **{name: np.array(cols[name], dtype=float) for name in flags})
     run_info = {}
     try:
         run_info = json.loads(reader.custom_data.get('affine_nh.run', '{}'))
@@ -221,7 +227,8 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
     from affine_nh_core.config import build_model, load_config
-    from affine_nh_core.plots import plot_paper_figures, plot_trajectory
+    from affine_nh_core.plots import (ROBUST_STATUS_FILE, has_robust_status, plot_paper_figures,
+                                      plot_robust_status, plot_trajectory)
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -257,6 +264,8 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
                                                    stream=getattr(model, 'stream', None)))
     else:
         log('[analyze] no state positions q in the bag: trajectory.png not written')
+    if any(has_robust_status(ts) for ts in runs):   # ControllerStatus.saturated / adaptation_frozen
+        paths['robust_status'] = plot_robust_status(named, out_dir / ROBUST_STATUS_FILE)
     summaries = []
     for i, rows in enumerate(all_rows):
         summary = summary_of(rows, scenario or rows.run_info.get('scenario') or cfg.scenario,

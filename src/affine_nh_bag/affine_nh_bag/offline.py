@@ -27,6 +27,11 @@ TOPICS = {  # topic suffix: message type (docs/architecture.md, ROS graph)
 }
 
 
+
+def _flag(values, k: int) -> bool:
+    """Row k of an optional 0/1 field of the Timeseries (False when the run has none)."""
+    return bool(values is not None and values[k] > 0.5)
+
 def _encoder(type_name: str):
     return serialize_dynamic(type_name, definitions.full_definition(type_name))[type_name]
 
@@ -80,7 +85,8 @@ def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
                       'theta_hat': float(ts.theta_hat[k]), 'multiplier_error': _row(ts.multiplier_error, k),
                       'multiplier_command': _row(ts.multiplier_command, k), 'tau': tau,
                       'compute_time': 0.0, 'state_age': 0.0, 'reference_age': 0.0, 'status': 0,
-                      'detail': ''}
+                      'detail': '', 'saturated': _flag(ts.tau_saturated, k),
+                      'adaptation_frozen': _flag(ts.adaptation_frozen, k)}
             for suffix, msg in (('state', state), ('reference', reference_msg),
                                 ('controller_status', status), ('control_input', control)):
                 writer.write(channels[suffix], enc[suffix](msg), ns, ns, sequence=k)

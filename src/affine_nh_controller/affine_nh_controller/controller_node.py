@@ -27,7 +27,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from affine_nh_core.config import build_controller, build_gains, build_nominal_model
+from affine_nh_core.config import build_controller, build_gains, build_nominal_model, build_robust_options
 from affine_nh_core.errors import AffineNHError, ConfigError, InvalidInputError, SingularInputMatrixError
 from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference
 from rcl_interfaces.msg import SetParametersResult
@@ -45,6 +45,9 @@ from .parameters import ConfigParameters, declare_node_parameter
 #: the parameters that may change while running (everything else is read-only after start-up)
 GAIN_KEYS = ("controller.alpha1", "controller.alpha2", "controller.ks", "controller.k_lambda",
              "controller.gamma", "controller.theta_hat0")
+# robust options that may change at run time (controller.tau_limit is fixed for a run: it is the vehicle's)
+OPTION_KEYS = ("controller.boundary_layer", "controller.adaptation_dead_zone", "controller.theta_hat_max",
+               "controller.leakage")
 
 _EMPTY = to_msg_array(())
 
@@ -55,7 +58,7 @@ class ControllerNode(Node):
 
     def __init__(self):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
-        self.params = ConfigParameters(self, writable=GAIN_KEYS)
+        self.params = ConfigParameters(self, writable=GAIN_KEYS + OPTION_KEYS)
         config = self.params.config
         self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
         apply_scheduling(self)
@@ -113,7 +116,7 @@ class ControllerNode(Node):
             self.timer = self.create_timer(1.0 / self.control_rate_hz, self.on_timer)
         self.get_logger().info(
             f"adaptive controller on {self.model.describe()} (nominal model), mode={self.mode}, "
-            f"{self.control_rate_hz:g} Hz, gains {self._gains_text(self.controller.gains)}")
+            f"{self.control_rate_hz:g} Hz, gains {self._gains_text(self.controller.gains, self.controller.options)}")
 
     # ---- inputs -----------------------------------------------------------------------------
     def _reject(self, kind: str, exc: Exception) -> None:
@@ -286,6 +289,8 @@ class ControllerNode(Node):
         else:
             msg.e1 = msg.e1_dot = msg.e2 = msg.mu = msg.multiplier_error = msg.multiplier_command = _EMPTY
         msg.theta_hat = float(self.controller.theta_hat)
+        msg.saturated = bool(output is not None and output.saturated)
+        msg.adaptation_frozen = bool(output is not None and output.adaptation_frozen)
         msg.tau = _EMPTY if tau is None else to_msg_array(tau)
         msg.compute_time = float(compute_time)
         msg.state_age = float(state_age)
@@ -306,29 +311,38 @@ class ControllerNode(Node):
         return response
 
     def validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Accept a gain change only if the core validates the whole new gain set (Theorem 1's conditions)."""
-        if not any(p.name in GAIN_KEYS for p in parameters):
+        """Accept a change of gains and robust options only if the core validates the whole new set
+        (Theorem 1's conditions, the options against the gains and the model)."""
+        if not any(p.name in GAIN_KEYS + OPTION_KEYS for p in parameters):
             return SetParametersResult(successful=True)
         try:
-            gains = build_gains(self.params.candidate(parameters))
+            candidate = self.params.candidate(parameters)
+            gains = build_gains(candidate)
+            options = build_robust_options(candidate).validate(self.model.k, self.model.r, gains.theta_hat0,
+                                                               self.controller.control_period)
         except ConfigError as exc:
             self.get_logger().warning(f"gain change rejected: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
-        self.pending_gains = gains
+        self.pending_gains = (gains, options)
         return SetParametersResult(successful=True)
 
     def apply_parameters(self, parameters: list[Parameter]) -> None:
-        """Called once the parameters are set: switch all gains at once, between two periods."""
+        """Called once the parameters are set: switch gains and options at once, between two periods."""
         if self.pending_gains is None:
             return
-        gains, self.pending_gains = self.pending_gains, None
-        self.controller.set_gains(gains)
-        self.get_logger().info(f"gains changed: {self._gains_text(gains)}")
+        (gains, options), self.pending_gains = self.pending_gains, None
+        self.controller.set_options(options, gains)
+        self.get_logger().info(f"gains changed: {self._gains_text(gains, options)}")
 
     @staticmethod
-    def _gains_text(gains) -> str:
-        return ", ".join(f"{k}={getattr(gains, k):g}" for k in ("alpha1", "alpha2", "ks", "k_lambda", "gamma",
-                                                              "theta_hat0"))
+    def _gains_text(gains, options=None) -> str:
+        text = ", ".join(f"{k}={getattr(gains, k):g}" for k in ("alpha1", "alpha2", "ks", "k_lambda", "gamma",
+                                                                "theta_hat0"))
+        if options is not None and options.active:
+            text += (f"; robust options boundary_layer={list(options.boundary_layer)}, adaptation_dead_zone="
+                     f"{options.adaptation_dead_zone:g}, theta_hat_max={options.theta_hat_max:g}, leakage="
+                     f"{options.leakage:g}, tau_limit={list(options.tau_limit)}")
+        return text
 
 
 def main(args=None) -> int:

@@ -45,6 +45,8 @@ KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
     "plant.z0": ("initial internal state z(0), n - m values (boat: [s m, theta rad]); z0[1] = q0[2]", None, None),
     "plant.z_dot0": ("initial z'(0), n - m values", None, None),
     "plant.integrator": ("plant integrator: rk4 (fixed step, zero-order hold tau) | scipy", None, None),
+    "plant.tau_limit": ("N, N m: the vehicle's own saturation of tau, per input or one for all; 0 = none", None, None),
+    "plant.actuator_time_constant": ("s, first-order lag of the applied tau; 0 = none", 0.0, _INF),
     "controller.alpha1": ("alpha1 of e2 = e1' + alpha1 e1, eq. (13); Theorem 1 needs > 0.5", 0.5, _INF),
     "controller.alpha2": ("alpha2 of rho = e2' + alpha2 e2, eq. (13); Theorem 1 needs > 1", 1.0, _INF),
     "controller.ks": ("ks of eq. (15), (19); Theorem 1 needs > 0", 0.0, _INF),
@@ -54,12 +56,25 @@ KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
     "controller.nominal_m": ("kg, mass of the controller's nominal model", 0.0, _INF),
     "controller.nominal_I": ("kg m^2, inertia of the controller's nominal model", 0.0, _INF),
     "controller.singularity_condition_max": ("cond(S^T B) above which tau = 0 and status singular; > 1", 1.0, _INF),
+    "controller.boundary_layer": ("phi of sat(e2/phi) in place of sgn(e2) in eq. (19), per e2 component or one; "
+                                  "0 = sgn (the paper); changeable at run time", None, None),
+    "controller.adaptation_dead_zone": ("delta: Theta_hat frozen while |e2|_1 < delta; 0 = off; changeable at run "
+                                        "time", 0.0, _INF),
+    "controller.theta_hat_max": ("projection of Theta_hat onto [0, theta_hat_max], >= theta_hat0; 0 = off; "
+                                 "changeable at run time", 0.0, _INF),
+    "controller.leakage": ("sigma: Theta_hat' += -sigma (Theta_hat - theta_hat0); 0 = off; changeable at run time",
+                           0.0, _INF),
+    "controller.tau_limit": ("N, N m: |tau_i| <= limit_i with anti-windup of the mu integral (19), per input or one;"
+                             " 0 = none", None, None),
     "reference.type": ("reference z_d(t): paper_sinusoid | sinusoid | constant | quintic", None, None),
     "reference.multiplier_d": ("desired multiplier lambda_d, m values (boat: N)", None, None),
     "reference.q_d0": ("start of the desired path q_d of eq. (7), n values", None, None),
     "run.duration": ("s, length of a run (the plant stops there)", 0.0, _INF),
     "run.control_rate_hz": ("Hz, control rate 1/Ts (controller timer; lock-step period)", 0.0, _INF),
     "run.integrator_dt": ("s, fixed RK4 substep of the plant; must divide 1/control_rate_hz", 0.0, _INF),
+    "run.actuation_delay": ("s, tau applied this much later by the plant; a whole number of plant steps", 0.0, _INF),
+    "run.measurement_noise": ("std of the measured q then q' (2n values, or one for all); needs run.seed", None, None),
+    "run.seed": ("seed of run.measurement_noise (an integer >= 0; -1 = unset)", None, None),
 }
 
 

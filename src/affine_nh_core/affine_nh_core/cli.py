@@ -156,6 +156,10 @@ def write_outputs(ts, cfg, out_dir: Path, wall_time_s: float) -> dict:
         paths[path.stem] = path
     model = build_model(cfg)
     paths["trajectory"] = plot_trajectory(ts, out_dir / "trajectory.png", stream=getattr(model, "stream", None))
+    from .config import build_robust_options
+    if build_robust_options(cfg).active:
+        from .plots import ROBUST_STATUS_FILE, plot_robust_status
+        paths["robust_status"] = plot_robust_status(ts, out_dir / ROBUST_STATUS_FILE)
     summary = summarize(ts, cfg.scenario, wall_time_s, cfg.run.control_rate_hz, cfg.run.duration)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     paths["summary"] = out_dir / "summary.json"

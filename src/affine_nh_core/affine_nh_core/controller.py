@@ -313,6 +313,7 @@ class AdaptiveController:
         self._phi = options.phi(mdl.k)
         self._limits = options.limits(mdl.r)
         self._robust = options.active
+        self._limited = self._robust and any(v != math.inf for v in self._limits)
         if not self._robust and getattr(self, "_integrals", None) is not None:
             self._integrals = self._integrals[:5]   # the exact law's state (theta_hat, mu, f, e2, l1)
 
@@ -378,7 +379,7 @@ class AdaptiveController:
         rhs = [sum(M1[i][j] * z_d_ddot[j] + V1[i][j] * z_d_dot[j] for j in rk) + G1[i] + mu[i] for i in rk]
         tau = solve_small(B1, rhs)                                         # (15) with S^T, S^T S1^T = I
         saturated = False
-        if self._robust and any(v != math.inf for v in self._limits):
+        if self._limited:
             tau, mu, saturated = self._limit(tau, mu, integrals, B1, rhs)
             integrals = (theta_hat, mu) + integrals[2:]
         if not all_finite(tau):
@@ -393,9 +394,12 @@ class AdaptiveController:
     def _limit(self, tau: list, mu: list, integrals: tuple, B1: list, rhs: list) -> tuple:
         """tau saturated at controller.tau_limit; mu without the increments that wind it up. (tau, mu, any)."""
         limit = self._limits
-        clipped, flags = saturate(tau, limit)
-        if not any(flags):
-            return tau, mu, False
+        for i in range(len(tau)):
+            if not -limit[i] <= tau[i] <= limit[i]:
+                break
+        else:
+            return tau, mu, False                      # within the limits: nothing to do
+        flags = saturate(tau, limit)[1]
         mu_aw = anti_windup(mu, integrals[5], inverse_small(B1), tau, flags)
         rhs_aw = [rhs[i] - mu[i] + mu_aw[i] for i in range(len(mu))]
         return saturate(solve_small(B1, rhs_aw), limit)[0], mu_aw, True

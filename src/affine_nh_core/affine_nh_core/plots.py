@@ -155,6 +155,51 @@ def plot_paper_figures(runs, labels: Sequence[str] | None = None, out_dir=".") -
             plot_theta_hat_e_lambda(runs, out_dir / FIGURE_FILES[2]), plot_tau(runs, out_dir / FIGURE_FILES[3])]
 
 
+ROBUST_STATUS_FILE = "fig6_saturation_adaptation.png"
+
+
+def has_robust_status(ts: Timeseries) -> bool:
+    """True when the run carries the flags of the robust options (tau_saturated, adaptation_frozen)."""
+    return any(getattr(ts, name) is not None and not np.all(np.isnan(getattr(ts, name)))
+               for name in ("tau_saturated", "adaptation_frozen"))
+
+
+def plot_robust_status(runs, path, labels=None) -> Path:
+    """Theta_hat with the periods the dead zone froze it, and |tau| with the periods tau_limit saturated it."""
+    runs = _runs(runs, labels)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for j, (run_label, ts) in enumerate(runs):
+        ls = LINESTYLES[j % len(LINESTYLES)]
+        ax1.plot(ts.t, ts.theta_hat, color="tab:blue", ls=ls, lw=1.2, label=_label(run_label, r"$\hat\Theta$"))
+        _shade(ax1, ts.t, ts.adaptation_frozen, "tab:green", _label(run_label, "adaptation frozen (dead zone)"))
+        names = _input_names(ts, ts.tau.shape[1])
+        for i in range(ts.tau.shape[1]):
+            unit = INPUT_UNITS.get(names[i], "")
+            ax2.plot(ts.t, np.abs(ts.tau[:, i]), color=COLORS[i % len(COLORS)], ls=ls, lw=1.0,
+                     label=_label(run_label, f"$|\\tau_{i + 1}|$ [{unit}]"))
+        _shade(ax2, ts.t, ts.tau_saturated, "tab:red", _label(run_label, r"$\tau$ saturated (tau_limit)"))
+    ax1.set(ylabel=r"$\hat\Theta$", title="robust options: adaptation frozen and saturation")
+    ax2.set(xlabel="t [s]", ylabel=r"$|\tau_i|$ [N, N m]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def _shade(ax, t, flags, color, label) -> None:
+    """Shade the spans where flags > 0.5 (NaN: unknown, not shaded)."""
+    if flags is None:
+        return
+    on = np.nan_to_num(np.asarray(flags, float)) > 0.5
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    for n, (start, stop) in enumerate(zip(edges[::2], edges[1::2])):
+        ax.axvspan(t[start], t[min(stop, len(t) - 1)], color=color, alpha=0.2, lw=0,
+                   label=label if n == 0 else None)
+
+
 def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None) -> Path:
     """q against q_d in the plane (x across, horizontal; y downstream, vertical) with the stream
     C(x) drawn as arrows pointing downstream (when `stream` is given, e.g. model.stream)."""

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from .controller import _per_component
+from .errors import ConfigError
 
 
 class Actuation:
@@ -141,20 +142,24 @@ class MeasurementNoise:
         return np.linalg.solve(np.asarray(g, float), np.asarray(w, float)).tolist()
 
 
-def delay_steps(config) -> int:
-    """run.actuation_delay as a whole number of plant steps (validated by RunConfig.validate)."""
-    return int(round(config.run.actuation_delay / config.run.integrator_dt))
-
-
-def build_actuation(config, r: int, runs: int | None = None, delays=None) -> Actuation:
-    """The Actuation of a configuration (per-run delays in plant steps for a batch)."""
+def build_actuation(config, r: int, runs: int | None = None, delays=None, period: float | None = None) -> Actuation:
+    """The Actuation of a configuration, scheduled per `period` (default the control period; per-run
+    delays in plant steps for a batch).  ConfigError when the delay is not whole plant steps of it."""
     from .plant import substeps
-    Ts = config.control_period
-    n_sub = substeps(Ts, config.run.integrator_dt)
-    d = delay_steps(config) if delays is None else delays
-    return Actuation(r, n_sub, Ts / n_sub, d, config.plant.actuator_time_constant, config.plant.tau_limit, runs)
+    period = config.control_period if period is None else period
+    n_sub = substeps(period, config.run.integrator_dt)
+    h = period / n_sub
+    if delays is None:
+        d = config.run.actuation_delay / h
+        if abs(d - round(d)) > 1e-6 * max(1.0, d):
+            raise ConfigError("run.actuation_delay", f"must be a whole number of plant steps ({h:.6g} s here), "
+                                                     f"got {config.run.actuation_delay!r}")
+        delays = int(round(d))
+    return Actuation(r, n_sub, h, delays, config.plant.actuator_time_constant, config.plant.tau_limit, runs)
 
 
-def build_noise(config, model, runs: int | None = None, z0=None) -> MeasurementNoise:
+def build_noise(config, model, runs: int | None = None, z0=None, period: float | None = None) -> MeasurementNoise:
+    """The MeasurementNoise of a configuration, sampled every `period` (default the control period)."""
     return MeasurementNoise(model, config.run.measurement_noise, max(config.run.seed, 0),
-                            config.plant.z0 if z0 is None else z0, config.control_period, runs)
+                            config.plant.z0 if z0 is None else z0,
+                            config.control_period if period is None else period, runs)

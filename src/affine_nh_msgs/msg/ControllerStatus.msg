@@ -18,6 +18,8 @@ float64 theta_hat                          # adaptive estimate, eq. (20) (Remark
 float64[] multiplier_error                 # e_lambda = lambda - lambda_d, eq. (12)
 float64[] multiplier_command               # lambda_c = lambda_d - k_lambda e_lambda (does not enter tau, see docs)
 float64[] tau                              # the tau published in the same period
+bool saturated                             # controller.tau_limit clipped tau in this period (anti-windup active)
+bool adaptation_frozen                     # controller.adaptation_dead_zone held theta_hat in this period
 float64 compute_time                       # s, wall time spent computing this period
 float64 state_age                          # s, controller time minus state stamp
 float64 reference_age                      # s, controller time minus reference stamp

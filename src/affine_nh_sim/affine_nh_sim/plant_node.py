@@ -23,6 +23,8 @@ from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC,
                                                apply_scheduling, input_qos, output_qos, run_node, sleep_until_phase)
 from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_core.config import build_model, build_plant
+from affine_nh_core.plant import PlantState
+from affine_nh_core.real_loop import build_actuation, build_noise
 from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
 from affine_nh_msgs.msg import ConstrainedState, ControlInput
 from geometry_msgs.msg import PoseStamped
@@ -83,6 +85,14 @@ class PlantNode(Node):
             self.plant = build_plant(config, self.model)
         except AffineNHError as exc:
             raise StartupError(str(exc)) from exc
+        try:   # the real loop of affine_nh_core.real_loop: delay, vehicle limit and lag; measurement noise
+            actuation = build_actuation(config, self.model.r, period=self.Ts if self.mode == "lockstep" else plant_period)
+            noise = build_noise(config, self.model, period=plant_period * self.publish_every)
+        except AffineNHError as exc:
+            raise StartupError(f"parameter {exc}") from exc
+        self.actuation = None if actuation.identity else actuation
+        self.noise = None if noise.identity else noise
+        self.measured = None             # (k, PlantState) published for step k (a re-publication repeats it)
         self.messages = StateMessages(self.model, frame_id, child_frame_id)
         self.clock_msg = Clock()
         self.tau = np.zeros(self.model.r)
@@ -164,8 +174,19 @@ class PlantNode(Node):
     def stamp_ns(self) -> int:
         return self.t0_ns + step_time_ns(self.k, self.step_rate_hz)
 
-    def publish_state(self) -> None:
+    def measured_state(self) -> PlantState:
+        """The plant's state, or with run.measurement_noise what a sensor reports of it (once per step)."""
         state = self.plant.state
+        if self.noise is None:
+            return state
+        if self.measured is None or self.measured[0] != self.k:
+            q, q_dot, z, z_dot = self.noise.measure(state.q.tolist(), state.q_dot.tolist())
+            self.measured = (self.k, PlantState(state.t, np.array(q), np.array(q_dot), np.array(z), np.array(z_dot),
+                                                state.multiplier, state.constraint_residual))
+        return self.measured[1]
+
+    def publish_state(self) -> None:
+        state = self.measured_state()
         stamp = self.stamp_ns()
         # the state first: it is what the controller waits for (the trajectory node already sent the
         # reference for this t_k when it saw the previous /clock)
@@ -224,7 +245,11 @@ class PlantNode(Node):
     def advance(self, tau: np.ndarray, duration: float) -> bool:
         """The core's plant over `duration` with tau held; a divergence ends the node (exit 1) and gives False."""
         try:
-            self.plant.advance(tau, duration)
+            if self.actuation is None:
+                self.plant.advance(tau, duration)
+            else:                        # duration is the period the actuation was built for
+                for tau_applied, steps in self.actuation.schedule([float(v) for v in tau]):
+                    self.plant.advance(tau_applied, steps * self.actuation.h)
         except SimulationDivergedError as exc:
             self.get_logger().error(f"simulation diverged: {exc}")
             self.exit_code = 1
