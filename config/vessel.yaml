@@ -44,6 +44,6 @@ reference:
   multiplier_d: [5.0]
   q_d0: [-1.0, 0.0, 0.7853981633974483]
 run:
-  duration: 120.0
+  duration: 20.0            # run_sim.sh --duration for longer missions (the study and the acceptance runs: 120 s)
   control_rate_hz: 50.0     # the telemetry rate of the link
   integrator_dt: 0.001

@@ -9,7 +9,8 @@
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
 #               loop allows); realtime: wall clock, controller timer at run.control_rate_hz.
 #   --duration  seconds of simulated time (run.duration; default: the configuration's, 20 s)
-#   --config    YAML configuration (default config/paper.yaml)
+#   --config    YAML configuration (default config/paper.yaml; with --plant mavlink the file that
+#               config/vehicle.yaml names as run_config, config/vessel.yaml: the robust defaults)
 #   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
 #   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
 #               (configuration keys plant.*, controller.*, reference.*, run.* are checked before any
@@ -84,6 +85,13 @@ if [ "$PLANT" = mavlink ]; then  # a real vehicle has no simulated time
 fi
 if [ -n "$DURATION" ] && ! [[ "$DURATION" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]]; then
     die_usage "--duration must be a positive number of seconds, got '$DURATION'"
+fi
+if [ "$PLANT" = mavlink ] && [ -z "$CONFIG" ] \
+   && ! printf '%s\n' "${SETS[@]+"${SETS[@]}"}" | grep -qE '^(scenario|config_file)='; then
+    # a vessel runs the configuration that config/vehicle.yaml names (run_config: the robust defaults of
+    # config/vessel.yaml, chosen from scripts/study.sh robustness; docs/vehicle-bridge.md)
+    VESSEL_RUN="$(sed -n 's/^run_config: *\([^ #]*\).*/\1/p' "$REPO/config/vehicle.yaml")"
+    [ -n "$VESSEL_RUN" ] && CONFIG="$REPO/config/$VESSEL_RUN"
 fi
 if [ -n "$CONFIG" ]; then
     [ -f "$CONFIG" ] || die_usage "--config: no such file '$CONFIG'"

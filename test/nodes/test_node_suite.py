@@ -1,6 +1,6 @@
 """The node suite over real DDS: plant_node, trajectory_node and controller_node as separate processes.
 
-- lock-step paper run: tau equals the offline closed loop of affine_nh_core to 1e-9, ||e1|| falls >= 1000x
+- lock-step paper run: tau equals the offline closed loop of affine_nh_core to 0.0, ||e1|| falls >= 1000x
 - real-time run at 1 kHz converges; the controller's measured periods are printed
 - stale state -> tau = 0 and the stale status, recovery when states return
 - trigger arrival: one command per timer period, computed as the state arrives
@@ -101,7 +101,8 @@ def test_lockstep_paper_run_equals_offline_loop(ros_process):
     tau = np.array([tau_by_k[k] for k in range(K)])
     err = np.max(np.abs(tau - offline.tau))
     print(f"max |tau_ros - tau_offline| = {err:.3g} over {K} periods")
-    assert err <= 1e-9
+    # bit for bit: the offline loop is the paper's law to 0.0 (test_core_robust.py), so the nodes are too
+    assert err == 0.0
 
     # the states are the offline rows too, stamped t_k
     q = {round(ns_of(m.header.stamp) * 1e-9 * config.run.control_rate_hz): np.array(m.q) for m in states}
