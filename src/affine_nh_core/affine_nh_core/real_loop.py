@@ -20,6 +20,7 @@ import numpy as np
 
 from .controller import _per_component
 from .errors import ConfigError
+from .model import solve_small
 
 
 class Actuation:
@@ -124,7 +125,7 @@ class MeasurementNoise:
         return q_m, qd_m, list(z), list(z_dot)
 
     def _z_dot(self, q: list, q_dot: list, xp) -> list:
-        """z' = S1(q)(q' - eta(q)), S from the model's kinematics (q' = S z' + eta), closed form for k <= 2."""
+        """z' = S1(q)(q' - eta(q)) = (S^T S)^-1 S^T (q' - eta), S from the model's kinematics (q' = S z' + eta)."""
         model = self.model
         k = model.n - model.m
         zero = [0.0 * q[0]] * k
@@ -134,12 +135,7 @@ class MeasurementNoise:
         v = [q_dot[i] - eta[i] for i in range(model.n)]
         g = [[sum(S[a][i] * S[b][i] for i in range(model.n)) for b in range(k)] for a in range(k)]  # S^T S
         w = [sum(S[a][i] * v[i] for i in range(model.n)) for a in range(k)]                       # S^T v
-        if k == 1:
-            return [w[0] / g[0][0]]
-        if k == 2:
-            det = g[0][0] * g[1][1] - g[0][1] * g[1][0]
-            return [(g[1][1] * w[0] - g[0][1] * w[1]) / det, (g[0][0] * w[1] - g[1][0] * w[0]) / det]
-        return np.linalg.solve(np.asarray(g, float), np.asarray(w, float)).tolist()
+        return solve_small(g, w)          # closed form for k <= 2: floats or arrays over runs
 
 
 def build_actuation(config, r: int, runs: int | None = None, delays=None, period: float | None = None) -> Actuation:
