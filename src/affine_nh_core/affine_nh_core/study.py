@@ -67,7 +67,9 @@ def robustness(config, vessel_config=None, out_dir=".", delays=DELAYS_S, boundar
     result = {"scenario": config.scenario, "control_rate_hz": config.run.control_rate_hz,
               "duration_s": config.run.duration, "delays_s": list(delays), "boundary_layers": list(boundary_layers),
               "vessel": None if vessel_config is None else vessel_config.to_flat_dict(), "rows": rows}
-    (out / "robustness.json").write_text(json.dumps(result, indent=1, allow_nan=True) + "\n")
+    strict = dict(result, rows=[{key: (None if isinstance(v, float) and v != v else v) for key, v in r.items()}
+                                for r in rows])              # NaN (a stopped run) as null: strict JSON
+    (out / "robustness.json").write_text(json.dumps(strict, indent=1, allow_nan=False) + "\n")
     plot_robustness(rows, out / "robustness.png", config)
     return result
 
