@@ -21,6 +21,9 @@ pytestmark = pytest.mark.ros
     (["--set", "controller.kss=2"], "controller.kss: unknown key"),
     (["--set", "controller.ks=nan"], "controller.ks: must be a number"),
     (["--set", "controller.ks=-1"], "controller.ks: must be > 0"),
+    (["--plant", "mavlink", "--set", "controller.boundary_layer=-0.1"], "controller.boundary_layer: must be"),
+    (["--set", "run.measurement_noise=0.01"], "run.seed: must be set"),
+    (["--set", "run.actuation_delay=0.0005"], "run.actuation_delay: must be >= 0 and a whole number"),
 ])
 def test_bad_set_is_rejected_before_any_node(tmp_path, ros_domain, args, named):
     out = tmp_path / "run"
