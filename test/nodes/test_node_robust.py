@@ -1,6 +1,6 @@
 """Robust options in the nodes (issue 11): controller_node changes phi, delta, sigma and theta_hat_max at
 run time (validated, atomic, the reason names the key), reports saturated / adaptation_frozen in
-ControllerStatus; plant_node runs the real loop (actuation delay, vehicle limit) like the offline loop."""
+ControllerStatus; plant_node runs the real loop (delay, vehicle limit and lag, noise) like the offline loop."""
 from __future__ import annotations
 
 import math
@@ -107,12 +107,13 @@ def test_robust_options_change_at_run_time_validated_and_atomic(ros_process):
 
 
 def test_lockstep_real_loop_equals_the_offline_loop(ros_process):
-    """plant_node with run.actuation_delay, plant.tau_limit and plant.actuator_time_constant, the controller
-    with the vessel's robust options: tau equals the offline loop of the same configuration (2 s at 50 Hz)."""
+    """plant_node with run.actuation_delay, plant.tau_limit, plant.actuator_time_constant and seeded
+    measurement noise, the controller with the vessel's robust options: tau equals the offline loop of the
+    same configuration (2 s at 50 Hz)."""
     sets = {"run.control_rate_hz": 50.0, "run.duration": 2.0, "run.actuation_delay": 0.013,
             "plant.tau_limit": [4.0, 0.8], "plant.actuator_time_constant": 0.02,
             "controller.boundary_layer": [0.3], "controller.adaptation_dead_zone": 0.03,
-            "controller.tau_limit": [10.0, 3.0]}
+            "controller.tau_limit": [10.0, 3.0], "run.measurement_noise": [0.001], "run.seed": 2}
     config = load_config(overrides=sets)
     offline = run_closed_loop(config)
     args = ["--ros-args", "-p", "mode:=lockstep"]
