@@ -1,7 +1,8 @@
 """The MAVLink loop as `scripts/run_sim.sh --plant mavlink` runs it (bridge + emulator with 20 ms thruster
 lag, 50 Hz telemetry) with the vessel defaults of config/vessel.yaml: the error settles and Theta_hat stays
-put. This is the CI variant (40 s); the 120 s acceptance figures (||e1|| 100x down on the median of the
-last 20 s, Theta_hat within 2 % over the last 60 s) are in docs/vehicle-bridge.md."""
+put. CI runs 40 s (median of the last 10 s, Theta_hat over the last 20 s); AFFINE_NH_VESSEL_RUN_S=120 runs
+the issue's acceptance run (||e1|| 100x down on the median of the last 20 s, Theta_hat within 2 % over the
+last 60 s), whose figures are in docs/vehicle-bridge.md."""
 from __future__ import annotations
 
 import os
@@ -15,12 +16,14 @@ import pytest
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[2]
-DURATION = 40.0
+DURATION = float(os.environ.get("AFFINE_NH_VESSEL_RUN_S", "40"))
+ERROR_WINDOW, THETA_WINDOW = (20.0, 60.0) if DURATION >= 120.0 else (10.0, 20.0)
 
 
 def test_vessel_defaults_through_the_bridge_settle_and_stop_adapting(ros_domain, tmp_path):
     from affine_nh_bag.analysis import read_rows
 
+    load_before = os.getloadavg()
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
     out = tmp_path / "run"
     proc = subprocess.Popen(["bash", str(REPO / "scripts" / "run_sim.sh"), "--plant", "mavlink", "--duration",
@@ -38,13 +41,14 @@ def test_vessel_defaults_through_the_bridge_settle_and_stop_adapting(ros_domain,
     ok = np.isfinite(ts.e1_norm)
     t, e1, theta = ts.t[ok], ts.e1_norm[ok], ts.theta_hat[ok]
     assert t[-1] > DURATION - 1.0, f"controller OK periods end at {t[-1]:.1f} s of {DURATION:g} s: {rows.notes}"
-    last = e1[t >= t[-1] - 10.0]
-    theta_20 = theta[np.argmin(np.abs(t - (t[-1] - 20.0)))]
+    last = e1[t >= t[-1] - ERROR_WINDOW]
+    theta_20 = theta[np.argmin(np.abs(t - (t[-1] - THETA_WINDOW)))]
     change = abs(theta[-1] - theta_20) / theta_20
-    print(f"\nvessel defaults through the bridge, {DURATION:g} s: ||e1(0)|| = {e1[0]:.3f}, median over the last 10 s "
-          f"{np.median(last):.2e} ({e1[0] / np.median(last):.0f}x), max {last.max():.2e}; Theta_hat "
-          f"{theta_20:.4f} -> {theta[-1]:.4f} over the last 20 s ({100 * change:.2f} %); frozen in "
-          f"{100 * np.nanmean(ts.adaptation_frozen):.0f} % of the periods; {rows.notes}")
+    print(f"\nvessel defaults through the bridge, {DURATION:g} s: ||e1(0)|| = {e1[0]:.3f}, median over the last "
+          f"{ERROR_WINDOW:g} s {np.median(last):.2e} ({e1[0] / np.median(last):.0f}x), max {last.max():.2e}; Theta_hat "
+          f"{theta_20:.4f} -> {theta[-1]:.4f} over the last {THETA_WINDOW:g} s ({100 * change:.2f} %); frozen in "
+          f"{100 * np.nanmean(ts.adaptation_frozen):.0f} % of the periods; load average {load_before[0]:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after; {rows.notes}")
     assert np.median(last) <= e1[0] / 100.0
     assert change < 0.02
     assert (out / "fig6_saturation_adaptation.png").is_file()        # the analysis plots the flags
