@@ -204,6 +204,8 @@ class ScalarOps:
 
 
 class ArrayOps:
+    """The helpers of ScalarOps on numpy arrays of shape (N,) (the batch)."""
+
     @staticmethod
     def switch(e, phi):
         safe = np.where(phi > 0.0, phi, 1.0)
@@ -215,7 +217,8 @@ class ArrayOps:
 
 def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: list, Ts: float, e2: list,
                           previous, ops=ScalarOps):
-    """integrals_step with the options (phi: k boundary layers, floats or arrays over runs).
+    """integrals_step with the options (phi: k boundary layers, floats or arrays over runs).  A separate
+    function so that integrals_step, the paper's law, keeps its floating-point operations unchanged.
 
     Returns (theta_hat, mu, f, e2, l1, increments, frozen): increments are the trapezoid terms of
     the mu integral (what anti-windup may drop), frozen whether the dead zone held Theta_hat."""
