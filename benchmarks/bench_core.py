@@ -6,6 +6,9 @@
    The two trajectories must agree (asserted).
 2. A batch of N runs with affine_nh_core.batch.run_batch, in runs*steps/s, against the baseline's
    steps/s.
+3. Robust options (bench_robust): AdaptiveController._update with every option on against off over
+   the recorded inputs of run 1 (target <= 1.2x), and the batch with 20 ms actuation delay,
+   measurement noise and the options against the baseline of 1 (target >= 100x).
 """
 from __future__ import annotations
 
@@ -171,7 +174,7 @@ def main(argv=None) -> int:
     print(f"  baseline (per-step numpy)     :              ({thr_base:12.0f} runs*steps/s)")
     print(f"  throughput ratio              : {ratio2:8.1f} x   (target >= 200 x: {'met' if ratio2 >= 200 else 'MISSED'})")
     ok = ratio1 >= 5 and ratio2 >= 200
-    ok = bench_robust(args, ours, bcfg, par, thr_base) and ok
+    ok = bench_robust(args, ours, bcfg, par, thr_base, thr_batch) and ok
     if args.strict and not ok:
         return 1
     return 0
@@ -195,7 +198,7 @@ def _update_time(controller, rows, repeat: int) -> float:
     return best
 
 
-def bench_robust(args, ours, bcfg, par, thr_base: float) -> bool:
+def bench_robust(args, ours, bcfg, par, thr_base: float, thr_batch: float) -> bool:
     """Issue 11: the update with every robust option on against the update with them off (same recorded
     inputs, interleaved, same run; target <= 1.2x), and the batch with actuation delay and measurement
     noise against the per-step numpy baseline (target >= 100x)."""
@@ -235,7 +238,8 @@ def bench_robust(args, ours, bcfg, par, thr_base: float) -> bool:
     ratio = thr / thr_base
     failed = sum(1 for r in res if r["error"])
     print(f"  run_batch, delay + noise      : {tbatch:8.3f} s   ({thr:12.0f} runs*steps/s), {failed} runs stopped")
-    print(f"  throughput ratio              : {ratio:8.1f} x   (target >= 100 x: {'met' if ratio >= 100 else 'MISSED'})")
+    print(f"  throughput ratio              : {ratio:8.1f} x   (target >= 100 x: {'met' if ratio >= 100 else 'MISSED'})"
+          f"; {thr_batch / thr:.2f} x the cost of the plain batch above")
     return ok and ratio >= 100
 
 

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Benchmark of affine_nh_core (not a test): the paper scenario (20 s at 1 kHz) against a per-step
 # numpy baseline of the same loop, and the throughput of a batch of 1000 runs, measured in the
-# same run and printed as ratios (targets: >= 5x and >= 200x).
+# same run and printed as ratios (targets: >= 5x and >= 200x); then (issue 11) the controller update with
+# every robust option on against off (target <= 1.2x) and the batch with actuation delay, measurement
+# noise and the options against the same baseline (target >= 100x).
 #   scripts/bench_core.sh [--repeat N] [--batch-runs N] [--batch-duration S] [--strict]
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -223,6 +223,7 @@ def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: l
     Returns (theta_hat, mu, f, e2, l1, increments, frozen): increments are the trapezoid terms of
     the mu integral (what anti-windup may drop), frozen whether the dead zone held Theta_hat."""
     a2, ks1, gam = gains.alpha2, gains.ks + 1.0, gains.gamma
+    sigma, delta, theta_max = options.leakage, options.adaptation_dead_zone, options.theta_hat_max
     rk = range(len(e2))
     l1 = sum(abs(v) for v in e2)
     frozen = False
@@ -231,16 +232,17 @@ def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: l
     else:
         theta_p, mu_p, f_p, e2_p, l1_p = previous[:5]
         increment = (l1 - l1_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_p + l1)     # Remark 4
-        if options.leakage:
-            increment = increment - options.leakage * Ts * (theta_p - gains.theta_hat0)  # sigma-modification
-        if options.adaptation_dead_zone:
-            frozen = l1 < options.adaptation_dead_zone                           # dead zone
+        if sigma:
+            increment = increment - sigma * Ts * (theta_p - gains.theta_hat0)     # sigma-modification
+        if delta:
+            frozen = l1 < delta                                                  # dead zone
             theta_hat = ops.where(frozen, theta_p, theta_p + increment)
         else:
             theta_hat = theta_p + increment
-    if options.theta_hat_max:
-        theta_hat = ops.clip(theta_hat, 0.0, options.theta_hat_max)              # projection
-    f = [ks1 * a2 * e2[i] + theta_hat * ops.switch(e2[i], phi[i]) for i in rk]   # (19), sat(e2/phi)
+    if theta_max:
+        theta_hat = ops.clip(theta_hat, 0.0, theta_max)                          # projection
+    switch = ops.switch
+    f = [ks1 * a2 * e2[i] + theta_hat * switch(e2[i], phi[i]) for i in rk]      # (19), sat(e2/phi)
     if previous is None:
         increments = [v - v for v in e2]
         mu = [v - v for v in e2]
@@ -260,18 +262,22 @@ def anti_windup(mu: list, increments: list, B1_inverse, tau: list, saturated: li
     """mu without the integral increments that push a saturated input further (conditional integration).
 
     Increment i drops when, for some saturated input j, sign(tau_j) (B1^-1)_ji increments_i > 0."""
+    rr = range(len(tau))
     out = []
     for i in range(len(mu)):
-        push = False
-        for j in range(len(tau)):
+        push = saturated[0] & (tau[0] * B1_inverse[0][i] * increments[i] > 0.0)
+        for j in rr[1:]:
             push = push | (saturated[j] & (tau[j] * B1_inverse[j][i] * increments[i] > 0.0))
-        out.append(mu[i] - ops.where(push, increments[i], 0.0 * increments[i]))
+        out.append(ops.where(push, mu[i] - increments[i], mu[i]))
     return out
 
 
 def inverse_small(a) -> list:
-    """Inverse of a small square matrix given as nested lists (columns by solve_small)."""
+    """Inverse of a small square matrix given as nested lists (closed form for 2x2, else by columns)."""
     k = len(a)
+    if k == 2:
+        det = a[0][0] * a[1][1] - a[0][1] * a[1][0]
+        return [[a[1][1] / det, -a[0][1] / det], [-a[1][0] / det, a[0][0] / det]]
     columns = [solve_small(a, [1.0 if i == j else 0.0 for i in range(k)]) for j in range(k)]
     return [[columns[j][i] for j in range(k)] for i in range(k)]
 
@@ -383,7 +389,7 @@ class AdaptiveController:
         tau = solve_small(B1, rhs)                                         # (15) with S^T, S^T S1^T = I
         saturated = False
         if self._limited:
-            tau, mu, saturated = self._limit(tau, mu, integrals, B1, rhs)
+            tau, mu, saturated = self._limit(tau, mu, integrals, B1)
             integrals = (theta_hat, mu) + integrals[2:]
         if not all_finite(tau):
             raise AffineNHError(f"non-finite tau {format_vector(tau)} at q={format_vector(q)}")
@@ -394,7 +400,7 @@ class AdaptiveController:
         self._integrals = integrals
         return tau, e1, e1_dot, e2, mu, theta_hat, e_lam, lam_c, cond, saturated, self._robust and integrals[6]
 
-    def _limit(self, tau: list, mu: list, integrals: tuple, B1: list, rhs: list) -> tuple:
+    def _limit(self, tau: list, mu: list, integrals: tuple, B1: list) -> tuple:
         """tau saturated at controller.tau_limit; mu without the increments that wind it up. (tau, mu, any)."""
         limit = self._limits
         for i in range(len(tau)):
@@ -402,10 +408,17 @@ class AdaptiveController:
                 break
         else:
             return tau, mu, False                      # within the limits: nothing to do
-        flags = saturate(tau, limit)[1]
-        mu_aw = anti_windup(mu, integrals[5], inverse_small(B1), tau, flags)
-        rhs_aw = [rhs[i] - mu[i] + mu_aw[i] for i in range(len(mu))]
-        return saturate(solve_small(B1, rhs_aw), limit)[0], mu_aw, True
+        rr = range(len(tau))
+        flags = [abs(tau[j]) > limit[j] for j in rr]
+        B1_inverse = inverse_small(B1)
+        mu_aw = anti_windup(mu, integrals[5], B1_inverse, tau, flags)
+        tau_aw = list(tau)
+        for i in range(len(mu)):                                    # tau is linear in mu, eq. (15)
+            change = mu_aw[i] - mu[i]
+            if change:
+                for j in rr:
+                    tau_aw[j] += B1_inverse[j][i] * change
+        return [min(max(tau_aw[j], -limit[j]), limit[j]) for j in rr], mu_aw, True
 
 
 def with_gain(gains: ControllerGains, **changes) -> ControllerGains:
