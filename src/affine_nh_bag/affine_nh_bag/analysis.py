@@ -226,7 +226,7 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
 def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
-    from affine_nh_core.config import build_model, load_config
+    from affine_nh_core.config import SCENARIOS, build_model, load_config
     from affine_nh_core.plots import (ROBUST_STATUS_FILE, has_robust_status, plot_paper_figures,
                                       plot_robust_status, plot_trajectory)
 
@@ -244,8 +244,13 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
         config_path = out_dir / 'config_from_bag.yaml'
         config_path.write_text(first_info['config'])
-    cfg = load_config(config_path, scenario=scenario or first_info.get('scenario') or
-                      (None if config_path else 'paper'))
+    recorded = first_info.get('scenario')
+    if scenario is None and recorded and recorded not in SCENARIOS and config_path:
+        # the run's configuration file named the scenario (its file name, e.g. vessel): the file is the config
+        cfg = load_config(config_path)
+        cfg.scenario = recorded
+    else:
+        cfg = load_config(config_path, scenario=scenario or recorded or (None if config_path else 'paper'))
     model = build_model(cfg)
     paths: dict[str, Path] = {}
     labels = labels or ([None] if len(bags) == 1 else [Path(b).name for b in bags])
