@@ -29,12 +29,15 @@ controller:
   # diverges at 50 ms; phi = 0.3 keeps ‖e1‖ 150x+ down over the whole 0-50 ms range. phi = 0.1 is 2x more
   # accurate up to 20 ms but loses the loop from 30 ms; phi = 1.0 costs 1.7x accuracy everywhere.
   boundary_layer: [0.3]
-  # inside the layer |e2|_1 settles at ~0.01-0.02: Theta_hat would keep integrating it (eq. 20 only
-  # grows). delta = 0.03 is above that floor (the estimate freezes once the transient is over) and well
-  # below the transient (|e2|_1 ~ 2 at t = 0).
-  adaptation_dead_zone: 0.03
-  # a hard bound on the gain: 3x the ~1.6 the loop needs; only acts if something else goes wrong
-  theta_hat_max: 5.0
+  # inside the layer |e2|_1 settles at 1e-2 to 2e-2 offline, but through the bridge (DDS, telemetry
+  # and timing jitter) its median is 0.015-0.03 with a tail to 0.1 (90th percentile) and 0.2 (99th):
+  # with delta = 0.03 Theta_hat kept creeping up on that tail (+21 % in 40 s). delta = 0.1 freezes it
+  # except in real excursions and costs 3 % of accuracy offline (156x instead of 163x at 20 ms); the
+  # transient (|e2|_1 ~ 2 at t = 0) is far above it.
+  adaptation_dead_zone: 0.1
+  # a hard bound on the gain: the study's runs need 1.3-1.8; 3 leaves margin and caps the relay
+  # amplitude if a stalled link drives the error up
+  theta_hat_max: 3.0
   leakage: 0.0              # not needed with the dead zone (it also pulls Theta_hat back, costing accuracy)
   # inside the thrusters' envelope (config/vehicle.yaml: 10 N each at 0.3 m): |tau1|/2 + |tau2|/0.6 <= 10 N
   # per thruster, so the controller saturates first and its anti-windup sees it. The paper needs 4.5 N, 1 N m.

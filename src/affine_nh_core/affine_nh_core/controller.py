@@ -124,7 +124,8 @@ class RobustOptions:
     """Robust modifications of eq. (19), (20) and of tau (design choices beyond the paper; docs/core.md).
 
     boundary_layer: phi per component of e2 (one value: all components); 0 means sgn, as in (19).
-    adaptation_dead_zone: delta; Theta_hat is frozen while |e2|_1 < delta.
+    adaptation_dead_zone: delta; Theta_hat is frozen while |e2|_1 < delta, and adapts on |e2|_1 - delta
+    outside (Remark 4 with the dead-zone function max(|e2|_1 - delta, 0), continuous at the edge).
     theta_hat_max: projection of Theta_hat onto [0, theta_hat_max]; 0 means no projection.
     leakage: sigma of the sigma-modification Theta_hat' += -sigma (Theta_hat - Theta_hat0).
     tau_limit: |tau_i| <= tau_limit_i (N, N m; one value: all inputs), with anti-windup of the mu
@@ -231,11 +232,15 @@ def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: l
         theta_hat = float(gains.theta_hat0)
     else:
         theta_p, mu_p, f_p, e2_p, l1_p = previous[:5]
-        increment = (l1 - l1_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_p + l1)     # Remark 4
+        if delta:   # dead zone: Remark 4 on max(|e2|_1 - delta, 0), so its increments telescope (no ratchet)
+            l1_dz, l1_dz_p = ops.clip(l1 - delta, 0.0, math.inf), ops.clip(l1_p - delta, 0.0, math.inf)
+            increment = (l1_dz - l1_dz_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_dz_p + l1_dz)
+        else:
+            increment = (l1 - l1_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_p + l1)     # Remark 4
         if sigma:
             increment = increment - sigma * Ts * (theta_p - gains.theta_hat0)     # sigma-modification
         if delta:
-            frozen = l1 < delta                                                  # dead zone
+            frozen = l1 < delta                                                  # frozen in the zone
             theta_hat = ops.where(frozen, theta_p, theta_p + increment)
         else:
             theta_hat = theta_p + increment
