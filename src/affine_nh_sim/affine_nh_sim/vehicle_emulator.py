@@ -293,10 +293,10 @@ class VehicleEmulator:
                 # to the arrival time and the new command takes effect at once (no tick quantisation).
                 target = start + self.tick * self.dt
                 now = time.monotonic()
-                if now - target > 0.5:             # overloaded machine: skip ahead, do not race
-                    self.counts["overruns"] += 1
-                    start = now - self.tick * self.dt
-                    target = now
+                if now - target > 0.5:             # overloaded machine: do not race through the missed ticks,
+                    self.counts["overruns"] += 1   # but let the vessel and its boot clock run on (one physics
+                    self.tick += int((now - target) / self.dt)   # step over the gap): a paused clock made
+                    target = start + self.tick * self.dt         # every later sample look that much older
                 while now < target and not stop["now"]:
                     readable = select.select(sockets, [], [], target - now)[0] if sockets else time.sleep(target - now)
                     now = time.monotonic()
