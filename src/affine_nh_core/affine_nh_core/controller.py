@@ -199,6 +199,8 @@ class ScalarOps:
     def where(condition, a, b):
         return a if condition else b
 
+    positive = staticmethod(lambda v: v if v > 0.0 else 0.0)
+
     @staticmethod
     def clip(v, lo, hi):
         return lo if v < lo else (hi if v > hi else v)
@@ -214,6 +216,7 @@ class ArrayOps:
 
     where = staticmethod(np.where)
     clip = staticmethod(np.clip)
+    positive = staticmethod(lambda v: np.maximum(v, 0.0))
 
 
 def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: list, Ts: float, e2: list,
@@ -232,11 +235,10 @@ def robust_integrals_step(gains: ControllerGains, options: RobustOptions, phi: l
         theta_hat = float(gains.theta_hat0)
     else:
         theta_p, mu_p, f_p, e2_p, l1_p = previous[:5]
-        if delta:   # dead zone: Remark 4 on max(|e2|_1 - delta, 0), so its increments telescope (no ratchet)
-            l1_dz, l1_dz_p = ops.clip(l1 - delta, 0.0, math.inf), ops.clip(l1_p - delta, 0.0, math.inf)
-            increment = (l1_dz - l1_dz_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_dz_p + l1_dz)
-        else:
-            increment = (l1 - l1_p) / gam + (a2 / gam) * 0.5 * Ts * (l1_p + l1)     # Remark 4
+        d, d_p = l1, l1_p
+        if delta:   # dead zone: Remark 4 on d = max(|e2|_1 - delta, 0), so its increments telescope (no ratchet)
+            d, d_p = ops.positive(l1 - delta), ops.positive(l1_p - delta)
+        increment = (d - d_p) / gam + (a2 / gam) * 0.5 * Ts * (d_p + d)            # Remark 4
         if sigma:
             increment = increment - sigma * Ts * (theta_p - gains.theta_hat0)     # sigma-modification
         if delta:
