@@ -112,10 +112,11 @@ fi
 # Check --config and the configuration keys of --set (plant.*, controller.*, reference.*, run.*)
 # with affine_nh_core before any node starts: ROS would silently ignore a misspelt parameter.
 # mavlink.* / vehicle.* and undotted names (state_timeout, ...) are node parameters, checked by the nodes.
-python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
-import sys
+import os, sys
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
+from affine_nh_core.resources import check_run_size
 config, duration, default_config, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 overrides, scenario = {}, None
 for kv in sets:
@@ -133,7 +134,8 @@ for kv in sets:
 if duration:
     overrides["run.duration"] = duration
 try:
-    load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+    cfg = load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+    check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
 PYEOF

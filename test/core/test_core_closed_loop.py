@@ -157,11 +157,12 @@ def test_summary_has_exactly_the_keys(paper_run, tmp_path):
 
 def test_rows_kept_in_blocks_give_the_same_timeseries_and_partial(monkeypatch):
     import affine_nh_core.closed_loop as closed_loop
+    import affine_nh_core.reference as reference
     cfg = load_config(overrides={"reference.type": "constant", "reference.z_d": [2.0, 0.0],
                                  "reference.q_d0": [-1.0, 0.0, 0.0], "run.duration": 3.0})
     runs = []
-    for block in (closed_loop.ROW_BLOCK, 500, 1):
-        monkeypatch.setattr(closed_loop, "ROW_BLOCK", block)
+    for block in (reference.GRID_BLOCK, 500, 1):  # rows and reference evaluated in blocks of this size
+        monkeypatch.setattr(reference, "GRID_BLOCK", block)
         with pytest.raises(SingularInputMatrixError) as err:
             closed_loop.run_closed_loop(cfg)
         runs.append(err.value)

@@ -1,8 +1,10 @@
 """trajectory_node: streams the desired motion z_d(t) of affine_nh_core's references as `reference`.
 
 Also publishes the desired configuration path q_d (eq. 7 integrated along z_d, from
-reference.q_d0) once as nav_msgs/Path on `desired_path` (transient local, for viewers), and
-fills Reference.q_d with it.
+reference.q_d0) once as nav_msgs/Path on `desired_path` (transient local, for viewers; decimated, at
+most PATH_MAX_POSES poses over the first PATH_MAX_SAMPLES periods), and fills Reference.q_d with it.
+References and q_d are computed on demand a block at a time (affine_nh_core ReferenceGrid): the
+node's memory does not grow with run.duration.
 
 mode:=lockstep (default)  on /clock at t_k makes sure the References for t_k ... t_{k+64} are
     published (in bursts of 32), so that the controller already holds the reference when a state comes.
@@ -14,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 from affine_nh_core.config import build_model, build_reference
-from affine_nh_core.reference import ReferenceSample, desired_path
+from affine_nh_core.reference import GRID_BLOCK, ReferenceGrid, ReferenceSample
 from affine_nh_msgs.msg import ConstrainedState, Reference
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
@@ -32,6 +34,9 @@ class TrajectoryNode(Node):
     NODE_NAME = "trajectory_node"
     #: lockstep: references published this many periods ahead of /clock (below the reference QoS depth)
     LOCKSTEP_LEAD = 64
+    #: desired_path: at most this many poses, over at most this many periods of the start of the run
+    PATH_MAX_POSES = 5000
+    PATH_MAX_SAMPLES = 20 * GRID_BLOCK
 
     def __init__(self):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
@@ -51,10 +56,9 @@ class TrajectoryNode(Node):
         self.model = build_model(config)
         self.reference = build_reference(config)
         self.samples = config.samples
-        self.times = config.control_period * np.arange(self.samples)     # t_k = k Ts, as the offline loop
-        # all K samples of the run at once (the core's vectorised evaluation), and q_d on the same grid
-        self.table = self.reference.evaluate(self.times)
-        self.q_d = desired_path(self.model, self.reference, config.reference.q_d0, self.times)
+        # t_k = k Ts, the blocks of the offline loop (bit-identical values), and q_d on the same grid
+        self.grid = ReferenceGrid(self.model, self.reference, config.reference.q_d0, config.control_period,
+                                  self.samples)
 
         self.reference_pub = self.create_publisher(Reference, REFERENCE_TOPIC, output_qos(self.mode))
         self.path_pub = self.create_publisher(Path, DESIRED_PATH_TOPIC, LATCHED_QOS)
@@ -77,10 +81,9 @@ class TrajectoryNode(Node):
 
     # ---- samples ----------------------------------------------------------------------------
     def sample_k(self, k: int) -> tuple[ReferenceSample, np.ndarray | None]:
-        """The reference at t_k = k Ts (from the table within the run, evaluated beyond it)."""
+        """The reference at t_k = k Ts (from the grid within the run, evaluated beyond it)."""
         if 0 <= k < self.samples:
-            zd, zd1, zd2, zd3, lam = self.table
-            return ReferenceSample(zd[k], zd1[k], zd2[k], zd3[k], lam[k]), self.q_d[k]
+            return self.grid.row(k)
         return self.reference.sample(k * (1.0 / self.rate_hz)), None
 
     def publish_k(self, k: int, stamp_ns: int) -> None:
@@ -129,14 +132,17 @@ class TrajectoryNode(Node):
         except Exception as exc:  # noqa: BLE001 - a model without x, y: no path to show
             self.get_logger().warning(f"no desired_path: {exc}")
             return
-        stride = max(1, int(round(self.rate_hz / self.path_rate_hz)))
+        end = min(self.samples, self.PATH_MAX_SAMPLES)
+        stride = max(1, int(round(self.rate_hz / self.path_rate_hz)), -(-end // self.PATH_MAX_POSES))
+        if end < self.samples:
+            self.get_logger().info(f"desired_path shows the first {end / self.rate_hz:g} s of the run")
         path = Path()
         path.header.frame_id = self.frame_id
-        for k in list(range(0, self.samples, stride)) + ([self.samples - 1] if (self.samples - 1) % stride else []):
+        for k in list(range(0, end, stride)) + ([end - 1] if (end - 1) % stride else []):
             pose = PoseStamped()
             pose.header.frame_id = self.frame_id
             ns_to_stamp(step_time_ns(k, self.rate_hz), pose.header.stamp)
-            q = self.q_d[k]
+            q = self.grid.row(k)[1]
             pose.pose.position.x = float(q[ix])
             pose.pose.position.y = float(q[iy])
             yaw_to_quaternion(float(q[ih]) if ih is not None else 0.0, pose.pose.orientation)

@@ -17,6 +17,7 @@ from .config import RunConfig, build_gains, build_model, build_nominal_model, bu
 from .errors import InvalidInputError, format_vector
 from .controller import integrals_step
 from .plant import check_z_from_q, rk4_substeps, substeps
+from .resources import check_run_size
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
 
@@ -82,6 +83,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     model, nominal = build_model(config), build_nominal_model(config)
     reference = build_reference(config)
     N, par = _broadcast(config, parameters or {}, model)
+    check_run_size(config, "batch", runs=N)
     n, k, m, r = model.n, model.k, model.m, model.r
     if not r == k == 2:  # the controller's S^T B solve below is the closed-form 2 x 2
         raise InvalidInputError(f"batch: needs a model with r = n - m = 2, got r={r}, n-m={k}")

@@ -75,6 +75,7 @@ def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
     from .config import load_config, unused_keys
     from .plant import substeps
+    from .resources import check_run_size
     overrides = parse_overrides(args.set)
     for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
         if getattr(args, option[2:]) is not None and key in overrides:
@@ -101,6 +102,7 @@ def resolve_config(args):
             period = 1.0 / args.rate
             overrides["run.integrator_dt"] = period / substeps(period, base.run.integrator_dt)
     cfg = load_config(config_path, overrides, scenario)
+    check_run_size(cfg, "offline")
     unused = unused_keys(cfg)
     for key in set_keys:
         if key in unused:

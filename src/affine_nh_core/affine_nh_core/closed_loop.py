@@ -13,7 +13,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from .errors import AffineNHError, InvalidInputError
-from .reference import desired_path
+from .reference import ReferenceGrid, desired_path
+from .resources import check_run_size
 
 #: Fields every Timeseries has (the contents of timeseries.npz), rows aligned on t.
 REQUIRED_FIELDS = ("t", "q", "q_d", "z", "z_d", "e1", "e1_dot", "tau", "theta_hat", "multiplier",
@@ -126,19 +127,20 @@ def simulate(plant, controller, reference, samples: int, control_period: float, 
         raise InvalidInputError(f"samples: must be >= 1, got {samples}")
     Ts = float(control_period)
     model = plant.model
-    t0 = plant.t
-    t = t0 + Ts * np.arange(K)
-    zd, zd1, zd2, zd3, lam_d = reference.evaluate(t)
-    blocks = []  # rows as arrays, ROW_BLOCK rows at a time (Python lists cost ~3 kB a row, arrays ~0.25 kB)
+    grid = ReferenceGrid(model, reference, None, Ts, K, plant.t)  # the blocks trajectory_node evaluates too
+    t_blocks, zd_blocks, lam_blocks = [], [], []
+    blocks = []  # rows as arrays, a grid block at a time (Python lists cost ~3 kB a row, arrays ~0.25 kB)
     rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl = [], [], [], [], [], [], []
     step = progress_every or max(1, K // 100)
     update, advance = controller._update, plant._advance
     k = 0
     try:
-        for k0 in range(0, K, ROW_BLOCK):
-            k1 = min(K, k0 + ROW_BLOCK)
-            zd_l, zd1_l, zd2_l, lam_l = zd[k0:k1].tolist(), zd1[k0:k1].tolist(), zd2[k0:k1].tolist(), \
-                lam_d[k0:k1].tolist()
+        for b in range(grid.blocks):
+            ref = grid.block(b)
+            t_blocks.append(ref.t); zd_blocks.append(ref.z_d); lam_blocks.append(ref.multiplier_d)
+            k0, k1 = ref.k0, ref.k0 + len(ref.t)
+            zd_l, zd1_l, zd2_l, lam_l = ref.z_d.tolist(), ref.z_d_dot.tolist(), ref.z_d_ddot.tolist(), \
+                ref.multiplier_d.tolist()
             for k in range(k0, k1):
                 j = k - k0
                 q, q_dot, z, z_dot, lam = plant._q, plant._q_dot, plant._z, plant._z_dot, plant._multiplier
@@ -154,17 +156,16 @@ def simulate(plant, controller, reference, samples: int, control_period: float, 
     except AffineNHError as exc:
         _flush(blocks, rows_q, rows_qd, rows_z, rows_zd, rows_lam, rows_res, rows_ctrl)
         rows = sum(len(b[0]) for b in blocks)
+        t, zd, lam_d = (np.concatenate(b) for b in (t_blocks, zd_blocks, lam_blocks))
         partial = _assemble(model, reference, t[:rows], zd[:rows], lam_d[:rows], q_d0, blocks)
-        exc.args = (f"run stopped at t = {t[k]:.6g} s (step {k}): {exc}",) + tuple(exc.args[1:])
-        exc.partial, exc.step, exc.t = partial, k, float(t[k])
+        t_k = float(grid.t0 + Ts * k)
+        exc.args = (f"run stopped at t = {t_k:.6g} s (step {k}): {exc}",) + tuple(exc.args[1:])
+        exc.partial, exc.step, exc.t = partial, k, t_k
         raise
+    t, zd, lam_d = (np.concatenate(b) for b in (t_blocks, zd_blocks, lam_blocks))
     if progress is not None and K % step != 0:
         progress(K, K)
     return _assemble(model, reference, t, zd, lam_d, q_d0, blocks)
-
-
-#: Rows kept as Python lists before they are converted to arrays (bounds the memory of long runs).
-ROW_BLOCK = 10000
 
 
 def _flush(blocks, *rows):
@@ -201,6 +202,7 @@ def run_closed_loop(config, progress: ProgressCallback | None = None) -> Timeser
     """Run the configuration offline (RunConfig from affine_nh_core.config) and return the Timeseries."""
     from .config import build_controller, build_model, build_nominal_model, build_plant, build_reference
     config.validate()
+    check_run_size(config, "offline")
     plant = build_plant(config, build_model(config))
     controller = build_controller(config, build_nominal_model(config))
     reference = build_reference(config)

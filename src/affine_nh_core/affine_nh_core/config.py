@@ -16,6 +16,7 @@ import yaml
 
 from .controller import DEFAULT_SINGULARITY_CONDITION_MAX, ControllerGains
 from .errors import ConfigError, AffineNHError
+from .resources import check_run_size
 
 class _YamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 floats: `1e-4` is a number (YAML 1.1 wants `1.0e-4`
@@ -326,6 +327,7 @@ class RunConfig:
                               f"must divide the control period 1/control_rate_hz={Ts:.6g} s, got {run.integrator_dt!r}")
         if self.samples < 1:
             raise ConfigError("run.duration", f"gives no sample at {run.control_rate_hz} Hz: {run.duration!r}")
+        check_run_size(self)  # substeps per period, samples, stamps
         return self
 
 

@@ -188,33 +188,122 @@ def check_reference(ref: Reference, times, h: float = 1e-4, rtol: float = 1e-4) 
         raise InvalidInputError(f"reference multiplier_d: non-finite value {format_vector(at[4][0])}")
 
 
+#: Samples per block of ReferenceGrid and desired_path: both evaluate the reference on the same blocks,
+#: so the offline loop and trajectory_node get bit-identical values, with memory bounded by a block.
+GRID_BLOCK = 10000
+
+
+def _q_d_block(model, ref: "Reference", q: list, t_ext: np.ndarray, zd1: list, zd1_next) -> tuple[list, list]:
+    """RK4 of q_d' = S(q_d) z_d' + eta(q_d) (eq. 7) through one block.  t_ext: the block's times, plus the
+    next block's first time when there is one (z_d' there is zd1_next).  Returns (rows, q_d after the block)."""
+    h = np.diff(t_ext)
+    if np.any(h <= 0):
+        raise InvalidInputError("times: must be strictly increasing")
+    zmid = ref.evaluate(t_ext[:-1] + 0.5 * h)[1].tolist() if h.shape[0] else []
+    zd1_end = list(zd1[1:]) + ([list(zd1_next)] if zd1_next is not None else [])
+    kin, rn = model.kinematics, range(model.n)
+    rows = []
+    for j, hj in enumerate(h.tolist()):
+        rows.append(q)
+        a = kin(q, zd1[j])
+        b = kin([q[i] + 0.5 * hj * a[i] for i in rn], zmid[j])
+        c = kin([q[i] + 0.5 * hj * b[i] for i in rn], zmid[j])
+        d = kin([q[i] + hj * c[i] for i in rn], zd1_end[j])
+        q = [q[i] + hj / 6.0 * (a[i] + 2.0 * (b[i] + c[i]) + d[i]) for i in rn]
+    if len(rows) < len(zd1):  # the last block: its last row ends the path
+        rows.append(q)
+    return rows, q
+
+
 def desired_path(model, ref: Reference, q_d0, times) -> np.ndarray:
-    """q_d on `times` (shape (K, n)): RK4 of q_d' = S(q_d) z_d' + eta(q_d) (eq. 7) from q_d0."""
+    """q_d on `times` (shape (K, n)): RK4 of eq. (7) from q_d0, block by block (GRID_BLOCK rows)."""
     q = as_vector("q_d0", q_d0, model.n).tolist()
     times = np.asarray(times, float)
     K = times.shape[0]
     out = np.empty((K, model.n))
-    if K == 0:
-        return out
-    out[0] = q
-    if K == 1:
-        return out
-    h = np.diff(times)
-    if np.any(h <= 0):
-        raise InvalidInputError("times: must be strictly increasing")
-    zd1 = ref.evaluate(times)[1].tolist()
-    zmid = ref.evaluate(times[:-1] + 0.5 * h)[1].tolist()
-    kin = model.kinematics
-    n = model.n
-    rn = range(n)
-    rows = [q]
-    for j in range(K - 1):
-        hj = float(h[j])
-        a = kin(q, zd1[j])
-        b = kin([q[i] + 0.5 * hj * a[i] for i in rn], zmid[j])
-        c = kin([q[i] + 0.5 * hj * b[i] for i in rn], zmid[j])
-        d = kin([q[i] + hj * c[i] for i in rn], zd1[j + 1])
-        q = [q[i] + hj / 6.0 * (a[i] + 2.0 * (b[i] + c[i]) + d[i]) for i in rn]
-        rows.append(q)
-    out[:] = rows
+    zd1_next = ref.evaluate(times[:GRID_BLOCK])[1].tolist() if K else []
+    for b0 in range(0, K, GRID_BLOCK):
+        b1 = min(K, b0 + GRID_BLOCK)
+        zd1 = zd1_next
+        zd1_next = ref.evaluate(times[b1:b1 + GRID_BLOCK])[1].tolist() if b1 < K else None
+        rows, q = _q_d_block(model, ref, q, times[b0:b1 + 1], zd1, zd1_next[0] if zd1_next else None)
+        out[b0:b1] = rows
     return out
+
+
+@dataclass(frozen=True)
+class GridBlock:
+    """Rows k0 .. k0 + len(t) - 1 of the control grid: t, z_d and its derivatives, multiplier_d, q_d."""
+
+    k0: int
+    t: np.ndarray
+    z_d: np.ndarray
+    z_d_dot: np.ndarray
+    z_d_ddot: np.ndarray
+    z_d_dddot: np.ndarray
+    multiplier_d: np.ndarray
+    q_d: np.ndarray | None
+
+
+class ReferenceGrid:
+    """The reference (and q_d of eq. 7 from q_d0, unless None) on t_k = t0 + k Ts, k < samples, computed
+    on demand one GRID_BLOCK at a time: memory stays bounded whatever the length of the run."""
+
+    CACHED_BLOCKS = 3
+
+    def __init__(self, model, reference: Reference, q_d0, period: float, samples: int, t0: float = 0.0):
+        self.model, self.reference, self.period, self.samples, self.t0 = model, reference, period, int(samples), t0
+        self.q_d0 = None if q_d0 is None else as_vector("q_d0", q_d0, model.n).tolist()
+        self.blocks = int(math.ceil(self.samples / GRID_BLOCK))
+        self._evaluated: dict[int, tuple] = {}   # block -> (t, evaluate(t)), the last CACHED_BLOCKS
+        self._q_d_start = {0: self.q_d0}           # block -> q_d at its first row (integration carried on)
+        self._cache: dict[int, GridBlock] = {}
+
+    def times(self, j: int) -> np.ndarray:
+        k0 = j * GRID_BLOCK
+        return self.t0 + self.period * np.arange(k0, min(self.samples, k0 + GRID_BLOCK))
+
+    def _evaluate(self, j: int) -> tuple:
+        if j not in self._evaluated:
+            t = self.times(j)
+            self._evaluated[j] = (t, self.reference.evaluate(t))
+            self._forget(self._evaluated, j)
+        return self._evaluated[j]
+
+    def _forget(self, cache: dict, keep: int) -> None:
+        for old in sorted(cache, key=lambda b: abs(b - keep))[self.CACHED_BLOCKS:]:
+            del cache[old]
+
+    def block(self, j: int) -> GridBlock:
+        """Block j (rows j GRID_BLOCK ...); q_d is integrated forward from the last block computed."""
+        if not 0 <= j < self.blocks:
+            raise InvalidInputError(f"reference grid: block {j} outside 0 .. {self.blocks - 1}")
+        if j not in self._cache:
+            t, (zd, zd1, zd2, zd3, lam) = self._evaluate(j)
+            q_d = None if self.q_d0 is None else np.array(self._q_d_rows(j, t, zd1))
+            self._cache[j] = GridBlock(j * GRID_BLOCK, t, zd, zd1, zd2, zd3, lam, q_d)
+            self._forget(self._cache, j)
+        return self._cache[j]
+
+    def _q_d_rows(self, j: int, t: np.ndarray, zd1: np.ndarray) -> list:
+        start = max(b for b in self._q_d_start if b <= j)
+        q, rows = self._q_d_start[start], None
+        for b in range(start, j + 1):
+            tb, values = (t, (None, zd1)) if b == j else self._evaluate(b)
+            last = b == self.blocks - 1
+            t_next = None if last else self._evaluate(b + 1)
+            t_ext = tb if last else np.append(tb, t_next[0][0])
+            rows, q = _q_d_block(self.model, self.reference, q, t_ext, values[1].tolist(),
+                                 None if last else t_next[1][1][0].tolist())
+            if not last:
+                self._q_d_start[b + 1] = q
+        for old in [b for b in self._q_d_start if b not in (0, j, j + 1)]:
+            del self._q_d_start[old]
+        return rows
+
+    def row(self, k: int) -> tuple[ReferenceSample, np.ndarray | None]:
+        """The reference sample and q_d (or None) at t_k."""
+        b = self.block(k // GRID_BLOCK)
+        i = k - b.k0
+        return (ReferenceSample(b.z_d[i], b.z_d_dot[i], b.z_d_ddot[i], b.z_d_dddot[i], b.multiplier_d[i]),
+                None if b.q_d is None else b.q_d[i])
