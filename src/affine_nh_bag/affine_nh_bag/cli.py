@@ -12,35 +12,81 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from typing import Sequence
 
-from affine_nh_bag.bagfile import BagError, BagReader, format_info, repair
+from affine_nh_bag import definitions
+from affine_nh_bag.bagfile import BagError, BagReader, Scan, format_info, repair, scan_mcap
 
 
-def topic_spans(reader: BagReader) -> dict[str, tuple[int, int, int]]:
-    """Per topic (first log time, last log time, count), by scanning the messages."""
-    spans: dict[str, list[int]] = {}
-    for topic, log_time, _, _ in reader.messages():
-        s = spans.get(topic)
+@dataclass
+class _Span:
+    first: int = 0                      # log times, ns
+    last: int = 0
+    count: int = 0
+    first_msg: tuple | None = None      # (channel, schema, data) of the first and last message
+    last_msg: tuple | None = None
+
+
+def topic_spans(reader: BagReader) -> tuple[dict[str, _Span], Scan]:
+    """Per topic first/last log time and count, by reading every chunk (a damaged one is skipped and
+    listed in the Scan)."""
+    spans: dict[str, _Span] = {}
+
+    def on_message(channel, schema, message) -> None:
+        if channel is None:
+            return
+        s = spans.get(channel.topic)
         if s is None:
-            spans[topic] = [log_time, log_time, 1]
-        else:
-            s[1] = log_time
-            s[2] += 1
-    return {k: tuple(v) for k, v in spans.items()}
+            s = spans[channel.topic] = _Span(message.log_time, message.log_time, 0)
+            s.first_msg = s.last_msg = (channel, schema, message.data)
+        s.count += 1
+        if message.log_time < s.first:
+            s.first, s.first_msg = message.log_time, (channel, schema, message.data)
+        if message.log_time >= s.last:
+            s.last, s.last_msg = message.log_time, (channel, schema, message.data)
+
+    return spans, scan_mcap(reader.mcap_path, on_message)
+
+
+def simulated_span(reader: BagReader, spans: dict[str, _Span]) -> tuple[str, float] | None:
+    """(source, seconds) of simulated time: /clock's first and last value, else the header stamps of the
+    stamped topic with the most messages; None when the bag has neither."""
+    def stamp_s(msg) -> float:
+        decoded = reader._decoder(msg[0], msg[1])(msg[2])
+        stamp = decoded.clock if hasattr(decoded, 'clock') else decoded.header.stamp
+        return stamp.sec + 1e-9 * stamp.nanosec
+    candidates = [t for t in spans if reader.topics[t].type == 'rosgraph_msgs/msg/Clock']
+    candidates += sorted((t for t in spans if t not in candidates and definitions.starts_with_stamp(reader.topics[t].type)),
+                         key=lambda t: -spans[t].count)
+    for topic in candidates:
+        try:
+            return f'{topic} stamps' if 'Clock' not in reader.topics[topic].type else topic, \
+                stamp_s(spans[topic].last_msg) - stamp_s(spans[topic].first_msg)
+        except Exception:  # noqa: BLE001 - a message without a readable stamp: try the next topic
+            continue
+    return None
 
 
 def cmd_info(args) -> int:
     reader = BagReader(args.bag)
     info = reader.info()
-    spans = topic_spans(reader)
+    spans, scan = topic_spans(reader)
+    sim = simulated_span(reader, spans)
+    info['simulated_s'], info['simulated_from'] = (sim[1], sim[0]) if sim else (None, None)
     for t in info['topics']:
-        first, last, count = spans.get(t['name'], (0, 0, 0))
-        t['rate_hz'] = (count - 1) / ((last - first) * 1e-9) if count > 1 and last > first else 0.0
+        s = spans.get(t['name'], _Span())
+        t['rate_hz'] = (s.count - 1) / ((s.last - s.first) * 1e-9) if s.count > 1 and s.last > s.first else 0.0
+        t['rate_per_simulated_s'] = ((s.count - 1) / sim[1] if sim and sim[1] > 0 and s.count > 1 else None)
+    info['damaged_chunks'] = [d.describe(reader.start_ns) for d in scan.dropped]
+    info['damaged_indexes'] = scan.index_damage
     if args.json:
         print(json.dumps(info, indent=2))
     else:
         print(format_info(info))
+    if scan.damaged:
+        raise BagError(f'{reader.mcap_path}: damaged: {scan.describe(reader.start_ns)}. `scripts/bag.sh repair {args.bag}` drops what is '
+                       f'damaged, keeps every intact chunk and keeps the original beside the repaired bag')
     return 0
 
 
@@ -50,8 +96,12 @@ def cmd_repair(args) -> int:
           f'complete chunks')
     for topic, count in sorted(result.topics.items()):
         print(f'  {topic}: {count}')
-    if result.original is not None:
-        print(f'the damaged file is kept as {result.original}')
+    for dropped in result.dropped:
+        print(f'dropped {dropped.describe(result.start_ns)}')
+    for problem in result.index_damage:
+        print(f'rewrote {problem.split(" (", 1)[0].removeprefix("the ")}')
+    for kept in result.kept:
+        print(f'the damaged original is kept as {kept}')
     if result.error:
         print(f'reading stopped at the damage: {result.error}')
     return 0

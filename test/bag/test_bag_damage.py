@@ -1,0 +1,134 @@
+"""Damaged bags as a user meets them (issue 10, items 7 and 9): `bag.sh info` names the damaged chunk and
+suggests repair; `bag.sh repair` drops exactly that chunk, keeps every intact one after it, reports
+what was dropped, writes a valid bag and keeps the original. Also: simulated time in `bag.sh info`,
+and a directory that is not a bag is called so (no repair advice)."""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from bag_helpers import REPO, bag_sh, metadata, read_with_rosbags
+
+SIMULATE = REPO / 'scripts' / 'simulate.sh'
+
+
+@pytest.fixture(scope='module')
+def offline_bag(tmp_path_factory) -> Path:
+    """A 6 s offline paper run at 1 kHz as a bag: 4 topics x 6000 messages in ~9 chunks."""
+    out = tmp_path_factory.mktemp('damage') / 'run'
+    result = subprocess.run([str(SIMULATE), '--duration', '6', '--out', str(out), '--bag', '--quiet'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return out / 'bag'
+
+
+def _flip_middle(mcap: Path, n: int = 2048, where: str = 'chunk') -> None:
+    """Flip n bytes in the middle of the middle chunk's data, or of the message index that follows it."""
+    from mcap.reader import make_reader
+    with open(mcap, 'rb') as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunk = chunks[len(chunks) // 2]
+    if where == 'chunk':
+        mid = chunk.chunk_start_offset + chunk.chunk_length // 2
+    else:
+        mid = chunk.chunk_start_offset + chunk.chunk_length + chunk.message_index_length // 2
+        n = 64
+    data = bytearray(mcap.read_bytes())
+    data[mid - n // 2:mid + n // 2] = bytes(b ^ 0xFF for b in data[mid - n // 2:mid + n // 2])
+    mcap.write_bytes(bytes(data))
+
+
+def test_repair_drops_the_damaged_chunk_keeps_the_rest_and_the_original(offline_bag, tmp_path):
+    bag = tmp_path / 'bag'
+    shutil.copytree(offline_bag, bag)
+    _flip_middle(bag / 'bag_0.mcap')
+    damaged_bytes = (bag / 'bag_0.mcap').read_bytes()
+
+    info = bag_sh('info', bag)
+    assert info.returncode == 2 and 'Traceback' not in info.stderr, info.stderr
+    assert re.search(r'damaged: chunk \d+ at byte \d+', info.stderr), info.stderr
+    assert f'scripts/bag.sh repair {bag}' in info.stderr, info.stderr
+
+    repaired = bag_sh('repair', bag)
+    assert repaired.returncode == 0 and 'Traceback' not in repaired.stderr, repaired.stdout + repaired.stderr
+    dropped = re.findall(r'^dropped chunk \d+ at byte \d+, log time (\d+) \.\. (\d+) ns .*?; (.*)$',
+                         repaired.stdout, re.M)
+    assert len(dropped) == 1, repaired.stdout
+    start, end, per_topic = int(dropped[0][0]), int(dropped[0][1]), dict(
+        (t, int(n)) for t, n in re.findall(r'(/\S+): (\d+)', dropped[0][2]))
+    kept = read_with_rosbags(bag)                          # an independent reader accepts the result
+    for topic in ('/affine_nh/state', '/affine_nh/reference', '/affine_nh/control_input',
+                  '/affine_nh/controller_status'):
+        assert len(kept[topic]) + per_topic[topic] == 6000, (topic, per_topic)   # exactly what was dropped
+        stamps = [t for t, _ in kept[topic]]
+        assert not any(start < t < end for t in stamps)     # (chunks may share their boundary stamps)
+        assert max(stamps) == 5_999_000_000                # every chunk after the damaged one is kept
+    meta = metadata(bag)
+    assert {t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']} == \
+        {topic: len(msgs) for topic, msgs in kept.items()}
+    assert (bag / 'bag_0.mcap.damaged').read_bytes() == damaged_bytes      # the original is kept
+    assert (bag / 'metadata.yaml.damaged').is_file()
+    assert bag_sh('info', bag).returncode == 0
+    again = bag_sh('repair', bag)
+    assert again.returncode == 2 and 'nothing to repair' in again.stderr, again.stderr
+
+
+def test_repair_out_leaves_the_damaged_bag_untouched(offline_bag, tmp_path):
+    bag, out = tmp_path / 'bag', tmp_path / 'fixed'
+    shutil.copytree(offline_bag, bag)
+    _flip_middle(bag / 'bag_0.mcap')
+    before = (bag / 'bag_0.mcap').read_bytes()
+    repaired = bag_sh('repair', bag, '--out', out)
+    assert repaired.returncode == 0, repaired.stderr
+    assert 'dropped chunk' in repaired.stdout
+    assert (bag / 'bag_0.mcap').read_bytes() == before and sorted(p.name for p in bag.iterdir()) == \
+        ['bag_0.mcap', 'metadata.yaml']
+    assert bag_sh('info', out).returncode == 0
+
+
+def test_a_damaged_message_index_is_found_and_rewritten_losing_nothing(offline_bag, tmp_path):
+    bag = tmp_path / 'bag'
+    shutil.copytree(offline_bag, bag)
+    _flip_middle(bag / 'bag_0.mcap', where='index')
+    info = bag_sh('info', bag)
+    assert info.returncode == 2 and 'does not match chunk' in info.stderr, info.stdout + info.stderr
+    repaired = bag_sh('repair', bag)
+    assert repaired.returncode == 0 and 'rewrote message index at byte' in repaired.stdout, repaired.stdout
+    assert 'dropped' not in repaired.stdout
+    assert {t: len(m) for t, m in read_with_rosbags(bag).items()} == {
+        t: 6000 for t in ('/affine_nh/state', '/affine_nh/reference', '/affine_nh/control_input',
+                          '/affine_nh/controller_status')}
+    assert bag_sh('info', bag).returncode == 0
+
+
+def test_info_shows_simulated_time_of_a_lockstep_bag(tmp_path):
+    """A lock-step run simulates faster than the wall clock: /clock runs 5x faster than the log time."""
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from affine_nh_bag.bagfile import BagWriter
+    writer = BagWriter(tmp_path / 'lockstep')
+    channel = writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    for k in range(1000):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(k * 10_000_000, 1_000_000_000)
+        writer.write(channel, serialize_message(msg), log_time=1_000_000_000_000 + k * 2_000_000)
+    writer.close()
+    info = bag_sh('info', tmp_path / 'lockstep')
+    assert info.returncode == 0, info.stderr
+    assert 'Duration:     1.998 s (wall clock, log time)' in info.stdout, info.stdout
+    assert 'Simulated:    9.990 s (from /clock; 5 simulated s per wall s)' in info.stdout, info.stdout
+    assert '500.00 Hz' in info.stdout and '100.00/sim s' in info.stdout, info.stdout
+
+
+def test_info_and_repair_of_a_directory_that_is_not_a_bag(tmp_path):
+    (tmp_path / 'stray.mcap').write_bytes(b'\x89MCAP0\r\n')
+    (tmp_path / 'notes.txt').write_text('not a bag\n')
+    for command in ('info', 'repair'):
+        res = bag_sh(command, tmp_path)
+        assert res.returncode == 2 and 'Traceback' not in res.stderr, res.stderr
+        assert 'not a bag directory' in res.stderr, res.stderr
+        assert f'repair {tmp_path}' not in res.stderr, res.stderr
