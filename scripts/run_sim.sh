@@ -139,6 +139,12 @@ try:
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
 PYEOF
+if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
+    python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
+try: BridgeSettings(url=sys.argv[1]).validate()
+except ValueError as exc: sys.exit(f"run_sim.sh: --mavlink-url: {exc}")' "$MAVLINK_URL" \
+        || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0

@@ -391,9 +391,10 @@ def test_bad_mavlink_input_and_bad_commands(ros_process, probe):
         vehicle.close()
 
 
-@pytest.mark.parametrize("url,expected", [("udpin:192.0.2.1:14651", "cannot open"),
-                                          ("bogus-url", "expected udpin:HOST:PORT")])
+@pytest.mark.parametrize("url,expected", [("udpin:192.0.2.1:14651", "cannot open")])
 def test_url_that_cannot_be_opened(ros_process, probe, url, expected):
+    """A URL that may work later (an address not on this machine yet) is retried; test_impossible_url.py
+    has the URLs that never can (exit 2)."""
     from affine_nh_msgs.msg import BridgeStatus
     probe.record("/bad/bridge_status", BridgeStatus)
     bridge = ros_process("affine_nh_sim", "vehicle_bridge", "--ros-args", "-r", "__ns:=/bad", "-p",

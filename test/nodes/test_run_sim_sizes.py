@@ -18,14 +18,17 @@ def test_run_sim_refuses_a_run_whose_analysis_cannot_fit(tmp_path):
     out, marker = tmp_path / "run", uuid.uuid4().hex
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}   # the user's environment
     env["AFFINE_NH_TEST_MARKER"] = marker
-    res = subprocess.run([str(RUN_SIM), "--out", str(out), "--duration", "1e9"], capture_output=True, text=True,
-                         timeout=120, env=env, stdin=subprocess.DEVNULL)
+    (tmp_path / "none").touch()      # assert_no_orphans shows this "log" if anything is left
+    try:  # (before the fix, it ran: whatever it started is killed by assert_no_orphans)
+        res = subprocess.run([str(RUN_SIM), "--out", str(out), "--duration", "1e9"], capture_output=True, text=True,
+                             timeout=120, env=env, stdin=subprocess.DEVNULL)
+    finally:
+        assert_no_orphans(marker, tmp_path / "none")
     assert res.returncode == 2, res.stdout + res.stderr
     assert re.search(r"run_sim.sh: run.duration: 1e\+09 s at 1000 Hz \(1000000000000 samples\) needs about .* of "
                      r"memory for the analysis of the recorded bag, and .* is available", res.stderr), res.stderr
     assert "Traceback" not in res.stderr and "started" not in res.stdout, res.stdout + res.stderr
     assert not out.exists()
-    assert_no_orphans(marker, tmp_path / "none")
 
 
 def test_trajectory_node_serves_a_run_of_1e9_s_in_bounded_memory(ros_process):

@@ -19,7 +19,7 @@ from affine_nh_core.errors import AffineNHError
 from affine_nh_core.vessel import (LinkMonitor, VesselConfig, ZRecovery, constraint_residual,
                                    manual_control_from_commands, multiplier_estimate, unwrap_near)
 
-from affine_nh_sim.mavlink_link import (MavlinkUrlError, TelemetryAssembler, TelemetryRejected,
+from affine_nh_sim.mavlink_link import (MavlinkUrlError, check_mavlink_url, TelemetryAssembler, TelemetryRejected,
                                         TimeJump, VehicleClock, VehicleSample, mavlink, open_mavlink,
                                         rc_override_channels, rc_override_pwm)
 
@@ -49,6 +49,12 @@ class BridgeSettings:
     reconnect_period: float = 2.0                # s between attempts to open the URL
 
     def validate(self) -> "BridgeSettings":
+        """Reject settings that can never work (ValueError naming the parameter); also the check of
+        run_sim.sh --plant mavlink before any node starts."""
+        try:
+            check_mavlink_url(self.url)   # an impossible URL is not retried
+        except MavlinkUrlError as exc:
+            raise ValueError(f"mavlink.url: {exc}") from None
         if self.command_message not in COMMAND_MESSAGES:
             raise ValueError(f"mavlink.command_message: must be one of {COMMAND_MESSAGES}, got {self.command_message!r}")
         for name in ("command_rate_hz", "heartbeat_timeout", "telemetry_timeout", "command_timeout",

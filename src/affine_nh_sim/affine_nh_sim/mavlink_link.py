@@ -28,32 +28,65 @@ class MavlinkUrlError(ValueError):
     """A MAVLink URL that is malformed or cannot be opened (message names the URL and why)."""
 
 
-_NET = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([^:]+):(\d+)$")
+_SCHEMES = ("udpin", "udpout", "udp", "tcp", "tcpin")
+_NET = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):(.*):([^:]*)$")
+_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+#: schemes that listen on a local address (the others send to a remote one)
+_LISTENING = ("udpin", "udp", "tcpin")
 
 
 def check_mavlink_url(url: str) -> str:
-    """Validate a MAVLink URL: udpin:/udpout:/udp:/tcp:/tcpin:HOST:PORT, or a serial device.
+    """Validate a MAVLink URL that could ever work: udpin:/udpout:/udp:/tcp:/tcpin:HOST:PORT (HOST an IPv4
+    address or a host name, PORT 1..65535), or a serial device /dev/...[,BAUD].
 
-    Serial devices are a path under /dev (optionally ",BAUD", e.g. /dev/ttyUSB0,57600).
-    Returns the URL; raises MavlinkUrlError with the reason.
+    Only what no retry can fix is rejected (syntax, scheme, port, host syntax); a host that does not
+    resolve yet, an address not (yet) on this machine or a device not plugged in are left to the
+    connection, which retries.  Returns the URL; raises MavlinkUrlError naming the URL and the reason.
     """
     if not isinstance(url, str) or not url.strip():
         raise MavlinkUrlError(f"MAVLink URL {url!r}: empty")
     url = url.strip()
     match = _NET.match(url)
     if match:
-        port = int(match.group(3))
+        scheme, host, port_text = match.groups()
+        if not port_text.isdigit():
+            raise MavlinkUrlError(f"MAVLink URL {url!r}: port {port_text!r} is not a number")
+        port = int(port_text)
         if not 1 <= port <= 65535:
             raise MavlinkUrlError(f"MAVLink URL {url!r}: port {port} out of range 1..65535")
+        _check_host(url, scheme, host)
         return url
     if url.startswith("/dev/"):
         device, _, baud = url.partition(",")
         if baud and not baud.isdigit():
             raise MavlinkUrlError(f"MAVLink URL {url!r}: baud rate {baud!r} is not a number")
+        if baud and int(baud) == 0:
+            raise MavlinkUrlError(f"MAVLink URL {url!r}: baud rate 0")
         return url
+    scheme = url.split(":", 1)[0] if ":" in url else ""
+    if scheme in _SCHEMES:
+        raise MavlinkUrlError(f"MAVLink URL {url!r}: expected {scheme}:HOST:PORT")
+    what = f"unknown scheme {scheme!r}: " if scheme and not scheme.startswith("/") else ""
     raise MavlinkUrlError(
-        f"MAVLink URL {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, "
+        f"MAVLink URL {url!r}: {what}expected udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, "
         f"tcp:HOST:PORT, tcpin:HOST:PORT or a serial device /dev/...[,BAUD]")
+
+
+def _check_host(url: str, scheme: str, host: str) -> None:
+    """HOST: a dotted-quad IPv4 address or a host name of DNS syntax (RFC 1123); a sending URL needs a
+    destination (not 0.0.0.0)."""
+    if not host:
+        raise MavlinkUrlError(f"MAVLink URL {url!r}: no host (e.g. {scheme}:127.0.0.1:PORT)")
+    parts = host.split(".")
+    if all(p.isdigit() for p in parts):
+        if len(parts) != 4 or any(int(p) > 255 or (len(p) > 1 and p[0] == "0") for p in parts):
+            raise MavlinkUrlError(f"MAVLink URL {url!r}: host {host!r} is not an IPv4 address (a.b.c.d, each 0..255)")
+        if host == "0.0.0.0" and scheme not in _LISTENING:
+            raise MavlinkUrlError(f"MAVLink URL {url!r}: 0.0.0.0 is not a destination; {scheme} sends to a host "
+                                  f"(to listen on every interface use udpin:0.0.0.0:PORT)")
+        return
+    if len(host) > 253 or not all(_LABEL.match(p) for p in parts) or parts[-1].isdigit():
+        raise MavlinkUrlError(f"MAVLink URL {url!r}: host {host!r} is neither an IPv4 address nor a valid host name")
 
 
 def open_mavlink(url: str, source_system: int, source_component: int):

@@ -1,0 +1,62 @@
+"""A MAVLink URL that can never work (bad port, scheme, syntax, host syntax) is exit 2 at start-up with a
+message naming the URL and what is wrong: from run_sim.sh --plant mavlink before any node starts, from the
+bridge node, and from the emulator (issue 10, item 8). Retries stay for a vehicle that is not there yet
+(test_bridge.py::test_url_that_cannot_be_opened)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "test" / "nodes"))
+from test_run_sim import RUN_SIM, assert_no_orphans  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+IMPOSSIBLE = [("udpin:127.0.0.1:99999", "port 99999 out of range 1..65535"),
+              ("udpin:127.0.0.1:port", "port 'port' is not a number"),
+              ("udpin:256.0.0.1:14550", "host '256.0.0.1' is not an IPv4 address"),
+              ("udpout:bad_host!:14550", "host 'bad_host!' is neither an IPv4 address nor a valid host name"),
+              ("udpout:0.0.0.0:14550", "0.0.0.0 is not a destination"),
+              ("serial:/dev/ttyUSB0", "unknown scheme 'serial'"),
+              ("udpin:127.0.0.1", "expected udpin:HOST:PORT")]
+
+
+@pytest.mark.parametrize("url, reason", IMPOSSIBLE[:3])
+def test_run_sim_refuses_an_impossible_url_before_any_node(tmp_path, url, reason):
+    out, marker = tmp_path / "run", uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    (tmp_path / "none").touch()      # assert_no_orphans shows this "log" if anything is left
+    try:  # (before the fix, it ran: whatever it started is killed by assert_no_orphans)
+        res = subprocess.run([str(RUN_SIM), "--plant", "mavlink", "--mavlink-url", url, "--out", str(out)],
+                             capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    finally:
+        assert_no_orphans(marker, tmp_path / "none")
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert f"MAVLink URL {url!r}: {reason}" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and "started" not in res.stdout, res.stdout + res.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("url, reason", IMPOSSIBLE)
+def test_bridge_exits_2_on_an_impossible_url(ros_process, url, reason):
+    bridge = ros_process("affine_nh_sim", "vehicle_bridge", "--ros-args", "-p", f"mavlink.url:={url}",
+                         "-p", "mavlink.reconnect_period:=0.5")
+    assert bridge.wait(timeout=60) == 2, bridge.describe()
+    out = bridge.output()
+    assert f"vehicle_bridge: cannot start: mavlink.url: MAVLink URL {url!r}: {reason}" in out, out
+    assert "retrying" not in out and "Traceback" not in out, out
+
+
+def test_emulator_exits_2_on_an_impossible_url():
+    res = subprocess.run(["bash", str(REPO / "scripts" / "vehicle_emulator.sh"), "--url", "udpout:127.0.0.1:99999",
+                          "--duration", "1"], capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert res.returncode == 2, res.stderr
+    assert "MAVLink URL 'udpout:127.0.0.1:99999': port 99999 out of range" in res.stderr
+    assert "Traceback" not in res.stderr
