@@ -27,6 +27,9 @@ def test_batch_equals_single_runs(scenario):
         for key in SUMMARY_KEYS:
             if key in ("wall_time_s", "scenario"):
                 continue
+            if single[key] is None:          # e1_norm_at_10s of a run shorter than 10 s
+                assert s[key] is None, key
+                continue
             assert s[key] == pytest.approx(single[key], rel=1e-9, abs=1e-15), key
     # the runs really differ
     assert len({round(s["e1_norm_final"], 12) for s in batch}) == 3
@@ -67,7 +70,9 @@ def test_batch_summary_of_a_run_stopped_before_10s_matches_the_single_run():
     single = summarize(err.value.partial, "paper", 0.0, cfg.run.control_rate_hz, cfg.run.duration)
     assert res["samples"] == single["samples"] < 10000
     for key in SUMMARY_KEYS:
-        if key not in ("wall_time_s", "scenario", "samples"):
+        if single[key] is None:
+            assert res[key] is None, key
+        elif key not in ("wall_time_s", "scenario", "samples"):
             assert res[key] == pytest.approx(single[key], rel=1e-9, abs=1e-15), key
 
 

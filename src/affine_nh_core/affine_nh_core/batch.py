@@ -12,7 +12,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .closed_loop import SUMMARY_KEYS
+from .closed_loop import SUMMARY_KEYS, final_second_rows
 from .config import RunConfig, build_gains, build_model, build_nominal_model, build_reference
 from .errors import InvalidInputError, format_vector
 from .controller import integrals_step
@@ -97,6 +97,9 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     cond_max = g.singularity_condition_max
     t = Ts * np.arange(K)
     i10 = int(np.argmin(np.abs(t - 10.0)))
+    reaches_10s = K > 1 and t[-1] >= 10.0 - 0.5 * Ts
+    tail_rows = final_second_rows(config.run.control_rate_hz)
+    e1_tail = np.full((tail_rows, N), np.nan)   # |e1| of the last tail_rows rows of each run (a ring)
     zd_all, zd1_all, zd2_all, _, lam_d_all = reference.evaluate(t)
     rhs = model.reduced_rhs
     terms = nominal.reduced_terms
@@ -168,6 +171,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             if kk <= i10:  # a run stopped before 10 s reports its last row, as summarize() of its rows does
                 e1_norm10 = np.where(upd, e1n, e1_norm10)
             e1_norm_last = np.where(upd, e1n, e1_norm_last)
+            e1_tail[kk % tail_rows] = np.where(upd, e1n, e1_tail[kk % tail_rows])
             e1d_norm_last = np.where(upd, e1dn, e1d_norm_last)
             theta_last = np.where(upd, th, theta_last)
             theta_max = np.where(upd, np.maximum(theta_max, th), theta_max)
@@ -192,8 +196,10 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
         s = {
             "scenario": config.scenario, "duration_s": float(config.run.duration),
             "control_rate_hz": float(config.run.control_rate_hz), "samples": int(samples[j]),
-            "e1_norm_initial": float(e1_norm0[j]), "e1_norm_at_10s": float(e1_norm10[j]),
-            "e1_norm_final": float(e1_norm_last[j]), "e1_dot_norm_final": float(e1d_norm_last[j]),
+            "e1_norm_initial": float(e1_norm0[j]),
+            "e1_norm_at_10s": float(e1_norm10[j]) if reaches_10s and samples[j] > i10 else None,
+            "e1_norm_final": float(e1_norm_last[j]),
+            "e1_norm_final_median_1s": float(np.nanmedian(e1_tail[:, j])), "e1_dot_norm_final": float(e1d_norm_last[j]),
             "theta_hat_final": float(theta_last[j]), "theta_hat_max": float(theta_max[j]),
             "tau_max_abs": [float(tau_max[i][j]) for i in range(r)], "e_lambda_max_abs": float(elam_max[j]),
             "constraint_residual_max_abs": float(res_max[j]), "wall_time_s": wall / N,

@@ -214,7 +214,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"simulate: error: --bag: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
     log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
-        f"(at 10 s {summary['e1_norm_at_10s']:.4g}), theta_hat_max {summary['theta_hat_max']:.4g}, "
+        + (f"(at 10 s {summary['e1_norm_at_10s']:.4g})" if summary['e1_norm_at_10s'] is not None else "")
+        + f", theta_hat_max {summary['theta_hat_max']:.4g}, "
         f"max|tau| {[round(v, 4) for v in summary['tau_max_abs']]}, "
         f"max|constraint residual| {summary['constraint_residual_max_abs']:.3g}")
     log(f"[simulate] wrote into {out_dir}:")

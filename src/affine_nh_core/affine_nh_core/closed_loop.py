@@ -23,7 +23,7 @@ REQUIRED_FIELDS = ("t", "q", "q_d", "z", "z_d", "e1", "e1_dot", "tau", "theta_ha
 OPTIONAL_FIELDS = ("q_dot", "z_dot", "e2", "mu", "multiplier_command", "multiplier_d")
 
 SUMMARY_KEYS = ("scenario", "duration_s", "control_rate_hz", "samples", "e1_norm_initial", "e1_norm_at_10s",
-                "e1_norm_final", "e1_dot_norm_final", "theta_hat_final", "theta_hat_max", "tau_max_abs",
+                "e1_norm_final", "e1_norm_final_median_1s", "e1_dot_norm_final", "theta_hat_final", "theta_hat_max", "tau_max_abs",
                 "e_lambda_max_abs", "constraint_residual_max_abs", "wall_time_s")
 
 
@@ -213,10 +213,16 @@ def run_closed_loop(config, progress: ProgressCallback | None = None) -> Timeser
     return ts
 
 
+def final_second_rows(control_rate_hz: float) -> int:
+    """Rows of the final second of a run (for e1_norm_final_median_1s): round(rate), at least 1."""
+    return max(1, int(round(control_rate_hz))) if math.isfinite(control_rate_hz) else 1
+
+
 def summarize(ts: Timeseries, scenario: str, wall_time_s: float, control_rate_hz: float | None = None,
               duration_s: float | None = None) -> dict:
-    """The summary.json dict (exactly SUMMARY_KEYS): norms at 0 s, nearest 10 s and the last row,
-    maxima over the run.  `samples` is the row count K (an int); every other number is a float."""
+    """The summary.json dict (exactly SUMMARY_KEYS): norms at 0 s, nearest 10 s (None for a run shorter
+    than 10 s) and the last row, the median |e1| over the final second (final_second_rows, robust to one
+    odd last sample), maxima over the run.  `samples` is the row count K (an int); every other number is a float."""
     K = len(ts)
     if K == 0:
         raise InvalidInputError("timeseries: has no rows to summarize")
@@ -229,14 +235,16 @@ def summarize(ts: Timeseries, scenario: str, wall_time_s: float, control_rate_hz
         duration_s = ts.meta.get("duration_s") or K / float(control_rate_hz)
     e1n, e1dn = ts.e1_norm, ts.e1_dot_norm
     i10 = int(np.argmin(np.abs(t - (t[0] + 10.0))))
+    reaches_10s = K > 1 and t[-1] - t[0] >= 10.0 - 0.5 * (t[-1] - t[0]) / (K - 1)   # within half a period
     summary = {
         "scenario": str(scenario),
         "duration_s": float(duration_s),
         "control_rate_hz": float(control_rate_hz),
         "samples": int(K),
         "e1_norm_initial": float(e1n[0]),
-        "e1_norm_at_10s": float(e1n[i10]),
+        "e1_norm_at_10s": float(e1n[i10]) if reaches_10s else None,
         "e1_norm_final": float(e1n[-1]),
+        "e1_norm_final_median_1s": float(np.median(e1n[-final_second_rows(control_rate_hz):])),
         "e1_dot_norm_final": float(e1dn[-1]),
         "theta_hat_final": float(ts.theta_hat[-1]),
         "theta_hat_max": float(np.max(ts.theta_hat)),

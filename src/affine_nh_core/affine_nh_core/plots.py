@@ -17,7 +17,9 @@ import numpy as np  # noqa: E402
 from .closed_loop import Timeseries  # noqa: E402
 
 Z_UNITS = {"s": "m", "theta": "rad"}
-Z_LABELS = {"s": "s (distance through water)", "theta": r"$\theta$ (heading)"}
+#: what each component of z is, for legends: e1 has the components of z, e1_dot those of z'
+Z_LABELS = {"s": "s (arc length)", "theta": r"$\theta$ (heading)"}
+Z_RATE_LABELS = {"s": r"$\dot s$ (arc-length rate)", "theta": r"$\dot\theta$ (yaw rate)"}
 INPUT_UNITS = {"tau_surge": "N", "tau_yaw": "N m", "tau_right": "N m", "tau_left": "N m"}
 INPUT_LABELS = {"tau_surge": r"$\tau_1$ (surge force)", "tau_yaw": r"$\tau_2$ (yaw moment)",
                 "tau_right": r"$\tau_1$ (right wheel torque)", "tau_left": r"$\tau_2$ (left wheel torque)"}
@@ -64,8 +66,9 @@ def _error_figure(runs, field: str, symbol: str, path: Path, title: str, rate_un
         for i in range(data.shape[1]):
             unit = Z_UNITS.get(names[i], "")
             unit = f"{unit}{rate_unit}" if unit else ""
+            what = (Z_RATE_LABELS if rate_unit else Z_LABELS).get(names[i], f"component {i + 1} ({names[i]})")
             ax.plot(ts.t, data[:, i], color=COLORS[i % len(COLORS)], ls=LINESTYLES[j % len(LINESTYLES)], lw=1.4,
-                    label=_label(run_label, f"${symbol[:-1]}{{1,{i + 1}}}$ ({names[i]}) [{unit}]"))
+                    label=_label(run_label, f"{what} [{unit}]" if unit else what))
         norm = np.linalg.norm(data, axis=1)
         axn.semilogy(ts.t, np.maximum(norm, 1e-300), color="k", ls=LINESTYLES[j % len(LINESTYLES)], lw=1.2,
                      label=_label(run_label, f"$\\|{symbol}\\|$"))
@@ -197,9 +200,15 @@ def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None
     ax.set_ylabel("y [m] (downstream)" if stream is not None else "y [m]")
     ax.set_aspect("equal", adjustable="box")
     ax.set_title("Trajectory in the plane (o start, square end)")
+    caption = ("The controller tracks z (arc length s and heading), not the position q; "
+               "$q_d$ is eq. (7) integrated along $z_d$ from $q_d(0)$.")
+    if stream is not None:
+        caption += ("\nThe stream carries the boat downstream: by design of the paper's z (s is measured "
+                    "through the water), not a tracking failure.")
+    fig.text(0.5, 0.01, caption, ha="center", va="bottom", fontsize=8, color="0.25", wrap=True)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))   # room for the caption
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)

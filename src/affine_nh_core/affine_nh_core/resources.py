@@ -53,10 +53,13 @@ def _size(n: float) -> str:
 
 def memory_needed_bytes(config, holds: str, runs: int = 1) -> float:
     """Peak memory of `holds` ("offline", "analysis", "batch") for this configuration."""
-    need = float(BYTES_PER_SAMPLE[holds]) * float(config.samples)
-    if holds == "batch":
-        need += float(BATCH_BYTES_PER_RUN) * runs
-    return need
+    return float(BYTES_PER_SAMPLE[holds]) * float(config.samples) + (_batch_run_bytes(config) * runs
+                                                                      if holds == "batch" else 0.0)
+
+
+def _batch_run_bytes(config) -> float:
+    """Per parallel run: state, statistics, temporaries, and |e1| of its final second."""
+    return float(BATCH_BYTES_PER_RUN + 8 * max(1, round(config.run.control_rate_hz)))
 
 
 def check_run_size(config, holds: str | None = None, runs: int = 1) -> None:
@@ -85,7 +88,7 @@ def check_run_size(config, holds: str | None = None, runs: int = 1) -> None:
     if have is not None and need > have:
         what = {"offline": "the offline run", "analysis": "the analysis of the recorded bag",
                 "batch": f"a batch of {runs} runs"}[holds]
-        key = "runs" if holds == "batch" and BATCH_BYTES_PER_RUN * runs > need / 2 else "run.duration"
+        key = "runs" if holds == "batch" and _batch_run_bytes(config) * runs > need / 2 else "run.duration"
         raise ConfigError(key, f"{run.duration:g} s at {run.control_rate_hz:g} Hz ({config.samples} "
                                           f"samples) needs about {_size(need)} of memory for {what}, and "
                                           f"{_size(have)} is available; shorten run.duration, lower "
