@@ -340,7 +340,9 @@ class BagReader:
                 self.metadata = meta['rosbag2_bagfile_information']
                 files = self.metadata['relative_file_paths']
             except (yaml.YAMLError, KeyError, TypeError) as exc:
-                raise BagError(f'{meta_path}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})') from exc
+                raise BagError(f'{meta_path}: not a rosbag2 metadata file ({type(exc).__name__}: '
+                               f'{str(exc).splitlines()[0] if str(exc) else exc}); `scripts/bag.sh repair {self.path}` '
+                               'rewrites it from the .mcap (keeping this one as metadata.yaml.damaged)') from exc
             if self.metadata.get('storage_identifier') != 'mcap':
                 raise BagError(f'{meta_path}: storage_identifier is '
                                f'{self.metadata.get("storage_identifier")!r}; only mcap bags are supported')

@@ -56,6 +56,8 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
             raise InvalidInputError(f"parameters.{key}: non-finite values")
         sizes[key] = arr.shape[0] if arr.ndim else 1
     N = max(sizes.values()) if sizes else 1
+    if N < 1:
+        raise InvalidInputError(f"parameters: no runs (every array is empty: {sorted(sizes)})")
     p = config.plant
     dims = {"m0": (), "I0": (), "q0": (model.n,), "z0": (model.k,), "z_dot0": (model.k,)}
     base = {"m0": p.m0, "I0": p.I0, "q0": p.q0, "z0": p.z0, "z_dot0": p.z_dot0}

@@ -72,7 +72,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--record", default=None, help="write the true state and events as JSON lines")
     parser.add_argument("--system-id", type=int, default=1)
     parser.add_argument("--component-id", type=int, default=1)
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    for name, low in (("telemetry_rate", 0.0), ("physics_rate", 0.0), ("thruster_time_constant", None),
+                      ("command_timeout", 0.0), ("duration", None), ("telemetry_phase", None)):
+        value = getattr(args, name)
+        if not math.isfinite(value) or (low is not None and value <= low) or (low is None and value < 0.0):
+            parser.error(f"--{name.replace('_', '-')} must be a finite number {'> 0' if low is not None else '>= 0'}, "
+                         f"got {value!r}")
+    return args
 
 
 def _overrides(pairs) -> dict:
@@ -331,6 +338,11 @@ def main(argv=None) -> int:
     except (MavlinkUrlError, AffineNHError, OSError) as exc:
         print(f"vehicle_emulator: {exc}", file=sys.stderr, flush=True)
         return 2
+    except SystemExit as exc:   # a rejected argument (message in exc.code): bad input
+        if isinstance(exc.code, str):
+            print(exc.code, file=sys.stderr, flush=True)
+            return 2
+        raise
     emulator.run()
     return 0
 
