@@ -36,6 +36,7 @@ from .state_conversions import StateMessages
 
 class PlantNode(Node):
     NODE_NAME = "plant_node"
+    LATENCY_SAMPLES = 100_000
     MAX_CATCH_UP = 20        # realtime: at most this many plant periods integrated in one late tick
 
     def __init__(self):
@@ -103,7 +104,11 @@ class PlantNode(Node):
         self.last_command_wall = None
         self.command_timed_out = False
         self.rejected = 0
-        self.latencies_ns: list[int] = []    # realtime: receipt of a command minus its state's stamp
+        # realtime: receipt of a command minus its state's stamp; a uniform sample of at most LATENCY_SAMPLES
+        # (Algorithm R) so that a long run does not grow the node's memory; count and max are exact
+        self.latencies_ns = np.empty(self.LATENCY_SAMPLES, dtype=np.int64)
+        self.latency_count, self.latency_max_ns = 0, 0
+        self.latency_rng = np.random.default_rng(0)
         self.wall_start = None
         self.next_progress = 1.0
         self.started = False
@@ -203,8 +208,7 @@ class PlantNode(Node):
         else:
             self.tau = tau
             self.last_command_wall = time.monotonic()
-            if len(self.latencies_ns) < 10_000_000:
-                self.latencies_ns.append(time.time_ns() - state_stamp_ns)
+            self.record_latency(time.time_ns() - state_stamp_ns)
             if self.command_timed_out:
                 self.command_timed_out = False
                 self.get_logger().info("control_input resumed")
@@ -278,15 +282,29 @@ class PlantNode(Node):
         self.get_logger().info(f"run complete: {t:.3f} s simulated in {wall:.2f} s wall "
                                f"({t / wall if wall > 0 else 0.0:.2f} simulated s per wall s), "
                                f"{self.rejected} command(s) rejected")
-        if self.latencies_ns:
-            lat = np.array(self.latencies_ns) * 1e-6
+        if self.latency_count:
+            lat = self.latencies_ns[:min(self.latency_count, self.LATENCY_SAMPLES)] * 1e-6
             self.get_logger().info(
                 f"state-to-command latency (command receipt minus the stamp of the state it answers, "
-                f"{lat.size} commands): p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, "
-                f"max {lat.max():.3f} ms")
+                + (f"percentiles over a uniform sample of {lat.size}, " if lat.size < self.latency_count else "")
+                + f"{self.latency_count} commands): p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, "
+                f"max {self.latency_max_ns * 1e-6:.3f} ms")
         self.exit_code = 0
         if not self.done.done():
             self.done.set_result(True)
+
+
+    def record_latency(self, latency_ns: int) -> None:
+        """Keep a uniform sample of the latencies (Algorithm R) and their exact maximum."""
+        i = self.latency_count
+        if i < self.LATENCY_SAMPLES:
+            self.latencies_ns[i] = latency_ns
+        else:
+            j = int(self.latency_rng.integers(0, i + 1))
+            if j < self.LATENCY_SAMPLES:
+                self.latencies_ns[j] = latency_ns
+        self.latency_count = i + 1
+        self.latency_max_ns = max(self.latency_max_ns, latency_ns)
 
 
 def main(args=None) -> int:
