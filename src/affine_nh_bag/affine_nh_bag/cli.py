@@ -17,6 +17,7 @@ from typing import Sequence
 
 from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagReader, Scan, format_info, repair, scan_mcap
+from affine_nh_bag.gaps import GapFinder, format_gaps
 
 
 @dataclass
@@ -28,14 +29,16 @@ class _Span:
     last_msg: tuple | None = None
 
 
-def topic_spans(reader: BagReader) -> tuple[dict[str, _Span], Scan]:
+def topic_spans(reader: BagReader, gaps: GapFinder | None = None) -> tuple[dict[str, _Span], Scan]:
     """Per topic first/last log time and count, by reading every chunk (a damaged one is skipped and
-    listed in the Scan)."""
+    listed in the Scan); gaps (by publish time, the header stamp where there is one) go into `gaps`."""
     spans: dict[str, _Span] = {}
 
     def on_message(channel, schema, message) -> None:
         if channel is None:
             return
+        if gaps is not None:
+            gaps.add(channel.topic, message.publish_time or message.log_time)
         s = spans.get(channel.topic)
         if s is None:
             s = spans[channel.topic] = _Span(message.log_time, message.log_time, 0)
@@ -71,7 +74,10 @@ def simulated_span(reader: BagReader, spans: dict[str, _Span]) -> tuple[str, flo
 def cmd_info(args) -> int:
     reader = BagReader(args.bag)
     info = reader.info()
-    spans, scan = topic_spans(reader)
+    gaps = GapFinder()
+    spans, scan = topic_spans(reader, gaps)
+    info['gaps'] = gaps.as_list()
+    first_stamp = min(gaps.first.values(), default=0)
     sim = simulated_span(reader, spans)
     info['simulated_s'], info['simulated_from'] = (sim[1], sim[0]) if sim else (None, None)
     for t in info['topics']:
@@ -84,6 +90,7 @@ def cmd_info(args) -> int:
         print(json.dumps(info, indent=2))
     else:
         print(format_info(info))
+        print(format_gaps(info['gaps'], first_stamp))
     if scan.damaged:
         raise BagError(f'{reader.mcap_path}: damaged: {scan.describe(reader.start_ns)}. `scripts/bag.sh repair {args.bag}` drops what is '
                        f'damaged, keeps every intact chunk and keeps the original beside the repaired bag')
