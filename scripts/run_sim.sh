@@ -137,11 +137,12 @@ fi
 # vehicle.* are the vehicle bridge's, checked by it at start-up.
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
-python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
-import sys
+import os, sys
 from affine_nh_controller.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
+from affine_nh_core.resources import check_run_size
 config, duration, default_config, nodes, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
 overrides, scenario = {}, None
 for kv in sets:
@@ -163,10 +164,17 @@ for kv in sets:
 if duration:
     overrides["run.duration"] = duration
 try:
-    load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+    cfg = load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+    check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
 PYEOF
+if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
+    python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
+try: BridgeSettings(url=sys.argv[1]).validate()
+except ValueError as exc: sys.exit(f"run_sim.sh: --mavlink-url: {exc}")' "$MAVLINK_URL" \
+        || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0

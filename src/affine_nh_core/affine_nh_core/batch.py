@@ -13,13 +13,14 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .closed_loop import SUMMARY_KEYS
+from .closed_loop import SUMMARY_KEYS, final_second_rows
 from .config import RunConfig, build_gains, build_model, build_nominal_model, build_reference
 from .errors import InvalidInputError, format_vector
 from .config import build_robust_options
 from .controller import ArrayOps, anti_windup, integrals_step, robust_integrals_step, saturate
 from .plant import check_z_from_q, rk4_substeps, substeps
 from .real_loop import build_actuation, build_noise
+from .resources import check_run_size
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0", "actuation_delay", "boundary_layer")
 
@@ -58,6 +59,8 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
             raise InvalidInputError(f"parameters.{key}: non-finite values")
         sizes[key] = arr.shape[0] if arr.ndim else 1
     N = max(sizes.values()) if sizes else 1
+    if N < 1:
+        raise InvalidInputError(f"parameters: no runs (every array is empty: {sorted(sizes)})")
     p = config.plant
     dims = {"m0": (), "I0": (), "q0": (model.n,), "z0": (model.k,), "z_dot0": (model.k,), "actuation_delay": (),
             "boundary_layer": (model.k,)}
@@ -100,6 +103,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     model, nominal = build_model(config), build_nominal_model(config)
     reference = build_reference(config)
     N, par = _broadcast(config, parameters or {}, model)
+    check_run_size(config, "batch", runs=N)
     n, k, m, r = model.n, model.k, model.m, model.r
     if not r == k == 2:  # the controller's S^T B solve below is the closed-form 2 x 2
         raise InvalidInputError(f"batch: needs a model with r = n - m = 2, got r={r}, n-m={k}")
@@ -113,6 +117,9 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     cond_max = g.singularity_condition_max
     t = Ts * np.arange(K)
     i10 = int(np.argmin(np.abs(t - 10.0)))
+    reaches_10s = K > 1 and t[-1] >= 10.0 - 0.5 * Ts
+    tail_rows = final_second_rows(config.run.control_rate_hz)
+    e1_tail = np.full((tail_rows, N), np.nan)   # |e1| of the last tail_rows rows of each run (a ring)
     zd_all, zd1_all, zd2_all, _, lam_d_all = reference.evaluate(t)
     rhs = model.reduced_rhs
     terms = nominal.reduced_terms
@@ -214,6 +221,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             if kk <= i10:  # a run stopped before 10 s reports its last row, as summarize() of its rows does
                 e1_norm10 = np.where(upd, e1n, e1_norm10)
             e1_norm_last = np.where(upd, e1n, e1_norm_last)
+            e1_tail[kk % tail_rows] = np.where(upd, e1n, e1_tail[kk % tail_rows])
             e1d_norm_last = np.where(upd, e1dn, e1d_norm_last)
             theta_last = np.where(upd, th, theta_last)
             theta_max = np.where(upd, np.maximum(theta_max, th), theta_max)
@@ -247,8 +255,10 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
         s = {
             "scenario": config.scenario, "duration_s": float(config.run.duration),
             "control_rate_hz": float(config.run.control_rate_hz), "samples": int(samples[j]),
-            "e1_norm_initial": float(e1_norm0[j]), "e1_norm_at_10s": float(e1_norm10[j]),
-            "e1_norm_final": float(e1_norm_last[j]), "e1_dot_norm_final": float(e1d_norm_last[j]),
+            "e1_norm_initial": float(e1_norm0[j]),
+            "e1_norm_at_10s": float(e1_norm10[j]) if reaches_10s and samples[j] > i10 else None,
+            "e1_norm_final": float(e1_norm_last[j]),
+            "e1_norm_final_median_1s": float(np.nanmedian(e1_tail[:, j])), "e1_dot_norm_final": float(e1d_norm_last[j]),
             "theta_hat_final": float(theta_last[j]), "theta_hat_max": float(theta_max[j]),
             "tau_max_abs": [float(tau_max[i][j]) for i in range(r)], "e_lambda_max_abs": float(elam_max[j]),
             "constraint_residual_max_abs": float(res_max[j]), "wall_time_s": wall / N,

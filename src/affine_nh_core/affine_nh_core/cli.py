@@ -75,6 +75,7 @@ def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
     from .config import load_config, unused_keys
     from .plant import substeps
+    from .resources import check_run_size
     overrides = parse_overrides(args.set)
     for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
         if getattr(args, option[2:]) is not None and key in overrides:
@@ -101,6 +102,7 @@ def resolve_config(args):
             period = 1.0 / args.rate
             overrides["run.integrator_dt"] = period / substeps(period, base.run.integrator_dt)
     cfg = load_config(config_path, overrides, scenario)
+    check_run_size(cfg, "offline")
     unused = unused_keys(cfg)
     for key in set_keys:
         if key in unused:
@@ -216,7 +218,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"simulate: error: --bag: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
     log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
-        f"(at 10 s {summary['e1_norm_at_10s']:.4g}), theta_hat_max {summary['theta_hat_max']:.4g}, "
+        + (f"(at 10 s {summary['e1_norm_at_10s']:.4g})" if summary['e1_norm_at_10s'] is not None else "")
+        + f", theta_hat_max {summary['theta_hat_max']:.4g}, "
         f"max|tau| {[round(v, 4) for v in summary['tau_max_abs']]}, "
         f"max|constraint residual| {summary['constraint_residual_max_abs']:.3g}")
     log(f"[simulate] wrote into {out_dir}:")
