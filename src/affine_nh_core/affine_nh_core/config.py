@@ -16,6 +16,7 @@ import yaml
 
 from .controller import DEFAULT_SINGULARITY_CONDITION_MAX, ControllerGains
 from .errors import ConfigError, AffineNHError
+from .system_file import check_initial_state, is_system_file, load_system
 
 class _YamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 floats: `1e-4` is a number (YAML 1.1 wants `1.0e-4`
@@ -49,7 +50,7 @@ INPUT_MATRICES = {"boat_on_river": ("paper", "heading"), "wheeled_robot": ("diff
 class PlantConfig:
     """The true (simulated) system and its initial state."""
 
-    system: str = "boat_on_river"        # boat_on_river | wheeled_robot
+    system: str = "boat_on_river"        # boat_on_river | wheeled_robot | file:PATH (a system file, docs/systems.md)
     m: float = 1.0                       # kg, nominal mass of the vehicle
     I: float = 1.0                       # kg m^2, nominal yaw inertia
     m0: float = 0.1                      # kg, unknown payload mass (the uncertainty)
@@ -258,8 +259,9 @@ class RunConfig:
     def validate(self) -> "RunConfig":
         """Check every key; raise ConfigError naming the first offending key. Returns self."""
         p, c, r, run = self.plant, self.controller, self.reference, self.run
-        if p.system not in SYSTEMS:
-            raise ConfigError("plant.system", f"must be one of {SYSTEMS}, got {p.system!r}")
+        file_system = is_system_file(p.system)
+        if p.system not in SYSTEMS and not file_system:
+            raise ConfigError("plant.system", f"must be one of {SYSTEMS} or file:PATH (a system file), got {p.system!r}")
         for key in ("m", "I"):
             if not getattr(p, key) > 0:
                 raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
@@ -270,7 +272,7 @@ class RunConfig:
             raise ConfigError("plant.stream", f"must be one of {STREAMS}, got {p.stream!r}")
         if not p.river_width > 0:
             raise ConfigError("plant.river_width", f"must be > 0, got {p.river_width!r}")
-        if p.input_matrix not in INPUT_MATRICES[p.system]:
+        if not file_system and p.input_matrix not in INPUT_MATRICES[p.system]:
             raise ConfigError("plant.input_matrix",
                               f"must be one of {INPUT_MATRICES[p.system]} for {p.system}, got {p.input_matrix!r}")
         for key in ("wheel_radius", "axle_half_width"):
@@ -278,13 +280,16 @@ class RunConfig:
                 raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
         if p.integrator not in INTEGRATORS:
             raise ConfigError("plant.integrator", f"must be one of {INTEGRATORS}, got {p.integrator!r}")
-        n, m, k = 3, 1, 2  # both built-in systems
+        definition = load_system(p.system) if file_system else None
+        n, m, k = (definition.n, definition.m, definition.n - definition.m) if file_system else (3, 1, 2)
         for key, length in (("q0", n), ("z0", k), ("z_dot0", k)):
             v = getattr(p, key)
             if len(v) != length:
                 raise ConfigError(f"plant.{key}", f"must have {length} components for {p.system}, got {len(v)}: {v}")
+        if file_system:  # z_i = q_j (model.z_from_q) must agree; M, J^T, S and S^T B must be regular at q0
+            _check_file_system_start(self, definition)
         # z2 = theta for both systems: the initial state must agree
-        if abs(p.z0[1] - p.q0[2]) > 1e-12:
+        elif abs(p.z0[1] - p.q0[2]) > 1e-12:
             raise ConfigError("plant.z0", f"z0[1] is the heading and must equal q0[2]={p.q0[2]!r}, got {p.z0[1]!r}")
         # controller
         build_gains(self)  # validated: ConfigError names the gain
@@ -308,8 +313,10 @@ class RunConfig:
         if r.type == "quintic" and not r.t_end > r.t_start:
             raise ConfigError("reference.t_end", f"must be > reference.t_start={r.t_start!r}, got {r.t_end!r}")
         # z2 = theta: the q_d path of eq. (7) must start on the reference's heading, or it never matches z_d
-        heading_d0 = float(build_reference(self).evaluate([0.0])[0][0, 1])
-        if abs(r.q_d0[2] - heading_d0) > 1e-9 * (1.0 + abs(heading_d0)):
+        heading_d0 = float(build_reference(self).evaluate([0.0])[0][0, 1]) if not file_system else 0.0
+        if file_system:
+            _check_file_system_reference(self, definition)
+        elif abs(r.q_d0[2] - heading_d0) > 1e-9 * (1.0 + abs(heading_d0)):
             raise ConfigError("reference.q_d0", f"q_d0[2] is the desired heading and must equal z_d(0)[1]="
                                                 f"{heading_d0!r} of the reference, got {r.q_d0[2]!r}")
         # run
@@ -338,7 +345,13 @@ def unused_keys(cfg: RunConfig) -> dict:
     reference.type paper_sinusoid): a value given for one of them changes nothing."""
     p, r = cfg.plant, cfg.reference
     out = {}
-    if p.system == "boat_on_river":
+    if is_system_file(p.system):  # the system file gives the parameters, true and nominal
+        for key in ("m", "I", "m0", "I0", "stream", "stream_c", "river_width", "input_matrix", "wheel_radius",
+                    "axle_half_width"):
+            out[f"plant.{key}"] = "plant.system=file:... (the system file gives the model)"
+        for key in ("nominal_m", "nominal_I"):
+            out[f"controller.{key}"] = "plant.system=file:... (the system file gives the nominal values)"
+    elif p.system == "boat_on_river":
         for key in ("wheel_radius", "axle_half_width"):
             out[f"plant.{key}"] = f"plant.system={p.system}"
         if p.stream != "parabolic":
@@ -397,6 +410,29 @@ def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario:
     return cfg.validate()
 
 
+def _check_file_system_start(cfg: RunConfig, definition) -> None:
+    """A system file's initial state: z_i = q_j where z_from_q says so, and the model is regular at q0."""
+    p = cfg.plant
+    names = definition.meta["z_names"]
+    for i, j in definition.meta["z_from_q"].items():
+        i = int(i)
+        if abs(p.z0[i] - p.q0[j]) > 1e-12 * (1.0 + abs(p.q0[j])):
+            raise ConfigError("plant.z0", f"z0[{i}] is {names[i]} = q[{j}] and must equal q0[{j}]={p.q0[j]!r}, "
+                                          f"got {p.z0[i]!r}")
+    check_initial_state(definition, p.q0, where="plant.q0", condition_max=cfg.controller.singularity_condition_max)
+
+
+def _check_file_system_reference(cfg: RunConfig, definition) -> None:
+    """The q_d path of eq. (7) must start where the reference puts the z components that are coordinates."""
+    r = cfg.reference
+    z_d0 = build_reference(cfg).evaluate([0.0])[0][0]
+    for i, j in definition.meta["z_from_q"].items():
+        i = int(i)
+        if abs(r.q_d0[j] - z_d0[i]) > 1e-9 * (1.0 + abs(z_d0[i])):
+            raise ConfigError("reference.q_d0", f"q_d0[{j}] is {definition.meta['z_names'][i]} and must equal "
+                                                f"z_d(0)[{i}]={float(z_d0[i])!r} of the reference, got {r.q_d0[j]!r}")
+
+
 # ---- builders ---------------------------------------------------------------------------------
 def _stream(p: PlantConfig):
     from .boat import LinearStream, ParabolicStream, UniformStream
@@ -407,7 +443,9 @@ def _stream(p: PlantConfig):
     return ParabolicStream(p.stream_c, p.river_width)
 
 
-def _model(p: PlantConfig, m: float, I: float, m0: float, I0: float):
+def _model(p: PlantConfig, m: float, I: float, m0: float, I0: float, nominal: bool = False):
+    if is_system_file(p.system):
+        return load_system(p.system).model(nominal=nominal)
     if p.system == "boat_on_river":
         from .boat import BoatOnRiver
         return BoatOnRiver(m=m, I=I, m0=m0, I0=I0, stream=_stream(p), input_matrix=p.input_matrix)
@@ -424,7 +462,7 @@ def build_model(cfg: RunConfig):
 
 def build_nominal_model(cfg: RunConfig):
     """The controller's nominal model: nominal_m, nominal_I, no payload; same kinematics and B."""
-    return _model(cfg.plant, cfg.controller.nominal_m, cfg.controller.nominal_I, 0.0, 0.0)
+    return _model(cfg.plant, cfg.controller.nominal_m, cfg.controller.nominal_I, 0.0, 0.0, nominal=True)
 
 
 def build_plant(cfg: RunConfig, model=None):

@@ -36,3 +36,11 @@ def format_vector(values) -> str:
         return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"
     except (TypeError, ValueError):
         return repr(values)
+
+
+class SystemFileError(ConfigError):
+    """A system file (plant.system: file:PATH) cannot be used: names the file and the entry at fault."""
+
+    def __init__(self, path, entry: str, message: str):
+        super().__init__(f"{path}: {entry}", message)
+        self.path, self.entry = str(path), entry

@@ -1,0 +1,199 @@
+"""System files (affine_nh_core.system_file, symbolic, expressions): the boat and the wheeled robot
+reproduced from their equations, the cache, the safe parser, and every rejection of bad input."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from affine_nh_core import cli, system_file
+from affine_nh_core.boat import BoatOnRiver
+from affine_nh_core.closed_loop import run_closed_loop, summarize
+from affine_nh_core.config import build_model, build_nominal_model, load_config
+from affine_nh_core.errors import SystemFileError
+from affine_nh_core.model import check_model
+from affine_nh_core.system_file import load_system
+from affine_nh_core.wheeled_robot import WheeledMobileRobot
+
+REPO = Path(__file__).resolve().parents[2]
+SYSTEMS = REPO / "config" / "systems"
+BOAT_FILE = SYSTEMS / "boat_on_river.yaml"
+ROBOT_FILE = SYSTEMS / "wheeled_robot.yaml"
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path_factory, monkeypatch):
+    """Each test module run derives into its own cache directory (never the user's)."""
+    monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "system_cache"))
+
+
+MATRICES_Q = ("M", "G", "J", "A", "B", "S", "eta")
+MATRICES_Q_QDOT = ("V", "S_dot", "eta_dot")
+
+
+@pytest.mark.parametrize("path, builtin", [(BOAT_FILE, BoatOnRiver()), (ROBOT_FILE, WheeledMobileRobot())])
+def test_file_reproduces_the_hand_written_model(path, builtin):
+    generated = load_system(path).model()
+    assert (generated.n, generated.m, generated.r) == (builtin.n, builtin.m, builtin.r)
+    assert generated.z_from_q == builtin.z_from_q and generated.z_names == builtin.z_names
+    rng = np.random.default_rng(7)
+    worst = {}
+    for _ in range(100):
+        q, q_dot = rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3)
+        for name in MATRICES_Q:
+            err = np.max(np.abs(getattr(generated, name)(q) - getattr(builtin, name)(q)))
+            worst[name] = max(worst.get(name, 0.0), err)
+        for name in MATRICES_Q_QDOT:
+            err = np.max(np.abs(getattr(generated, name)(q, q_dot) - getattr(builtin, name)(q, q_dot)))
+            worst[name] = max(worst.get(name, 0.0), err)
+    assert max(worst.values()) <= 1e-12, worst
+    assert check_model(generated, [0.3, -0.4, 0.7]).ok
+
+
+def test_paper_run_from_the_file_gives_the_builtin_summary():
+    builtin = load_config(REPO / "config" / "paper.yaml")
+    from_file = load_config(REPO / "config" / "paper.yaml", {"plant.system": f"file:{BOAT_FILE}"})
+    assert build_model(from_file).name == "boat_on_river" and build_nominal_model(from_file).params() == {
+        "mass": 1.0, "inertia": 1.0, "c": 1.0}
+    a, b = summarize(run_closed_loop(builtin), "paper", 0.0), summarize(run_closed_loop(from_file), "paper", 0.0)
+    for key, value in a.items():
+        np.testing.assert_allclose(b[key], value, rtol=0, atol=1e-9, err_msg=key) if not isinstance(value, str) \
+            else None
+    assert a["e1_norm_final"] < 1e-3 * a["e1_norm_initial"]
+
+
+def test_second_load_does_not_import_sympy(tmp_path, monkeypatch):
+    monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path))
+    system_file._LOADED.clear()
+    first = load_system(ROBOT_FILE)
+    assert not first.info.cache_hit and first.info.cache_path.is_file() and first.info.derive_seconds > 0
+    # a new process with sympy made unimportable: the cached text is compiled, sympy is never needed
+    code = ("import sys; sys.modules['sympy'] = None\n"
+            "from affine_nh_core.system_file import load_system\n"
+            f"d = load_system({str(ROBOT_FILE)!r})\n"
+            "print(d.info.cache_hit, d.model().reduced_rhs([0.0, 0.0, 0.3], [1.0, 0.5], [0.2, 0.1]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert proc.returncode == 0, proc.stderr
+    hit, rest = proc.stdout.split(" ", 1)
+    assert hit == "True"
+    assert rest.strip() == str(first.model().reduced_rhs([0.0, 0.0, 0.3], [1.0, 0.5], [0.2, 0.1]))
+
+
+def test_corrupt_or_edited_cache_entry_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path))
+    system_file._LOADED.clear()
+    entry = load_system(BOAT_FILE).info.cache_path
+    good = json.loads(entry.read_text())
+    marker = tmp_path / "pwned"
+    # truncated JSON, then an entry whose text calls something outside the whitelist (with its
+    # source hash recomputed so that only the syntax check can catch it)
+    edited = dict(good)
+    edited["source_scalar"] = good["source_scalar"].replace(
+        "def M(q, p):", f"def M(q, p):\n    open({str(marker)!r}, 'w')", 1)
+    edited["source_sha256"] = system_file._sha256("\0".join((edited["source_scalar"],
+                                                              edited["source_batch"])).encode())
+    for bad_text in (entry.read_text()[:100], json.dumps(edited)):
+        entry.write_text(bad_text)
+        system_file._LOADED.clear()
+        again = load_system(BOAT_FILE)
+        assert not again.info.cache_hit
+        again.model().M([0.0, 0.0, 0.0])
+        assert not marker.exists()
+        assert json.loads(entry.read_text())["source_scalar"] == good["source_scalar"]
+    system_file._LOADED.clear()
+    assert load_system(BOAT_FILE).info.cache_hit
+
+
+def _variant(tmp_path, old, new, name="bad.yaml", base=BOAT_FILE):
+    text = base.read_text()
+    assert old in text, old
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
+CONSTRAINT = "cos(theta)*y_dot - sin(theta)*x_dot = c*x*cos(theta)"
+
+
+@pytest.mark.parametrize("text", [
+    "__import__('os').system('touch PWNED')",
+    "().__class__.__bases__[0].__subclasses__()",
+    "x.real",
+    "(lambda: 1)()",
+    "eval('1')",
+    "sin(theta, key=1)",
+    "[y_dot for y_dot in (1,)]",
+    "'text'",
+    "x ^ 2",
+    "2**10**10",
+])
+def test_expressions_outside_the_whitelist_are_rejected_and_never_run(tmp_path, text, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = _variant(tmp_path, CONSTRAINT, '"' + text + ' = 0"')
+    system_file._LOADED.clear()
+    with pytest.raises(SystemFileError) as info:
+        load_system(path)
+    assert str(path) in str(info.value) and "constraints[0]" in str(info.value)
+    assert not (tmp_path / "PWNED").exists()
+
+
+BAD_INPUTS = {
+    "malformed expression": (CONSTRAINT, "cos(theta*y_dot = c", "constraints[0]: malformed expression"),
+    "unknown symbol": ("kinetic_energy: mass/2", "kinetic_energy: mas/2", "kinetic_energy: unknown symbol 'mas'"),
+    "parameter without value": ("c:       {value: 1.0, unit: 1/s,", "c:       {unit: 1/s,",
+                                "parameters.c.value: has no value"),
+    "wrong dimensions": ("  - [sin(theta), 0]\n  - [0, 1]\nz:", "  - [0, 1]\nz:", "input_matrix: must have 3 rows"),
+    "constraint not affine": (CONSTRAINT, "cos(theta)*y_dot**2 - sin(theta)*x_dot = c*x*cos(theta)",
+                              "constraints[0]: is not affine in the velocities"),
+    "M not positive definite": ("inertia/2 * theta_dot**2", "inertia/2 * theta_dot**2 * (theta - 1)",
+                                "kinetic_energy/mass_matrix: M is not symmetric positive definite at plant.q0"),
+    "J^T rank < m": (CONSTRAINT, "x*cos(theta)*y_dot - x*sin(theta)*x_dot = c*x**2*cos(theta)",
+                     "constraints: J^T has rank 0 < m = 1 at plant.q0"),
+    "S^T B singular": ("  - [cos(theta), 0]\n  - [sin(theta), 0]\n  - [0, 1]\nz:",
+                       "  - [cos(theta), 0]\n  - [-sin(theta), 0]\n  - [0, 1]\nz:",
+                       "input_matrix: S^T B is singular at plant.q0"),
+    "S does not span": ("    - [sin(theta), 0]\n    - [cos(theta), 0]\n    - [0, 1]",
+                        "    - [sin(theta), sin(theta)]\n    - [cos(theta), cos(theta)]\n    - [0, 0]",
+                        "z: S has rank 1 < n - m = 2 everywhere"),
+    "S not in the null space": ("    - [sin(theta), 0]\n    - [cos(theta), 0]", "    - [cos(theta), 0]\n    - [sin(theta), 0]",
+                                "z.S: J^T S is not zero"),
+    "coordinates do not span": ("  S:\n    - [sin(theta), 0]\n    - [cos(theta), 0]\n    - [0, 1]",
+                                "  coordinates: [y, x]", "z.coordinates: the velocities of ['theta'] cannot be solved"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_system_file_exits_2_naming_file_and_entry(tmp_path, capsys, case):
+    old, new, message = BAD_INPUTS[case]
+    path = _variant(tmp_path, old, new)
+    system_file._LOADED.clear()
+    code = cli.main(["--config", str(REPO / "config" / "paper.yaml"), "--set", f"plant.system=file:{path}",
+                     "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count("\n") == 1 and f"{path}: {message}" in err, err
+
+
+def test_simulate_sh_rejects_a_bad_system_file(tmp_path):
+    path = _variant(tmp_path, CONSTRAINT, "\"__import__('os').system('touch PWNED') = 0\"")
+    proc = subprocess.run(["bash", str(REPO / "scripts" / "simulate.sh"), "--set", f"plant.system=file:{path}",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path, env={k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"})
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and f"{path}: constraints[0]: attribute access ('.') is not allowed" in \
+        proc.stderr
+    assert not (tmp_path / "PWNED").exists()
+
+
+def test_missing_system_file_is_bad_input():
+    with pytest.raises(SystemFileError, match="cannot read the system file"):
+        load_config(REPO / "config" / "paper.yaml", {"plant.system": "file:/nonexistent/system.yaml"})
+
+
+def test_builtin_keys_have_no_effect_with_a_system_file(capsys, tmp_path):
+    code = cli.main(["--set", f"plant.system=file:{BOAT_FILE}", "--set", "plant.m0=0.5", "--out", str(tmp_path)])
+    assert code == 2 and "plant.m0: has no effect with plant.system=file:" in capsys.readouterr().err
