@@ -197,3 +197,62 @@ def test_missing_system_file_is_bad_input():
 def test_builtin_keys_have_no_effect_with_a_system_file(capsys, tmp_path):
     code = cli.main(["--set", f"plant.system=file:{BOAT_FILE}", "--set", "plant.m0=0.5", "--out", str(tmp_path)])
     assert code == 2 and "plant.m0: has no effect with plant.system=file:" in capsys.readouterr().err
+
+
+SLED_FILE = SYSTEMS / "sled_on_conveyor.yaml"
+SLED_CONFIG = REPO / "config" / "sled_on_conveyor.yaml"
+
+
+def test_sled_on_conveyor_model_identities():
+    model = build_model(load_config(SLED_CONFIG))
+    assert (model.n, model.m, model.r, model.z_from_q) == (3, 1, 2, {1: 2})
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        report = check_model(model, rng.uniform(-2, 2, 3))
+        assert report.ok, report.message
+    # the belt makes the constraint affine: A = v sin(theta) is not zero
+    assert model.A([0.0, 0.0, 0.4])[0] == pytest.approx(0.5 * np.sin(0.4))
+
+
+@pytest.mark.parametrize("z_choice", ["  null_space: true", "  coordinates: [x, theta]"])
+def test_sled_with_derived_S_and_minimum_norm_eta(tmp_path, z_choice):
+    """The same sled with S computed (null-space basis, or from chosen coordinates) and eta left to
+    the derivation: the identities still hold, and eta is the minimum-norm (or coordinate) solution."""
+    text = SLED_FILE.read_text()
+    start, end = text.index("  S:\n"), text.index("eta: [v, 0, 0]")
+    path = tmp_path / "sled_derived.yaml"
+    path.write_text(text[:start] + z_choice + "\n" + text[end:].split("\n", 1)[1])
+    model = load_system(path).model()
+    q = [0.1, -0.2, 0.4]
+    assert check_model(model, q).ok, check_model(model, q).message
+    J, A, eta = model.J(q), model.A(q), model.eta(q)
+    if "null_space" in z_choice:
+        np.testing.assert_allclose(eta, J @ np.linalg.solve(J.T @ J, A), atol=1e-14)
+    else:
+        assert model.z_from_q == {0: 0, 1: 2} and eta[0] == eta[2] == 0.0
+
+
+def test_sled_on_conveyor_closed_loop_converges():
+    cfg = load_config(SLED_CONFIG)
+    ts = run_closed_loop(cfg)
+    assert ts.meta["system"] == "sled_on_conveyor" and ts.meta["input_names"] == ["thrust", "yaw_moment"]
+    assert ts.e1_norm[-1] < 1e-3 * ts.e1_norm[0]
+    assert np.max(np.abs(ts.constraint_residual)) < 1e-9
+
+
+def test_batch_varies_the_parameters_of_a_system_file(tmp_path):
+    from affine_nh_core.batch import run_batch
+    cfg = load_config(SLED_CONFIG, {"run.duration": 2.0})
+    batch = run_batch(cfg, {"mass": [2.3, 2.6], "v": [0.5, 0.8]})
+    variant = _variant(tmp_path, "mass:    {value: 2.3", "mass:    {value: 2.6", "sled_b.yaml", SLED_FILE)
+    variant.write_text(variant.read_text().replace("v:       {value: 0.5", "v:       {value: 0.8"))
+    singles = [cfg, load_config(SLED_CONFIG, {"run.duration": 2.0, "plant.system": f"file:{variant}"})]
+    for run, single in zip(batch, singles):
+        expected = summarize(run_closed_loop(single), cfg.scenario, 0.0)
+        assert run["error"] is None
+        for key in ("e1_norm_final", "theta_hat_final", "tau_max_abs", "e_lambda_max_abs"):
+            np.testing.assert_allclose(run[key], expected[key], rtol=1e-9, atol=1e-12, err_msg=key)
+        assert run["constraint_residual_max_abs"] < 1e-9
+    assert batch[1]["parameters"]["v"] == 0.8
+    with pytest.raises(Exception, match="unknown key 'm0'"):
+        run_batch(cfg, {"m0": [0.1]})

@@ -17,6 +17,7 @@ from .config import RunConfig, build_gains, build_model, build_nominal_model, bu
 from .errors import InvalidInputError, format_vector
 from .controller import integrals_step
 from .plant import check_z_from_q, rk4_substeps, substeps
+from .system_file import GeneratedModel
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0")
 
@@ -45,11 +46,18 @@ def sample_parameters(config: RunConfig, n_runs: int, ranges: Mapping[str, tuple
     return out
 
 
+def _file_parameters(model) -> dict:
+    """The physical parameters of a system-file model (true values), {} for a built-in model."""
+    return model.params() if isinstance(model, GeneratedModel) else {}
+
+
 def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -> tuple:
     sizes = {}
+    file_params = _file_parameters(model)
+    known = ("q0", "z0", "z_dot0") + tuple(file_params) if file_params else BATCH_PARAMETERS
     for key, value in parameters.items():
-        if key not in BATCH_PARAMETERS:
-            raise InvalidInputError(f"parameters: unknown key {key!r} (known: {BATCH_PARAMETERS})")
+        if key not in known:
+            raise InvalidInputError(f"parameters: unknown key {key!r} (known: {known})")
         arr = np.asarray(value, float)
         if not np.all(np.isfinite(arr)):
             raise InvalidInputError(f"parameters.{key}: non-finite values")
@@ -58,6 +66,8 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
     p = config.plant
     dims = {"m0": (), "I0": (), "q0": (model.n,), "z0": (model.k,), "z_dot0": (model.k,)}
     base = {"m0": p.m0, "I0": p.I0, "q0": p.q0, "z0": p.z0, "z_dot0": p.z_dot0}
+    dims.update({name: () for name in file_params})   # a system file's parameters vary by name
+    base.update(file_params)
     out = {}
     for key, shape in dims.items():
         arr = np.asarray(parameters.get(key, base[key]), float)
@@ -87,6 +97,8 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
         raise InvalidInputError(f"batch: needs a model with r = n - m = 2, got r={r}, n-m={k}")
     pc, g = config.plant, config.controller
     p_true = {"mass": pc.m + par["m0"], "inertia": pc.I + par["I0"]}
+    if _file_parameters(model):
+        p_true = {name: par[name] for name in _file_parameters(model)}
     Ts = config.control_period
     K = config.samples
     n_sub = substeps(Ts, config.run.integrator_dt)
@@ -125,7 +137,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             # 1. plant outputs at t_k (multiplier with the held tau)
             q_dot, z_ddot = rhs(q, zd, tau, np, p_true)
             lam = mult(q, zd, z_ddot, tau, np, p_true)
-            res = resid(q, q_dot, np)
+            res = resid(q, q_dot, np, p_true)
             # 2. controller, eq. (11)-(13), (19), Remark 4, (15) projected
             zdk, zd1k, zd2k, lamdk = zd_all[kk], zd1_all[kk], zd2_all[kk], lam_d_all[kk]
             e1 = [zdk[i] - z[i] for i in range(k)]
@@ -198,8 +210,9 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
         }
         assert tuple(s) == SUMMARY_KEYS
         s["run"] = j
+        keys = ("q0", "z0", "z_dot0") + tuple(_file_parameters(model)) if _file_parameters(model) else BATCH_PARAMETERS
         s["parameters"] = {key: (float(par[key][j]) if par[key].ndim == 1 else par[key][j].tolist())
-                           for key in BATCH_PARAMETERS}
+                           for key in keys}
         s["error"] = errors[j]
         out.append(s)
     return out

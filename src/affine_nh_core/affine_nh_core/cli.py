@@ -182,7 +182,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     log(f"[simulate] scenario {cfg.scenario}" + (f" from {config_path}" if config_path else "")
         + f": {cfg.run.duration:g} s at {cfg.run.control_rate_hz:g} Hz ({cfg.samples} samples), "
-          f"plant {cfg.plant.system} ({cfg.plant.input_matrix} B, {cfg.plant.integrator} dt={cfg.run.integrator_dt:g} s)")
+          f"plant {cfg.plant.system} ("
+        + ("" if cfg.plant.system.startswith("file:") else f"{cfg.plant.input_matrix} B, ")
+        + f"{cfg.plant.integrator} dt={cfg.run.integrator_dt:g} s)")
     t0 = time.perf_counter()
     try:
         ts = run_closed_loop(cfg, progress=_Progress(enabled=not args.quiet))
