@@ -1,0 +1,63 @@
+"""A system file through the node suite: the sled on a conveyor (config/sled_on_conveyor.yaml, a
+system the nodes know only from its file) run lock-step over real DDS equals its offline run."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("affine_nh_msgs.msg")
+
+from affine_nh_core.closed_loop import run_closed_loop  # noqa: E402
+from affine_nh_core.config import load_config  # noqa: E402
+from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from nodes_probe import NS, Probe  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO_CONFIG = "config/sled_on_conveyor.yaml"
+DURATION = "1.5"
+
+
+def _k(stamp, rate: float) -> int:
+    return round((stamp.sec * 1_000_000_000 + stamp.nanosec) * 1e-9 * rate)
+
+
+def test_lockstep_run_of_a_system_file_equals_offline(ros_process, tmp_path, monkeypatch):
+    monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path / "cache"))   # the nodes derive (or share) it here
+    config = load_config(REPO_CONFIG, {"run.duration": float(DURATION)})
+    offline = run_closed_loop(config)
+    K, rate = config.samples, config.run.control_rate_hz
+    args = ("-p", f"config_file:={REPO_CONFIG}", "-p", f"run.duration:={DURATION}", "-p", "mode:=lockstep")
+    with Probe() as probe:
+        probe.record(f"{NS}/control_input", ControlInput)
+        probe.record(f"{NS}/controller_status", ControllerStatus)
+        probe.record(f"{NS}/state", ConstrainedState)
+        # wait_for_recorder: the plant starts once a recorder's readers of state, pose, odom, /clock match
+        probe.record(f"{NS}/pose", PoseStamped)
+        probe.record(f"{NS}/odom", Odometry)
+        probe.record("/clock", Clock)
+        ros_process("affine_nh_controller", "controller_node", "--ros-args", *args)
+        ros_process("affine_nh_controller", "trajectory_node", "--ros-args", *args)
+        probe.wait_for_publisher(f"{NS}/control_input")
+        probe.wait_for_publisher(f"{NS}/reference")
+        time.sleep(1.0)
+        plant = ros_process("affine_nh_sim", "plant_node", "--ros-args", *args, "-p", "wait_for_recorder:=true")
+        assert plant.wait(timeout=240) == 0, plant.describe()
+        probe.wait_for(lambda: probe.count(f"{NS}/controller_status") >= K and probe.count(f"{NS}/state") >= K,
+                       10.0, "the last messages")
+        controls, states = probe.messages(f"{NS}/control_input"), probe.messages(f"{NS}/state")
+    tau = {_k(m.state_stamp, rate): np.array(m.tau) for m in controls}
+    q = {_k(m.header.stamp, rate): np.array(m.q) for m in states}
+    assert sorted(tau) == list(range(K)) and sorted(q) == list(range(K))
+    assert {m.system for m in states} == {"sled_on_conveyor"}
+    tau_err = np.max(np.abs(np.array([tau[k] for k in range(K)]) - offline.tau))
+    q_err = np.max(np.abs(np.array([q[k] for k in range(K)]) - offline.q))
+    print(f"\nsled lock-step: max |tau_ros - tau_offline| = {tau_err:.3g}, max |q_ros - q_offline| = {q_err:.3g}")
+    assert tau_err <= 1e-9 and q_err <= 1e-9
+    assert np.max(np.abs([m.constraint_residual for m in states])) < 1e-9
