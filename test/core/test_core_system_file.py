@@ -256,3 +256,20 @@ def test_batch_varies_the_parameters_of_a_system_file(tmp_path):
     assert batch[1]["parameters"]["v"] == 0.8
     with pytest.raises(Exception, match="unknown key 'm0'"):
         run_batch(cfg, {"m0": [0.1]})
+
+
+def test_bag_and_analysis_of_a_system_file_run(tmp_path, monkeypatch, capsys):
+    """simulate --bag of the sled, then the bag analysis from another directory: the same summary and
+    the paper's figures, labelled with the file's names."""
+    analysis = pytest.importorskip("affine_nh_bag.analysis")
+    out = tmp_path / "run"
+    assert cli.main(["--config", str(SLED_CONFIG), "--duration", "1", "--out", str(out), "--bag", "--quiet"]) == 0
+    monkeypatch.chdir(tmp_path)
+    result = analysis.analyze([out / "bag"], tmp_path / "analysis", log=lambda *a: None)
+    offline = json.loads((out / "summary.json").read_text())
+    got = result["summaries"][0]
+    assert got["scenario"] == "sled_on_conveyor"
+    for key in ("e1_norm_final", "theta_hat_final", "tau_max_abs", "constraint_residual_max_abs"):
+        np.testing.assert_allclose(got[key], offline[key], rtol=1e-12, atol=1e-15, err_msg=key)
+    for name in ("fig2_e1", "fig5_tau", "trajectory"):
+        assert result["paths"][name].is_file()

@@ -220,7 +220,7 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
 def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
-    from affine_nh_core.config import build_model, load_config
+    from affine_nh_core.config import SCENARIOS, build_model, load_config
     from affine_nh_core.plots import plot_paper_figures, plot_trajectory
 
     out_dir = Path(out_dir)
@@ -237,8 +237,10 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
         config_path = out_dir / 'config_from_bag.yaml'
         config_path.write_text(first_info['config'])
-    cfg = load_config(config_path, scenario=scenario or first_info.get('scenario') or
-                      (None if config_path else 'paper'))
+    # the bag's scenario is a name only (a run from its own file, e.g. config/sled_on_conveyor.yaml, is
+    # named after the file): it selects built-in values only when it is a named scenario
+    recorded = first_info.get('scenario') if first_info.get('scenario') in SCENARIOS else None
+    cfg = load_config(config_path, scenario=scenario or recorded or (None if config_path else 'paper'))
     model = build_model(cfg)
     paths: dict[str, Path] = {}
     labels = labels or ([None] if len(bags) == 1 else [Path(b).name for b in bags])
