@@ -6,6 +6,8 @@
    The two trajectories must agree (asserted).
 2. A batch of N runs with affine_nh_core.batch.run_batch, in runs*steps/s, against the baseline's
    steps/s.
+3. The boat generated from its system file against the hand-written boat (paper run), and the cold
+   and cached load times of the file.
 """
 from __future__ import annotations
 
@@ -115,6 +117,47 @@ def baseline_run(cfg):
     return {key: np.array(v) for key, v in rows.items()}
 
 
+def bench_system_file(repeat: int) -> float:
+    """The boat from config/systems/boat_on_river.yaml against the hand-written boat (same paper run,
+    same process), and the cold (sympy) and cached load times of the file; returns the time ratio."""
+    import tempfile
+    from affine_nh_core import system_file
+    path = os.path.join(HERE, "..", "config", "systems", "boat_on_river.yaml")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["AFFINE_NH_CACHE_DIR"] = cache
+        system_file._LOADED.clear()
+        t0 = time.perf_counter()
+        system_file.load_system(path)
+        cold = time.perf_counter() - t0
+        cached = []
+        for _ in range(5):
+            system_file._LOADED.clear()       # the in-process table too: read, check and compile the entry
+            t0 = time.perf_counter()
+            hit = system_file.load_system(path).info.cache_hit
+            cached.append(time.perf_counter() - t0)
+        hand = load_config(scenario="paper")
+        generated = load_config(scenario="paper", overrides={"plant.system": f"file:{path}"})
+        t_hand, t_gen = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            a = run_closed_loop(hand)
+            t_hand.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            b = run_closed_loop(generated)
+            t_gen.append(time.perf_counter() - t0)
+        del os.environ["AFFINE_NH_CACHE_DIR"]
+    th, tg = min(t_hand), min(t_gen)
+    ratio = tg / th
+    print(f"[bench_core] system file config/systems/boat_on_river.yaml (paper run, best of {repeat})")
+    print(f"  hand-written boat (boat.py)    : {th:8.3f} s")
+    print(f"  generated boat (system file)   : {tg:8.3f} s   ratio {ratio:.2f} x   (target <= 1.5 x: "
+          f"{'met' if ratio <= 1.5 else 'MISSED'}); max |tau difference| {np.max(np.abs(a.tau - b.tau)):.1e}")
+    print(f"  load, cold (derive with sympy, incl. its import): {cold:8.3f} s")
+    print(f"  load, cached (cache hit: {hit})           : {min(cached) * 1e3:8.2f} ms   (cold / cached "
+          f"{cold / min(cached):.0f} x)")
+    return ratio
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2, help="timed repetitions of each single run (best is kept)")
@@ -170,6 +213,9 @@ def main(argv=None) -> int:
     print(f"  affine_nh_core.batch.run_batch: {tbatch:8.3f} s   ({thr_batch:12.0f} runs*steps/s), {failed} runs stopped")
     print(f"  baseline (per-step numpy)     :              ({thr_base:12.0f} runs*steps/s)")
     print(f"  throughput ratio              : {ratio2:8.1f} x   (target >= 200 x: {'met' if ratio2 >= 200 else 'MISSED'})")
+    ratio3 = bench_system_file(args.repeat)
+    if args.strict and ratio3 > 1.5:
+        return 1
     ok = ratio1 >= 5 and ratio2 >= 200
     if args.strict and not ok:
         return 1

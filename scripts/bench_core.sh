@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Benchmark of affine_nh_core (not a test): the paper scenario (20 s at 1 kHz) against a per-step
 # numpy baseline of the same loop, and the throughput of a batch of 1000 runs, measured in the
-# same run and printed as ratios (targets: >= 5x and >= 200x).
+# same run and printed as ratios (targets: >= 5x and >= 200x); then the boat generated from its system
+# file against the hand-written boat (target <= 1.5x) and the cold and cached load times of the file.
 #   scripts/bench_core.sh [--repeat N] [--batch-runs N] [--batch-duration S] [--strict]
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
