@@ -273,3 +273,23 @@ def test_bag_and_analysis_of_a_system_file_run(tmp_path, monkeypatch, capsys):
         np.testing.assert_allclose(got[key], offline[key], rtol=1e-12, atol=1e-15, err_msg=key)
     for name in ("fig2_e1", "fig5_tau", "trajectory"):
         assert result["paths"][name].is_file()
+
+
+def test_other_n_and_m_rolling_disk(tmp_path):
+    """n = 4, m = 2 (test/systems/rolling_disk_on_conveyor.yaml, z from chosen coordinates): the
+    identities, the offline loop, the figures and a batch all take the other sizes."""
+    from affine_nh_core.batch import run_batch
+    from affine_nh_core.plots import plot_paper_figures, plot_trajectory
+    cfg = load_config(REPO / "test" / "systems" / "rolling_disk.yaml")
+    model = build_model(cfg)
+    assert (model.n, model.m, model.r, model.z_from_q) == (4, 2, 2, {0: 3, 1: 2})
+    assert check_model(model, [0.1, 0.2, 0.3, 0.4]).ok
+    ts = run_closed_loop(cfg)
+    assert ts.q.shape == (cfg.samples, 4) and ts.multiplier.shape == (cfg.samples, 2)
+    assert ts.e1_norm[-1] < 1e-3 * ts.e1_norm[0] and np.max(np.abs(ts.constraint_residual)) < 1e-9
+    assert all(path.is_file() for path in plot_paper_figures(ts, out_dir=tmp_path))
+    assert plot_trajectory(ts, tmp_path / "trajectory.png").is_file()
+    short = load_config(REPO / "test" / "systems" / "rolling_disk.yaml", {"run.duration": 1.0})
+    run = run_batch(short, {"v": [0.4]})[0]
+    expected = summarize(run_closed_loop(short), short.scenario, 0.0)
+    np.testing.assert_allclose(run["e1_norm_final"], expected["e1_norm_final"], rtol=1e-9)

@@ -1,5 +1,6 @@
-"""A system file through the node suite: the sled on a conveyor (config/sled_on_conveyor.yaml, a
-system the nodes know only from its file) run lock-step over real DDS equals its offline run."""
+"""System files through the node suite: the sled on a conveyor (config/sled_on_conveyor.yaml, a system
+the nodes know only from its file) and a rolling disk with other n and m (n = 4, m = 2, two
+multipliers; test/systems/) run lock-step over real DDS each equal their offline run."""
 from __future__ import annotations
 
 import time
@@ -20,15 +21,17 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-REPO_CONFIG = "config/sled_on_conveyor.yaml"
-DURATION = "1.5"
+SYSTEMS = [("config/sled_on_conveyor.yaml", "1.5", "sled_on_conveyor"),
+           ("test/systems/rolling_disk.yaml", "1.0", "rolling_disk_on_conveyor")]
 
 
 def _k(stamp, rate: float) -> int:
     return round((stamp.sec * 1_000_000_000 + stamp.nanosec) * 1e-9 * rate)
 
 
-def test_lockstep_run_of_a_system_file_equals_offline(ros_process, tmp_path, monkeypatch):
+@pytest.mark.parametrize("REPO_CONFIG, DURATION, name", SYSTEMS, ids=[s[2] for s in SYSTEMS])
+def test_lockstep_run_of_a_system_file_equals_offline(ros_process, tmp_path, monkeypatch, REPO_CONFIG, DURATION,
+                                                      name):
     monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path / "cache"))   # the nodes derive (or share) it here
     config = load_config(REPO_CONFIG, {"run.duration": float(DURATION)})
     offline = run_closed_loop(config)
@@ -55,9 +58,11 @@ def test_lockstep_run_of_a_system_file_equals_offline(ros_process, tmp_path, mon
     tau = {_k(m.state_stamp, rate): np.array(m.tau) for m in controls}
     q = {_k(m.header.stamp, rate): np.array(m.q) for m in states}
     assert sorted(tau) == list(range(K)) and sorted(q) == list(range(K))
-    assert {m.system for m in states} == {"sled_on_conveyor"}
+    assert {m.system for m in states} == {name}
+    assert {len(m.q) for m in states} == {offline.q.shape[1]} and {len(m.multiplier) for m in states} == {
+        offline.multiplier.shape[1]}
     tau_err = np.max(np.abs(np.array([tau[k] for k in range(K)]) - offline.tau))
     q_err = np.max(np.abs(np.array([q[k] for k in range(K)]) - offline.q))
-    print(f"\nsled lock-step: max |tau_ros - tau_offline| = {tau_err:.3g}, max |q_ros - q_offline| = {q_err:.3g}")
+    print(f"\n{name} lock-step: max |tau_ros - tau_offline| = {tau_err:.3g}, max |q_ros - q_offline| = {q_err:.3g}")
     assert tau_err <= 1e-9 and q_err <= 1e-9
     assert np.max(np.abs([m.constraint_residual for m in states])) < 1e-9
