@@ -293,3 +293,19 @@ def test_other_n_and_m_rolling_disk(tmp_path):
     run = run_batch(short, {"v": [0.4]})[0]
     expected = summarize(run_closed_loop(short), short.scenario, 0.0)
     np.testing.assert_allclose(run["e1_norm_final"], expected["e1_norm_final"], rtol=1e-9)
+
+
+def test_three_inputs_offline_and_batch():
+    """r = n - m = 3 (test/systems/sled_with_heave.yaml): the controller and the batch solve the 3 x 3
+    S^T B; batch run 0 equals the single run, and a varied parameter changes the run."""
+    from affine_nh_core.batch import run_batch
+    cfg = load_config(REPO / "test" / "systems" / "sled_with_heave_run.yaml", {"run.duration": 2.0})
+    model = build_model(cfg)
+    assert (model.n, model.m, model.r) == (4, 1, 3) and check_model(model, [0.1, 0.2, 0.3, 0.4]).ok
+    single = summarize(run_closed_loop(cfg), cfg.scenario, 0.0)
+    batch = run_batch(cfg, {"mh": [0.6, 0.7]})
+    assert batch[0]["error"] is None and len(batch[0]["tau_max_abs"]) == 3
+    for key in ("e1_norm_final", "theta_hat_final", "tau_max_abs", "constraint_residual_max_abs"):
+        np.testing.assert_allclose(batch[0][key], single[key], rtol=1e-9, atol=1e-15, err_msg=key)
+    assert batch[1]["e1_norm_final"] != batch[0]["e1_norm_final"]
+    assert single["e1_norm_final"] < 0.2 * single["e1_norm_initial"]

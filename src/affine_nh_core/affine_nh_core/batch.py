@@ -83,6 +83,28 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
     return N, out
 
 
+def _solve_runs(B1, rhs, N: int, cond_max: float):
+    """cond(S^T B) and tau = (S^T B)^-1 rhs for each run, k x k (k != 2); a run whose S^T B is
+    singular gets cond = inf (and is stopped by the caller)."""
+    k = len(rhs)
+    mats = np.empty((N, k, k))
+    for i in range(k):
+        for j in range(k):
+            mats[:, i, j] = B1[i][j]
+    vec = np.empty((N, k))
+    for i in range(k):
+        vec[:, i] = rhs[i]
+    with np.errstate(all="ignore"):
+        finite = np.all(np.isfinite(mats), axis=(1, 2))
+        cond = np.full(N, np.inf)
+        cond[finite] = np.linalg.cond(mats[finite])
+    ok = cond <= cond_max
+    mats[~ok] = np.eye(k)
+    tau = np.linalg.solve(mats, vec[:, :, None])[:, :, 0]
+    tau[~ok] = np.nan
+    return cond, [tau[:, i] for i in range(k)]
+
+
 def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = None,
               progress: Callable[[int, int], None] | None = None) -> list:
     """Run N closed loops at once; returns N summaries (see the module docstring)."""
@@ -93,8 +115,8 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     reference = build_reference(config)
     N, par = _broadcast(config, parameters or {}, model)
     n, k, m, r = model.n, model.k, model.m, model.r
-    if not r == k == 2:  # the controller's S^T B solve below is the closed-form 2 x 2
-        raise InvalidInputError(f"batch: needs a model with r = n - m = 2, got r={r}, n-m={k}")
+    if not r == k:  # the controller inverts S^T B
+        raise InvalidInputError(f"batch: needs a model with r = n - m, got r={r}, n-m={k}")
     pc, g = config.plant, config.controller
     p_true = {"mass": pc.m + par["m0"], "inertia": pc.I + par["I0"]}
     if _file_parameters(model):
@@ -148,12 +170,15 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             M1, V1, G1, B1 = terms(q, q_dot, np)
             rhs_c = [sum(M1[i][j] * zd2k[j] + V1[i][j] * zd1k[j] for j in range(k)) + G1[i] + mu_new[i]
                      for i in range(k)]
-            b11, b12, b21, b22 = B1[0][0], B1[0][1], B1[1][0], B1[1][1]
-            det = b11 * b22 - b12 * b21
-            fro2 = b11 * b11 + b12 * b12 + b21 * b21 + b22 * b22
-            root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
-            cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
-            tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+            if k == 2:
+                b11, b12, b21, b22 = B1[0][0], B1[0][1], B1[1][0], B1[1][1]
+                det = b11 * b22 - b12 * b21
+                fro2 = b11 * b11 + b12 * b12 + b21 * b21 + b22 * b22
+                root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
+                cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
+                tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+            else:
+                cond, tau_new = _solve_runs(B1, rhs_c, N, cond_max)
             finite = np.ones(N, dtype=bool)  # as in the single run: state, q', lambda and tau all finite
             for v in (*tau_new, *q, *z, *zd, *q_dot, *lam):
                 finite &= np.isfinite(v)
