@@ -309,3 +309,32 @@ def test_three_inputs_offline_and_batch():
         np.testing.assert_allclose(batch[0][key], single[key], rtol=1e-9, atol=1e-15, err_msg=key)
     assert batch[1]["e1_norm_final"] != batch[0]["e1_norm_final"]
     assert single["e1_norm_final"] < 0.2 * single["e1_norm_initial"]
+
+
+def test_pose_coordinates_of_a_system_file(tmp_path):
+    """Coordinates not named x, y: the file's pose entry says which are the planar pose (for the
+    plant's PoseStamped/Odometry and the trajectory plot); a pose naming no coordinate is rejected."""
+    from affine_nh_core.plots import plot_trajectory
+    base = REPO / "test" / "systems" / "rolling_disk_on_conveyor.yaml"
+    text = base.read_text().replace("{name: x,", "{name: px,").replace("{name: y,", "{name: py,")
+    text = text.replace("x_dot", "px_dot").replace("y_dot", "py_dot").replace("sin(alpha)*y", "sin(alpha)*py")
+    path = tmp_path / "disk_renamed.yaml"
+    path.write_text(text + "pose: {x: px, y: py, heading: theta}\n")
+    cfg = load_config(REPO / "test" / "systems" / "rolling_disk.yaml", {"plant.system": f"file:{path}",
+                                                                          "run.duration": 0.5})
+    model = build_model(cfg)
+    assert model.pose_coordinates == ("px", "py", "theta")
+    ts = run_closed_loop(cfg)
+    assert ts.meta["pose_coordinates"] == ["px", "py", "theta"]
+    assert plot_trajectory(ts, tmp_path / "trajectory.png").is_file()
+    conversions = pytest.importorskip("affine_nh_controller.conversions")
+    assert conversions.planar_pose_indices(model) == (0, 1, 2)
+    no_pose = tmp_path / "disk_no_pose.yaml"
+    no_pose.write_text(text)
+    assert load_system(no_pose).model().pose_coordinates is None
+    with pytest.raises(Exception, match=r"have no 'x' and 'y' to publish a pose from \(a system file names them"):
+        conversions.planar_pose_indices(load_system(no_pose).model())
+    bad = tmp_path / "disk_bad_pose.yaml"
+    bad.write_text(text + "pose: {x: px, y: z}\n")
+    with pytest.raises(SystemFileError, match=r"pose.y: must name a coordinate"):
+        load_system(bad)

@@ -248,7 +248,8 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     for label, rows in zip(labels, all_rows):
         ts = rows.timeseries
         for key, value in (('coordinate_names', list(model.coordinate_names)),
-                           ('z_names', list(model.z_names)), ('input_names', list(model.input_names))):
+                           ('z_names', list(model.z_names)), ('input_names', list(model.input_names)),
+                           ('pose_coordinates', list(getattr(model, 'pose_coordinates', None) or []))):
             ts.meta.setdefault(key, value)
         runs.append(ts)
     named = runs if len(runs) == 1 else list(zip(labels, runs))

@@ -170,9 +170,13 @@ def planar_pose_indices(model: ConstrainedModel) -> tuple[int, int, int | None]:
     For the boat (q = [y, x, theta]) this gives (1, 0, 2); for the wheeled robot (0, 1, 2).
     """
     names = tuple(model.coordinate_names)
+    pose = getattr(model, "pose_coordinates", None)  # a system file's pose entry
+    if pose:
+        return names.index(pose[0]), names.index(pose[1]), (names.index(pose[2]) if pose[2] else None)
     if "x" not in names or "y" not in names:
         raise InvalidInputError(
-            f"model {model.name}: coordinate_names {names} have no 'x' and 'y' to publish a pose from")
+            f"model {model.name}: coordinate_names {names} have no 'x' and 'y' to publish a pose from "
+            "(a system file names them with pose: {x: ..., y: ..., heading: ...})")
     heading = next((names.index(h) for h in HEADING_NAMES if h in names), None)
     return names.index("x"), names.index("y"), heading
 

@@ -194,7 +194,9 @@ def _assemble(model, reference, t, zd, lam_d, q_d0, blocks):
         multiplier=lam, multiplier_error=e_lam, constraint_residual=res, q_dot=q_dot, z_dot=z_dot,
         e2=e2, mu=mu, multiplier_command=lam_c, multiplier_d=lam_d,
         meta={"system": model.name, "coordinate_names": list(model.coordinate_names),
-              "z_names": list(model.z_names), "input_names": list(model.input_names), "model": model.describe()})
+              "z_names": list(model.z_names), "input_names": list(model.input_names), "model": model.describe(),
+              **({"pose_coordinates": list(model.pose_coordinates)} if getattr(model, "pose_coordinates", None)
+                 else {})})
 
 
 def run_closed_loop(config, progress: ProgressCallback | None = None) -> Timeseries:

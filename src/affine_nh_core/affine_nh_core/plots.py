@@ -155,6 +155,14 @@ def plot_paper_figures(runs, labels: Sequence[str] | None = None, out_dir=".") -
             plot_theta_hat_e_lambda(runs, out_dir / FIGURE_FILES[2]), plot_tau(runs, out_dir / FIGURE_FILES[3])]
 
 
+def _plane_indices(names: list, pose=None) -> tuple:
+    """Columns of q drawn in the plane: the model's pose coordinates, else x and y, else q1 and q2."""
+    for x, y in ((pose or [None, None])[:2], ("x", "y")):
+        if x in names and y in names:
+            return names.index(x), names.index(y)
+    return 0, min(1, len(names) - 1)
+
+
 def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None) -> Path:
     """q against q_d in the plane (x across, horizontal; y downstream, vertical) with the stream
     C(x) drawn as arrows pointing downstream (when `stream` is given, e.g. model.stream)."""
@@ -163,7 +171,7 @@ def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None
     xs, ys = [], []
     for j, (run_label, ts) in enumerate(runs):
         names = list(ts.meta.get("coordinate_names") or ["y", "x", "theta"])
-        ix, iy = names.index("x"), names.index("y")
+        ix, iy = _plane_indices(names, ts.meta.get("pose_coordinates"))
         ls = LINESTYLES[j % len(LINESTYLES)]
         ax.plot(ts.q[:, ix], ts.q[:, iy], color="tab:blue", ls=ls, lw=1.6, label=_label(run_label, "q (actual)"))
         if np.all(np.isfinite(ts.q_d)):
@@ -193,8 +201,9 @@ def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None
                 transform=ax.transAxes, fontsize=8, color="0.3")
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
-    ax.set_xlabel("x [m] (across the river)" if stream is not None else "x [m]")
-    ax.set_ylabel("y [m] (downstream)" if stream is not None else "y [m]")
+    unit = {"x": "x [m]", "y": "y [m]"}
+    ax.set_xlabel("x [m] (across the river)" if stream is not None else unit.get(names[ix], names[ix]))
+    ax.set_ylabel("y [m] (downstream)" if stream is not None else unit.get(names[iy], names[iy]))
     ax.set_aspect("equal", adjustable="box")
     ax.set_title("Trajectory in the plane (o start, square end)")
     ax.grid(True, alpha=0.3)

@@ -27,7 +27,8 @@ from .expressions import ExpressionError, check_name, parse_equation, parse_expr
 
 TOP_LEVEL_KEYS = ("format", "name", "description", "coordinates", "parameters", "kinetic_energy",
                   "potential_energy", "mass_matrix", "velocity_matrix", "gravity", "constraints", "multipliers",
-                  "inputs", "input_matrix", "z", "eta")
+                  "inputs", "input_matrix", "z", "eta", "pose")
+HEADING_NAMES = ("theta", "psi", "yaw", "phi")
 FORMAT = "affine_nh_system/1"
 
 
@@ -372,6 +373,7 @@ def derive(spec: Any, path: str) -> dict:
         "constraint_residual": ([Q, QD], col(residual)),
     }
     meta = {
+        "pose": _pose(rd, q_names),
         "name": str(rd.spec.get("name") or "system"), "description": str(rd.spec.get("description") or ""),
         "n": n, "m": m, "r": r, "coordinate_names": q_names, "coordinate_units": q_units,
         "z_names": [str(zn) for zn in z_names], "z_units": [str(zu) for zu in z_units],
@@ -380,6 +382,22 @@ def derive(spec: Any, path: str) -> dict:
         "parameter_symbols": {name: str(sym) for name, sym in p_syms.items()},
     }
     return {"meta": meta, "functions": functions}
+
+
+def _pose(rd: _Reader, q_names: list) -> dict | None:
+    """The coordinates of the planar pose {x, y, heading} (the pose entry, else coordinates named x, y
+    and theta/psi/yaw/phi); None when there are none (no PoseStamped/Odometry then)."""
+    raw = rd.spec.get("pose")
+    if raw is None:
+        if "x" not in q_names or "y" not in q_names:
+            return None
+        return {"x": "x", "y": "y", "heading": next((h for h in HEADING_NAMES if h in q_names), None)}
+    if not isinstance(raw, dict) or set(raw) - {"x", "y", "heading"} or not {"x", "y"} <= set(raw):
+        rd.fail("pose", f"must be {{x: COORDINATE, y: COORDINATE, heading: COORDINATE (optional)}}, got {raw!r}")
+    for key, name in raw.items():
+        if name not in q_names:
+            rd.fail(f"pose.{key}", f"must name a coordinate (of {q_names}), got {name!r}")
+    return {"x": raw["x"], "y": raw["y"], "heading": raw.get("heading")}
 
 
 # ---- code generation ---------------------------------------------------------------------------

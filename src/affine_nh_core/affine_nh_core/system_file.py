@@ -254,6 +254,8 @@ class GeneratedModel(ConstrainedModel):
         self.input_names = tuple(meta["input_names"])
         self.multiplier_names = tuple(meta["multiplier_names"])
         self.z_from_q = {int(i): int(j) for i, j in meta["z_from_q"].items()}
+        pose = meta.get("pose")
+        self.pose_coordinates = (pose["x"], pose["y"], pose["heading"]) if pose else None
         self.nominal = nominal
         self._p = dict(parameters)
         f, fb = definition.scalar, definition.batch
