@@ -16,6 +16,7 @@ text and compiles it.  This module is imported only on a cache miss.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
@@ -136,43 +137,42 @@ def _simp(expr: sp.Expr) -> sp.Expr:
     return sp.simplify(expr) if expr.free_symbols else expr
 
 
-def _is_zero(expr: sp.Expr, q, p_values: Mapping[sp.Symbol, float], rng, extra=()) -> bool:
-    """Zero symbolically, or (when simplify cannot tell) at 20 random points to 1e-10."""
-    if expr == 0 or _simp(expr) == 0:
+@dataclass
+class _Context:
+    """What every derivation step needs: the reader, the symbols of q, q' and the parameters."""
+
+    rd: _Reader
+    q_names: list
+    q: list
+    qd: list
+    symbols: dict
+    p_true: dict
+    rng: np.random.Generator
+
+    @property
+    def n(self) -> int:
+        return len(self.q)
+
+    def is_zero(self, expr: sp.Expr) -> bool:
+        """Zero symbolically, or (when simplify cannot tell) at 20 random points to 1e-10."""
+        if expr == 0 or _simp(expr) == 0:
+            return True
+        free = sorted(expr.free_symbols, key=str)
+        f = sp.lambdify(free, expr, "math")
+        for _ in range(20):
+            values = [self.p_true[s] if s in self.p_true else self.rng.uniform(-2.0, 2.0) for s in free]
+            try:
+                v = f(*values)
+            except (ValueError, ZeroDivisionError, OverflowError):
+                continue
+            if not abs(v) <= 1e-10 * (1.0 + max([abs(x) for x in values] + [0.0])):
+                return False
         return True
-    free = sorted(expr.free_symbols, key=str)
-    f = sp.lambdify(free, expr, "math")
-    for _ in range(20):
-        values = [p_values[s] if s in p_values else rng.uniform(-2.0, 2.0) for s in free]
-        try:
-            v = f(*values)
-        except (ValueError, ZeroDivisionError, OverflowError):
-            continue
-        if not abs(v) <= 1e-10 * (1.0 + max([abs(x) for x in values] + [0.0])):
-            return False
-    return True
 
 
-def derive(spec: Any, path: str) -> dict:
-    """Check the file's entries and derive every quantity; return {"meta": ..., "functions": ...}.
-
-    `functions` maps each generated function to (argument names, argument symbols, outputs)."""
-    rd = _Reader(spec, path)
-    q_names, q_units = rd.named_list("coordinates", symbols=True)
-    n = len(q_names)
-    params = rd.parameters()
-    dup = {name for name in q_names if q_names.count(name) > 1} | (set(q_names) & set(params))
-    if dup:
-        rd.fail("coordinates", f"name(s) {sorted(dup)} given twice (coordinates and parameters share one namespace)")
-    q = [sp.Symbol(f"q{i}", real=True) for i in range(n)]
-    qd = [sp.Symbol(f"qd{i}", real=True) for i in range(n)]
-    p_syms = {name: sp.Symbol(f"p{j}", real=True) for j, name in enumerate(params)}
-    symbols = {**{name: q[i] for i, name in enumerate(q_names)},
-               **{f"{name}_dot": qd[i] for i, name in enumerate(q_names)}, **p_syms}
-    rng = np.random.default_rng(1)
-    p_true = {p_syms[name]: body["value"] for name, body in params.items()}
-
-    # ---- M, V, G -------------------------------------------------------------------------------
+def _dynamics(cx: _Context) -> tuple:
+    """(M, V, G) of eq. (1): from T and U (Christoffel form of V), or given."""
+    rd, n, q, qd, symbols = cx.rd, cx.n, cx.q, cx.qd, cx.symbols
     energy = "kinetic_energy" in rd.spec or "potential_energy" in rd.spec
     explicit = [key for key in ("mass_matrix", "velocity_matrix", "gravity") if key in rd.spec]
     if energy and explicit:
@@ -185,7 +185,7 @@ def derive(spec: Any, path: str) -> dict:
         if M.free_symbols & set(qd):
             rd.fail("kinetic_energy", "is not quadratic in the velocities (M = d^2T/dq'^2 depends on q')")
         quad = (sp.Matrix(qd).T * M * sp.Matrix(qd))[0] / 2
-        if not _is_zero(sp.expand(T - quad), q, p_true, rng):
+        if not cx.is_zero(sp.expand(T - quad)):
             rd.fail("kinetic_energy", "has terms linear in or free of the velocities: T must be q'^T M(q) q' / 2")
         U = rd.expression("potential_energy", rd.spec.get("potential_energy", 0), symbols, True, qd)
         V = sp.zeros(n, n)
@@ -200,146 +200,138 @@ def derive(spec: Any, path: str) -> dict:
         M = rd.matrix("mass_matrix", n, n, symbols, True, qd, what=" (one per coordinate)")
         for i in range(n):
             for j in range(i + 1, n):
-                if not _is_zero(M[i, j] - M[j, i], q, p_true, rng):
+                if not cx.is_zero(M[i, j] - M[j, i]):
                     rd.fail(f"mass_matrix[{i}][{j}]", f"M is not symmetric: M[{i}][{j}] = {M[i, j]} but "
                                                       f"M[{j}][{i}] = {M[j, i]}")
         V = rd.matrix("velocity_matrix", n, n, symbols, False) if "velocity_matrix" in rd.spec else sp.zeros(n, n)
         G = rd.vector("gravity", n, symbols, True, qd) if "gravity" in rd.spec else sp.zeros(n, 1)
-
     if _simp(M.det()) == 0:
         rd.fail("kinetic_energy/mass_matrix", "M is singular for every q (a coordinate carries no inertia)")
+    return M, V, G
 
-    # ---- J, A ----------------------------------------------------------------------------------
-    raw_constraints = rd.spec.get("constraints")
-    if not isinstance(raw_constraints, list) or not raw_constraints:
-        rd.fail("constraints", f"must be a non-empty list of equations affine in the velocities, got "
-                               f"{raw_constraints!r}")
-    m = len(raw_constraints)
+
+def _constraints(cx: _Context) -> tuple:
+    """(J^T, A) of eq. (2) from constraint equations c(q, q') = 0 that must be affine in q'."""
+    rd, n, qd = cx.rd, cx.n, cx.qd
+    raw = rd.spec.get("constraints")
+    if not isinstance(raw, list) or not raw:
+        rd.fail("constraints", f"must be a non-empty list of equations affine in the velocities, got {raw!r}")
+    m = len(raw)
     if m >= n:
         rd.fail("constraints", f"{m} constraints on {n} coordinates leave no motion (need m < n)")
-    JT = sp.zeros(m, n)
-    A = sp.zeros(m, 1)
-    for i, text in enumerate(raw_constraints):
+    JT, A = sp.zeros(m, n), sp.zeros(m, 1)
+    at_rest = {v: 0 for v in qd}
+    for i, text in enumerate(raw):
         entry = f"constraints[{i}]"
-        c = rd.expression(entry, text, symbols, False)
+        c = rd.expression(entry, text, cx.symbols, False)
         if not c.free_symbols & set(qd):
             rd.fail(entry, f"does not involve any velocity: {text!r} (a constraint reads J(q)^T q' = A(q))")
         for a in range(n):
             for b in range(a, n):
-                if not _is_zero(sp.diff(c, qd[a], qd[b]), q, p_true, rng):
-                    rd.fail(entry, f"is not affine in the velocities (d^2/d{q_names[a]}_dot d{q_names[b]}_dot "
-                                   f"is not zero): {text!r}")
+                if not cx.is_zero(sp.diff(c, qd[a], qd[b])):
+                    rd.fail(entry, f"is not affine in the velocities (d^2/d{cx.q_names[a]}_dot "
+                                   f"d{cx.q_names[b]}_dot is not zero): {text!r}")
         for j in range(n):
-            JT[i, j] = _simp(sp.diff(c, qd[j]).subs({v: 0 for v in qd}))
-        A[i] = _simp(-c.subs({v: 0 for v in qd}))
-    J = JT.T
+            JT[i, j] = _simp(sp.diff(c, qd[j]).subs(at_rest))
+        A[i] = _simp(-c.subs(at_rest))
+    if _simp((JT * JT.T).det()) == 0:
+        rd.fail("constraints", f"J^T has rank {JT.rank(simplify=True)} < m = {m} everywhere: the constraints are "
+                               "dependent")
+    return JT, A
 
-    # ---- B -------------------------------------------------------------------------------------
-    k = n - m
-    input_names, input_units = rd.named_list("inputs")
-    r = len(input_names)
-    if r != k:
-        rd.fail("inputs", f"the controller inverts S^T B, which needs r = n - m = {k} inputs, got {r}")
-    B = rd.matrix("input_matrix", n, r, symbols, True, qd, what=" (one per coordinate)")
-    mult_names, mult_units = rd.named_list("multipliers", required=False)
-    if not mult_names:
-        mult_names, mult_units = [f"lambda{i + 1}" for i in range(m)], ["" for _ in range(m)]
-    if len(mult_names) != m:
-        rd.fail("multipliers", f"must have {m} items (one per constraint), got {len(mult_names)}")
 
-    # ---- z: S and eta --------------------------------------------------------------------------
+def _null_space(cx: _Context, JT: sp.Matrix, A: sp.Matrix) -> tuple:
+    """(S, eta or None, default z names) from the z entry: S given, from chosen coordinates, or a basis."""
+    rd, n, q_names = cx.rd, cx.n, cx.q_names
+    m, k = JT.rows, n - JT.rows
     z_spec = rd.spec.get("z")
     if not isinstance(z_spec, Mapping):
         rd.fail("z", "must be a mapping with one of S, coordinates, null_space (and names, units)")
-    choice = [key for key in ("S", "coordinates", "null_space") if z_spec.get(key) not in (None, False)]
     unknown = set(z_spec) - {"S", "coordinates", "null_space", "names", "units"}
     if unknown:
         rd.fail(f"z.{sorted(unknown)[0]}", "unknown key (known: S, coordinates, null_space, names, units)")
+    choice = [key for key in ("S", "coordinates", "null_space") if z_spec.get(key) not in (None, False)]
     if len(choice) != 1:
         rd.fail("z", f"give exactly one of S, coordinates, null_space, got {choice or 'none'}")
-    eta = None
-    z_default_names = [f"z{i + 1}" for i in range(k)]
     if choice == ["S"]:
-        S = rd.matrix("z.S", n, k, symbols, True, qd, raw=z_spec["S"], what=" (one per coordinate)")
+        S = rd.matrix("z.S", n, k, cx.symbols, True, cx.qd, raw=z_spec["S"], what=" (one per coordinate)")
         JS = JT * S
         for i in range(m):
             for j in range(k):
-                if not _is_zero(JS[i, j], q, p_true, rng):
+                if not cx.is_zero(JS[i, j]):
                     rd.fail("z.S", f"J^T S is not zero (row {i}, column {j}: {_simp(JS[i, j])}): the columns of S "
                                    "do not lie in the null space of J^T")
-    elif choice == ["coordinates"]:
-        chosen = z_spec["coordinates"]
-        if not isinstance(chosen, list) or len(chosen) != k or len(set(map(str, chosen))) != k \
-                or not all(c in q_names for c in chosen):
-            rd.fail("z.coordinates", f"must be {k} distinct coordinate names (of {q_names}), got {chosen!r}")
-        ci = [q_names.index(c) for c in chosen]
-        di = [j for j in range(n) if j not in ci]
-        JTd, JTc = JT[:, di], JT[:, ci]
-        det = _simp(JTd.det())
-        if det == 0:
-            rd.fail("z.coordinates", f"the velocities of {[q_names[j] for j in di]} cannot be solved from the "
-                                     f"constraints (their columns of J^T are singular): this z does not span the "
-                                     "null space of J^T")
-        JTd_inv = JTd.inv()
-        S = sp.zeros(n, k)
-        eta = sp.zeros(n, 1)
-        S_d = -JTd_inv * JTc
-        eta_d = JTd_inv * A
-        for row, j in enumerate(ci):
-            S[j, row] = 1
-        for row, j in enumerate(di):
-            eta[j] = _simp(eta_d[row])
-            for col in range(k):
-                S[j, col] = _simp(S_d[row, col])
-        z_default_names = list(chosen)
-    else:
+        return S, None, [f"z{i + 1}" for i in range(k)]
+    if choice == ["null_space"]:
         basis = JT.nullspace(simplify=True)
         if len(basis) != k:
             rd.fail("z.null_space", f"J^T has a null space of dimension {len(basis)}, expected n - m = {k}")
-        S = sp.Matrix.hstack(*basis).applyfunc(_simp)
+        return sp.Matrix.hstack(*basis).applyfunc(_simp), None, [f"z{i + 1}" for i in range(k)]
+    chosen = z_spec["coordinates"]
+    if not isinstance(chosen, list) or len(chosen) != k or len(set(map(str, chosen))) != k \
+            or not all(c in q_names for c in chosen):
+        rd.fail("z.coordinates", f"must be {k} distinct coordinate names (of {q_names}), got {chosen!r}")
+    ci = [q_names.index(c) for c in chosen]
+    di = [j for j in range(n) if j not in ci]
+    JTd, JTc = JT[:, di], JT[:, ci]
+    if _simp(JTd.det()) == 0:
+        rd.fail("z.coordinates", f"the velocities of {[q_names[j] for j in di]} cannot be solved from the "
+                                 "constraints (their columns of J^T are singular): this z does not span the "
+                                 "null space of J^T")
+    JTd_inv = JTd.inv()
+    S, eta = sp.zeros(n, k), sp.zeros(n, 1)       # J^T_d q'_d = A - J^T_c q'_c
+    S_d, eta_d = -JTd_inv * JTc, JTd_inv * A
+    for col, j in enumerate(ci):
+        S[j, col] = 1
+    for row, j in enumerate(di):
+        eta[j] = _simp(eta_d[row])
+        for col in range(k):
+            S[j, col] = _simp(S_d[row, col])
+    return S, eta, list(chosen)
+
+
+def _particular(cx: _Context, JT: sp.Matrix, A: sp.Matrix, eta) -> sp.Matrix:
+    """eta with J^T eta = A: given in the file, from the coordinate choice, or the minimum-norm one."""
+    rd = cx.rd
     if "eta" in rd.spec:
-        eta = rd.vector("eta", n, symbols, True, qd)
+        eta = rd.vector("eta", cx.n, cx.symbols, True, cx.qd)
         res = JT * eta - A
-        for i in range(m):
-            if not _is_zero(res[i], q, p_true, rng):
+        for i in range(JT.rows):
+            if not cx.is_zero(res[i]):
                 rd.fail("eta", f"J^T eta - A is not zero (constraint {i}: {_simp(res[i])})")
-    elif eta is None:
-        if _simp((JT * J).det()) == 0:
-            rd.fail("constraints", f"J^T has rank {JT.rank(simplify=True)} < m = {m} everywhere: the constraints "
-                                   "are dependent")
-        JtJ = (JT * J).applyfunc(_simp)
-        eta = (J * JtJ.inv() * A).applyfunc(_simp)                  # minimum-norm solution of J^T eta = A
-    z_names = z_spec.get("names") or z_default_names
-    z_units = z_spec.get("units") or [q_units[q_names.index(zn)] if zn in q_names else "" for zn in z_names]
-    if not isinstance(z_names, list) or len(z_names) != k or not all(isinstance(zn, str) and zn for zn in z_names):
-        rd.fail("z.names", f"must be {k} names, got {z_names!r}")
-    if not isinstance(z_units, list) or len(z_units) != k:
-        rd.fail("z.units", f"must be {k} units, got {z_units!r}")
+        return eta
+    if eta is not None:
+        return eta
+    JtJ = (JT * JT.T).applyfunc(_simp)
+    return (JT.T * JtJ.inv() * A).applyfunc(_simp)                 # J (J^T J)^-1 A
 
-    # z_i = q_j where row j of S is the unit vector e_i and eta_j = 0 (e.g. the heading)
-    z_from_q = {}
-    for j in range(n):
-        row = [_simp(S[j, c]) for c in range(k)]
-        ones = [c for c in range(k) if row[c] == 1]
-        if len(ones) == 1 and all(row[c] == 0 for c in range(k) if c != ones[0]) and _simp(eta[j]) == 0:
-            z_from_q.setdefault(ones[0], j)
 
-    # ---- derivatives along q' and the reduced quantities (8) ----------------------------------
-    S_dot = sp.zeros(n, k)
-    eta_dot = sp.zeros(n, 1)
-    for j in range(n):
+def _z_from_q(S: sp.Matrix, eta: sp.Matrix) -> dict:
+    """{i: j} where z_i = q_j: row j of S is the unit vector e_i and eta_j = 0 (e.g. the heading)."""
+    out = {}
+    for j in range(S.rows):
+        row = [_simp(S[j, c]) for c in range(S.cols)]
+        ones = [c for c in range(S.cols) if row[c] == 1]
+        if len(ones) == 1 and all(row[c] == 0 for c in range(S.cols) if c != ones[0]) and _simp(eta[j]) == 0:
+            out.setdefault(ones[0], j)
+    return out
+
+
+def _generated_functions(cx: _Context, M, V, G, JT, A, B, S, eta) -> dict:
+    """Each generated function: (its arguments and their symbols, its outputs as nested lists)."""
+    n, q, qd = cx.n, cx.q, cx.qd
+    k, r = S.cols, B.cols
+    S_dot, eta_dot = sp.zeros(n, k), sp.zeros(n, 1)
+    for j in range(n):                                                  # d/dt along q'
         S_dot += sp.diff(S, q[j]) * qd[j]
         eta_dot += sp.diff(eta, q[j]) * qd[j]
-    St = S.T
+    J, St = JT.T, S.T
     StS = (St * S).applyfunc(_simp)
     if _simp(StS.det()) == 0:
-        rd.fail("z", f"S has rank {S.rank(simplify=True)} < n - m = {k} everywhere: its columns are dependent, so "
-                     "this z does not span the null space of J^T")
-    if _simp((JT * J).det()) == 0:
-        rd.fail("constraints", f"J^T has rank {JT.rank(simplify=True)} < m = {m} everywhere: the constraints are "
-                               "dependent")
-    S1 = (StS.inv() * St).applyfunc(_simp)
-    M1 = (St * M * S).applyfunc(_simp)
+        cx.rd.fail("z", f"S has rank {S.rank(simplify=True)} < n - m = {k} everywhere: its columns are dependent, "
+                        "so this z does not span the null space of J^T")
+    S1 = (StS.inv() * St).applyfunc(_simp)                              # S1 S = I
+    M1 = (St * M * S).applyfunc(_simp)                                  # (8) projected with S^T
     V1 = St * (M * S_dot + V * S)
     G1 = St * (M * eta_dot + V * eta + G)
     B1 = (St * B).applyfunc(_simp)
@@ -348,8 +340,7 @@ def derive(spec: Any, path: str) -> dict:
     u = [sp.Symbol(f"u{i}", real=True) for i in range(r)]
     kin = S * sp.Matrix(zd) + eta                                        # (7)
     on_kin = dict(zip(qd, kin))
-    rhs = B1 * sp.Matrix(u) - V1.subs(on_kin) * sp.Matrix(zd) - G1.subs(on_kin)
-    z_ddot = M1.inv() * rhs                                              # (8) projected with S^T
+    z_ddot = M1.inv() * (B1 * sp.Matrix(u) - V1.subs(on_kin) * sp.Matrix(zd) - G1.subs(on_kin))
     q_ddot = S * sp.Matrix(zdd) + S_dot.subs(on_kin) * sp.Matrix(zd) + eta_dot.subs(on_kin)
     JtJ = (JT * J).applyfunc(_simp)
     lam = JtJ.inv() * JT * (M * q_ddot + V.subs(on_kin) * kin + G - B * sp.Matrix(u))   # (1), least squares
@@ -362,7 +353,7 @@ def derive(spec: Any, path: str) -> dict:
         return [mat[i] for i in range(mat.rows)]
 
     Q, QD, ZD, ZDD, U = ("q", q), ("q_dot", qd), ("z_dot", zd), ("z_ddot", zdd), ("tau", u)
-    functions = {
+    return {
         "M": ([Q], rows(M)), "V": ([Q, QD], rows(V)), "G": ([Q], col(G)), "J": ([Q], rows(J)), "A": ([Q], col(A)),
         "B": ([Q], rows(B)), "S": ([Q], rows(S)), "eta": ([Q], col(eta)), "S_dot": ([Q, QD], rows(S_dot)),
         "eta_dot": ([Q, QD], col(eta_dot)), "S1": ([Q], rows(S1)),
@@ -372,13 +363,55 @@ def derive(spec: Any, path: str) -> dict:
         "multiplier": ([Q, ZD, ZDD, U], col(lam)),
         "constraint_residual": ([Q, QD], col(residual)),
     }
+
+
+def derive(spec: Any, path: str) -> dict:
+    """Check the file's entries and derive every quantity; return {"meta": ..., "functions": ...}.
+
+    `functions` maps each generated function to (argument names and symbols, outputs)."""
+    rd = _Reader(spec, path)
+    q_names, q_units = rd.named_list("coordinates", symbols=True)
+    n = len(q_names)
+    params = rd.parameters()
+    dup = {name for name in q_names if q_names.count(name) > 1} | (set(q_names) & set(params))
+    if dup:
+        rd.fail("coordinates", f"name(s) {sorted(dup)} given twice (coordinates and parameters share one namespace)")
+    q = [sp.Symbol(f"q{i}", real=True) for i in range(n)]
+    qd = [sp.Symbol(f"qd{i}", real=True) for i in range(n)]
+    p_syms = {name: sp.Symbol(f"p{j}", real=True) for j, name in enumerate(params)}
+    symbols = {**{name: q[i] for i, name in enumerate(q_names)},
+               **{f"{name}_dot": qd[i] for i, name in enumerate(q_names)}, **p_syms}
+    cx = _Context(rd, q_names, q, qd, symbols, {p_syms[name]: body["value"] for name, body in params.items()},
+                  np.random.default_rng(1))
+    M, V, G = _dynamics(cx)
+    JT, A = _constraints(cx)
+    m, k = JT.rows, n - JT.rows
+    input_names, input_units = rd.named_list("inputs")
+    if len(input_names) != k:
+        rd.fail("inputs", f"the controller inverts S^T B, which needs r = n - m = {k} inputs, got {len(input_names)}")
+    B = rd.matrix("input_matrix", n, k, symbols, True, qd, what=" (one per coordinate)")
+    mult_names, mult_units = rd.named_list("multipliers", required=False)
+    if not mult_names:
+        mult_names, mult_units = [f"lambda{i + 1}" for i in range(m)], ["" for _ in range(m)]
+    if len(mult_names) != m:
+        rd.fail("multipliers", f"must have {m} items (one per constraint), got {len(mult_names)}")
+    S, eta, z_default_names = _null_space(cx, JT, A)
+    eta = _particular(cx, JT, A, eta)
+    z_spec = rd.spec["z"]
+    z_names = z_spec.get("names") or z_default_names
+    if not isinstance(z_names, list) or len(z_names) != k or not all(isinstance(zn, str) and zn for zn in z_names):
+        rd.fail("z.names", f"must be {k} names, got {z_names!r}")
+    z_units = z_spec.get("units") or [q_units[q_names.index(zn)] if zn in q_names else "" for zn in z_names]
+    if not isinstance(z_units, list) or len(z_units) != k:
+        rd.fail("z.units", f"must be {k} units, got {z_units!r}")
+    functions = _generated_functions(cx, M, V, G, JT, A, B, S, eta)
     meta = {
-        "pose": _pose(rd, q_names),
         "name": str(rd.spec.get("name") or "system"), "description": str(rd.spec.get("description") or ""),
-        "n": n, "m": m, "r": r, "coordinate_names": q_names, "coordinate_units": q_units,
+        "n": n, "m": m, "r": k, "coordinate_names": q_names, "coordinate_units": q_units,
         "z_names": [str(zn) for zn in z_names], "z_units": [str(zu) for zu in z_units],
         "input_names": input_names, "input_units": input_units, "multiplier_names": mult_names,
-        "multiplier_units": mult_units, "parameters": params, "z_from_q": {str(i): j for i, j in z_from_q.items()},
+        "multiplier_units": mult_units, "parameters": params,
+        "z_from_q": {str(i): j for i, j in _z_from_q(S, eta).items()}, "pose": _pose(rd, q_names),
         "parameter_symbols": {name: str(sym) for name, sym in p_syms.items()},
     }
     return {"meta": meta, "functions": functions}
