@@ -137,14 +137,14 @@ def bench_system_file(repeat: int) -> float:
             cached.append(time.perf_counter() - t0)
         hand = load_config(scenario="paper")
         generated = load_config(scenario="paper", overrides={"plant.system": f"file:{path}"})
-        t_hand, t_gen = [], []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            a = run_closed_loop(hand)
-            t_hand.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            b = run_closed_loop(generated)
-            t_gen.append(time.perf_counter() - t0)
+        times, runs = {"hand": [], "generated": []}, {}
+        for _ in range(repeat):          # interleaved, so that a change of load hits both alike
+            for name, cfg in (("hand", hand), ("generated", generated)):
+                t0 = time.perf_counter()
+                runs[name] = run_closed_loop(cfg)
+                times[name].append(time.perf_counter() - t0)
+        a, b = runs["hand"], runs["generated"]
+        t_hand, t_gen = times["hand"], times["generated"]
         del os.environ["AFFINE_NH_CACHE_DIR"]
     th, tg = min(t_hand), min(t_gen)
     ratio = tg / th
