@@ -338,3 +338,16 @@ def test_pose_coordinates_of_a_system_file(tmp_path):
     bad.write_text(text + "pose: {x: px, y: z}\n")
     with pytest.raises(SystemFileError, match=r"pose.y: must name a coordinate"):
         load_system(bad)
+
+
+def test_domain_error_of_a_generated_function_is_a_clear_error(tmp_path):
+    """sqrt of a negative number at some q: an InvalidInputError naming the function and q (the plant
+    turns it into SimulationDivergedError, the controller's callers into a stopped run), no math error."""
+    from affine_nh_core.errors import InvalidInputError
+    path = _variant(tmp_path, "  - [cos(theta), 0]\n  - [sin(theta), 0]\n  - [0, 1]\nz:",
+                    "  - [cos(theta)*sqrt(1 - y), 0]\n  - [sin(theta), 0]\n  - [0, 1]\nz:")
+    model = load_system(path).model()
+    assert np.all(np.isfinite(model.reduced_terms([0.5, 0.0, 0.5], [0.1, 0.2, 0.3])[3]))
+    with pytest.raises(InvalidInputError, match=r"boat_on_river \(bad.yaml\): reduced_terms cannot be evaluated "
+                                                r"at q=\[2, 0, 0.5\]: math domain error"):
+        model.reduced_terms([2.0, 0.0, 0.5], [0.1, 0.2, 0.3])

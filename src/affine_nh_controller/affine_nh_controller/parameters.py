@@ -30,7 +30,8 @@ class StartupError(Exception):
 # Keys not listed get a generic description and no range.
 _INF = math.inf
 KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
-    "plant.system": ("system model: boat_on_river | wheeled_robot", None, None),
+    "plant.system": ("system model: boat_on_river | wheeled_robot | file:PATH (a system file, docs/systems.md)",
+                     None, None),
     "plant.m": ("kg, mass m of the vehicle (true plant: m + m0)", 0.0, _INF),
     "plant.I": ("kg m^2, yaw inertia I of the vehicle (true plant: I + I0)", 0.0, _INF),
     "plant.m0": ("kg, payload mass m0, unknown to the controller", 0.0, _INF),

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
 
-from .errors import SystemFileError
+from .errors import InvalidInputError, SystemFileError, format_vector
 from .model import ConstrainedModel
 
 PREFIX = "file:"
@@ -231,9 +231,15 @@ def _derive(path: Path, data: bytes, file_hash: str, version: str):
         from . import symbolic
     except ImportError as exc:  # pragma: no cover - sympy is pinned in scripts/requirements.txt
         raise SystemFileError(path, "<file>", f"deriving a system file needs sympy: {exc}") from None
-    derivation = symbolic.derive(spec, str(path))
-    sources = symbolic.generate_source(derivation, False, str(path)), symbolic.generate_source(derivation, True,
-                                                                                             str(path))
+    try:
+        derivation = symbolic.derive(spec, str(path))
+        sources = (symbolic.generate_source(derivation, False, str(path)),
+                   symbolic.generate_source(derivation, True, str(path)))
+    except SystemFileError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - whatever sympy raises on an odd expression is bad input
+        raise SystemFileError(path, "<derivation>", f"sympy could not derive the model: {type(exc).__name__}: "
+                                                    f"{exc}") from None
     record = {"format": CACHE_FORMAT, "file_sha256": file_hash, "generator": version,
               "meta": derivation["meta"], "source_scalar": sources[0], "source_batch": sources[1],
               "source_sha256": _sha256("\0".join(sources).encode())}
@@ -282,30 +288,52 @@ class GeneratedModel(ConstrainedModel):
     def eta_dot(self, q, q_dot): return self._matrix("eta_dot", q, q_dot)
     def S1(self, q): return self._matrix("S1", q)
 
+    # The closed forms: floats (xp=math) or arrays over runs (xp=numpy, where a domain error gives NaN
+    # and the batch stops the run).  A domain error of a float evaluation (sqrt(-1), log(0), 1/0 at a
+    # singular q) is an InvalidInputError naming the function and q, not a bare math error.
     def kinematics(self, q, z_dot, xp=math, p=None):
-        if xp is math:
+        if xp is not math:
+            return self._fb["kinematics"](q, z_dot, p or self._p)
+        try:
             return self._kin(q, z_dot, p or self._p)
-        return self._fb["kinematics"](q, z_dot, p or self._p)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            raise self._domain_error("kinematics", q, exc) from None
 
     def reduced_terms(self, q, q_dot, xp=math, p=None):
-        if xp is math:
+        if xp is not math:
+            return self._fb["reduced_terms"](q, q_dot, p or self._p)
+        try:
             return self._terms(q, q_dot, p or self._p)
-        return self._fb["reduced_terms"](q, q_dot, p or self._p)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            raise self._domain_error("reduced_terms", q, exc) from None
 
     def reduced_rhs(self, q, z_dot, tau, xp=math, p=None):
-        if xp is math:
+        if xp is not math:
+            return self._fb["reduced_rhs"](q, z_dot, tau, p or self._p)
+        try:
             return self._rhs(q, z_dot, tau, p or self._p)
-        return self._fb["reduced_rhs"](q, z_dot, tau, p or self._p)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            raise self._domain_error("reduced_rhs", q, exc) from None
 
     def multiplier(self, q, z_dot, z_ddot, tau, xp=math, p=None):
-        if xp is math:
+        if xp is not math:
+            return self._fb["multiplier"](q, z_dot, z_ddot, tau, p or self._p)
+        try:
             return self._mult(q, z_dot, z_ddot, tau, p or self._p)
-        return self._fb["multiplier"](q, z_dot, z_ddot, tau, p or self._p)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            raise self._domain_error("multiplier", q, exc) from None
 
     def constraint_residual(self, q, q_dot, xp=math, p=None):
-        if xp is math:
+        if xp is not math:
+            return self._fb["constraint_residual"](q, q_dot, p or self._p)
+        try:
             return self._res(q, q_dot, p or self._p)
-        return self._fb["constraint_residual"](q, q_dot, p or self._p)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            raise self._domain_error("constraint_residual", q, exc) from None
+
+    def _domain_error(self, function: str, q, exc: Exception) -> InvalidInputError:
+        return InvalidInputError(f"{self.name} ({self.definition.path.name}): {function} cannot be evaluated at "
+                                 f"q={format_vector(q)}: {exc}")
 
     def describe(self) -> str:
         values = ", ".join(f"{k}={v:g}" for k, v in self._p.items())
