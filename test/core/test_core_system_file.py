@@ -351,3 +351,21 @@ def test_domain_error_of_a_generated_function_is_a_clear_error(tmp_path):
     with pytest.raises(InvalidInputError, match=r"boat_on_river \(bad.yaml\): reduced_terms cannot be evaluated "
                                                 r"at q=\[2, 0, 0.5\]: math domain error"):
         model.reduced_terms([2.0, 0.0, 0.5], [0.1, 0.2, 0.3])
+
+
+def test_concurrent_cold_loads_share_one_intact_entry(tmp_path, monkeypatch):
+    """Two processes derive the same file at once into an empty cache: all succeed, the entry is
+    whole (written to a temporary file and renamed), no temporary file is left, and it is then a hit."""
+    code = (f"from affine_nh_core.system_file import load_system\n"
+            f"print(load_system({str(ROBOT_FILE)!r}).model().M([0.0, 0.0, 0.1])[0][0])\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "AFFINE_NH_CACHE_DIR": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env) for _ in range(2)]
+    outputs = [p.communicate(timeout=120) for p in procs]
+    assert all(p.returncode == 0 for p in procs), outputs
+    assert {out.strip() for out, _ in outputs} == {"11.0"}
+    entries = list((tmp_path / "systems").iterdir())
+    assert len(entries) == 1 and entries[0].suffix == ".json", entries
+    system_file._LOADED.clear()
+    monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path))
+    assert load_system(ROBOT_FILE).info.cache_hit
