@@ -66,3 +66,19 @@ def test_lockstep_run_of_a_system_file_equals_offline(ros_process, tmp_path, mon
     print(f"\n{name} lock-step: max |tau_ros - tau_offline| = {tau_err:.3g}, max |q_ros - q_offline| = {q_err:.3g}")
     assert tau_err <= 1e-9 and q_err <= 1e-9
     assert np.max(np.abs([m.constraint_residual for m in states])) < 1e-9
+
+
+@pytest.mark.parametrize("executable", ["plant_node", "controller_node"])
+def test_bad_system_file_stops_the_node_naming_file_and_entry(ros_process, tmp_path, executable):
+    """A system file with a malformed constraint: the node exits 2 with one message naming the file and
+    the entry (no traceback), whether it simulates the system or controls it."""
+    from pathlib import Path
+    good = Path(__file__).resolve().parents[2] / "config" / "systems" / "boat_on_river.yaml"
+    bad = tmp_path / "bad_boat.yaml"
+    bad.write_text(good.read_text().replace("= c*x*cos(theta)", "= c*x*cos(theta"))
+    package = "affine_nh_sim" if executable == "plant_node" else "affine_nh_controller"
+    proc = ros_process(package, executable, "--ros-args", "-p", f"plant.system:=file:{bad}")
+    assert proc.wait(timeout=60) == 2, proc.describe()
+    out = proc.output()
+    assert f"{executable}: cannot start: parameter {bad}: constraints[0]: malformed expression" in out, out
+    assert "Traceback" not in out
