@@ -96,7 +96,11 @@ def test_corrupt_or_edited_cache_entry_is_rebuilt(tmp_path, monkeypatch):
         "def M(q, p):", f"def M(q, p):\n    open({str(marker)!r}, 'w')", 1)
     edited["source_sha256"] = system_file._sha256("\0".join((edited["source_scalar"],
                                                               edited["source_batch"])).encode())
-    for bad_text in (entry.read_text()[:100], json.dumps(edited)):
+    defaults = dict(good)     # code that would run at definition time, through a default argument
+    defaults["source_scalar"] = good["source_scalar"].replace("def M(q, p):", f"def M(q, p=open({str(marker)!r}, 'w')):", 1)
+    defaults["source_sha256"] = system_file._sha256("\0".join((defaults["source_scalar"],
+                                                                defaults["source_batch"])).encode())
+    for bad_text in (entry.read_text()[:100], json.dumps(edited), json.dumps(defaults)):
         entry.write_text(bad_text)
         system_file._LOADED.clear()
         again = load_system(BOAT_FILE)

@@ -111,7 +111,7 @@ class _Reader:
         return expr
 
     def vector(self, entry: str, length: int, symbols, q_only: bool, velocities=()) -> sp.Matrix:
-        raw = self.spec.get(entry) if "." not in entry else self.spec["z"].get(entry.split(".", 1)[1])
+        raw = self.spec.get(entry)
         if not isinstance(raw, list) or len(raw) != length:
             self.fail(entry, f"must be a list of {length} expressions, got {raw!r}")
         return sp.Matrix([self.expression(f"{entry}[{i}]", v, symbols, q_only, velocities)

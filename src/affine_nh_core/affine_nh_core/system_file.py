@@ -17,6 +17,7 @@ entry) is ignored and rebuilt.
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import json
 import math
@@ -81,6 +82,7 @@ def cache_dir() -> Path:
     return Path(base) / "affine_nh"
 
 
+@functools.cache
 def generator_version() -> str:
     """SHA-256 of the generator's sources: a changed derivation or printer invalidates the cache."""
     here = Path(__file__).resolve().parent
@@ -117,8 +119,8 @@ def _check_generated(source: str) -> None:
         if isinstance(node, ast.Constant) and not isinstance(node.value, (int, float, str)):
             raise ValueError("constant")
         if isinstance(node, ast.FunctionDef):
-            if node.decorator_list or node.returns:
-                raise ValueError("decorated function")
+            if node.decorator_list or node.returns or node.args.defaults or node.args.kw_defaults:
+                raise ValueError("decorated function or default arguments")
             defined.append(node.name)
     if any(not isinstance(s, ast.FunctionDef) for s in tree.body) or tuple(defined) != FUNCTION_NAMES:
         raise ValueError("unexpected top-level statements")
@@ -129,6 +131,14 @@ def _compile(source: str, namespace: dict) -> dict:
     scope = {"__builtins__": {}, **namespace}
     exec(compile(source, "<affine_nh generated model>", "exec"), scope)  # noqa: S102 - checked text, see above
     return {name: scope[name] for name in FUNCTION_NAMES}
+
+
+def _compile_record(record: dict):
+    """(scalar, batch) functions of a cache record, or None if its text does not compile and define them."""
+    try:
+        return _compile(record["source_scalar"], _MATH), _compile(record["source_batch"], _NUMPY)
+    except Exception:  # noqa: BLE001 - any failure means the entry is not ours: rebuild it
+        return None
 
 
 def _read_cache(entry_path: Path, file_hash: str, version: str) -> dict | None:
@@ -208,12 +218,13 @@ def load_system(system, use_cache: bool = True) -> SystemDefinition:
         return SystemDefinition(path, meta, scalar, batch, info)
     entry_path = cache_dir() / "systems" / f"{file_hash[:32]}-{version}.json"
     record = _read_cache(entry_path, file_hash, version) if use_cache else None
-    info = LoadInfo(record is not None, entry_path)
-    if record is None:
+    compiled = _compile_record(record) if record is not None else None
+    info = LoadInfo(compiled is not None, entry_path)
+    if compiled is None:
         record, info.derive_seconds = _derive(path, data, file_hash, version)
+        compiled = _compile(record["source_scalar"], _MATH), _compile(record["source_batch"], _NUMPY)
         _write_cache(entry_path, record)
-    scalar = _compile(record["source_scalar"], _MATH)
-    batch = _compile(record["source_batch"], _NUMPY)
+    scalar, batch = compiled
     _LOADED[key] = (record["meta"], scalar, batch, info)
     return SystemDefinition(path, record["meta"], scalar, batch, info)
 
