@@ -286,7 +286,7 @@ class RunConfig:
             v = getattr(p, key)
             if len(v) != length:
                 raise ConfigError(f"plant.{key}", f"must have {length} components for {p.system}, got {len(v)}: {v}")
-        if file_system:  # z_i = q_j (model.z_from_q) must agree; M, J^T, S and S^T B must be regular at q0
+        if file_system:  # z_i = q_j (model.z_from_q) must agree
             _check_file_system_start(self, definition)
         # z2 = theta for both systems: the initial state must agree
         elif abs(p.z0[1] - p.q0[2]) > 1e-12:
@@ -298,6 +298,8 @@ class RunConfig:
                 raise ConfigError(f"controller.{key}", f"must be > 0, got {getattr(c, key)!r}")
         if not c.singularity_condition_max > 1.0:
             raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {c.singularity_condition_max!r}")
+        if file_system:  # M SPD, J^T of rank m, S spanning and S^T B regular at q0 (true and nominal values)
+            check_initial_state(definition, p.q0, where="plant.q0", condition_max=c.singularity_condition_max)
         # reference
         if r.type not in REFERENCE_TYPES:
             raise ConfigError("reference.type", f"must be one of {REFERENCE_TYPES}, got {r.type!r}")
@@ -313,7 +315,7 @@ class RunConfig:
         if r.type == "quintic" and not r.t_end > r.t_start:
             raise ConfigError("reference.t_end", f"must be > reference.t_start={r.t_start!r}, got {r.t_end!r}")
         # z2 = theta: the q_d path of eq. (7) must start on the reference's heading, or it never matches z_d
-        heading_d0 = float(build_reference(self).evaluate([0.0])[0][0, 1]) if not file_system else 0.0
+        heading_d0 = None if file_system else float(build_reference(self).evaluate([0.0])[0][0, 1])
         if file_system:
             _check_file_system_reference(self, definition)
         elif abs(r.q_d0[2] - heading_d0) > 1e-9 * (1.0 + abs(heading_d0)):
@@ -411,7 +413,7 @@ def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario:
 
 
 def _check_file_system_start(cfg: RunConfig, definition) -> None:
-    """A system file's initial state: z_i = q_j where z_from_q says so, and the model is regular at q0."""
+    """A system file's initial state: z_i = q_j where z_from_q says so."""
     p = cfg.plant
     names = definition.meta["z_names"]
     for i, j in definition.meta["z_from_q"].items():
@@ -419,7 +421,6 @@ def _check_file_system_start(cfg: RunConfig, definition) -> None:
         if abs(p.z0[i] - p.q0[j]) > 1e-12 * (1.0 + abs(p.q0[j])):
             raise ConfigError("plant.z0", f"z0[{i}] is {names[i]} = q[{j}] and must equal q0[{j}]={p.q0[j]!r}, "
                                           f"got {p.z0[i]!r}")
-    check_initial_state(definition, p.q0, where="plant.q0", condition_max=cfg.controller.singularity_condition_max)
 
 
 def _check_file_system_reference(cfg: RunConfig, definition) -> None:
