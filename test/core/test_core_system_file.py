@@ -373,3 +373,21 @@ def test_concurrent_cold_loads_share_one_intact_entry(tmp_path, monkeypatch):
     system_file._LOADED.clear()
     monkeypatch.setenv("AFFINE_NH_CACHE_DIR", str(tmp_path))
     assert load_system(ROBOT_FILE).info.cache_hit
+
+
+def test_explicit_mass_matrix_equals_the_energy_form(tmp_path):
+    """M, V, G given instead of T and U: the same model as the energy form (wheeled robot); an
+    asymmetric M is rejected naming the entry."""
+    energy = "kinetic_energy: mass/2 * (x_dot**2 + y_dot**2) + inertia/2 * theta_dot**2\n"
+    explicit = ("mass_matrix: [[mass, 0, 0], [0, mass, 0], [0, 0, inertia]]\n"
+                "velocity_matrix: [[0, 0, 0], [0, 0, 0], [0, 0, 0]]\ngravity: [0, 0, 0]\n")
+    path = _variant(tmp_path, energy, explicit, "robot_explicit.yaml", ROBOT_FILE)
+    a, b = load_system(ROBOT_FILE).model(), load_system(path).model()
+    q, q_dot = [0.3, -0.2, 0.9], [0.1, 0.4, -0.3]
+    for name in MATRICES_Q:
+        np.testing.assert_array_equal(getattr(a, name)(q), getattr(b, name)(q), err_msg=name)
+    assert a.reduced_rhs(q, [0.2, 0.1], [1.0, -1.0]) == b.reduced_rhs(q, [0.2, 0.1], [1.0, -1.0])
+    bad = _variant(tmp_path, energy, explicit.replace("[[mass, 0, 0]", "[[mass, 0.5, 0]"), "robot_asym.yaml",
+                   ROBOT_FILE)
+    with pytest.raises(SystemFileError, match=r"mass_matrix\[0\]\[1\]: M is not symmetric"):
+        load_system(bad)
