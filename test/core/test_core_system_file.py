@@ -97,7 +97,8 @@ def test_corrupt_or_edited_cache_entry_is_rebuilt(tmp_path, monkeypatch):
     edited["source_sha256"] = system_file._sha256("\0".join((edited["source_scalar"],
                                                               edited["source_batch"])).encode())
     defaults = dict(good)     # code that would run at definition time, through a default argument
-    defaults["source_scalar"] = good["source_scalar"].replace("def M(q, p):", f"def M(q, p=open({str(marker)!r}, 'w')):", 1)
+    defaults["source_scalar"] = good["source_scalar"].replace(
+        "def M(q, p):", f"def M(q, p=open({str(marker)!r}, 'w')):", 1)
     defaults["source_sha256"] = system_file._sha256("\0".join((defaults["source_scalar"],
                                                                 defaults["source_batch"])).encode())
     for bad_text in (entry.read_text()[:100], json.dumps(edited), json.dumps(defaults)):
@@ -163,7 +164,8 @@ BAD_INPUTS = {
     "S does not span": ("    - [sin(theta), 0]\n    - [cos(theta), 0]\n    - [0, 1]",
                         "    - [sin(theta), sin(theta)]\n    - [cos(theta), cos(theta)]\n    - [0, 0]",
                         "z: S has rank 1 < n - m = 2 everywhere"),
-    "S not in the null space": ("    - [sin(theta), 0]\n    - [cos(theta), 0]", "    - [cos(theta), 0]\n    - [sin(theta), 0]",
+    "S not in the null space": ("    - [sin(theta), 0]\n    - [cos(theta), 0]",
+                                "    - [cos(theta), 0]\n    - [sin(theta), 0]",
                                 "z.S: J^T S is not zero"),
     "coordinates do not span": ("  S:\n    - [sin(theta), 0]\n    - [cos(theta), 0]\n    - [0, 1]",
                                 "  coordinates: [y, x]", "z.coordinates: the velocities of ['theta'] cannot be solved"),

@@ -261,7 +261,8 @@ class RunConfig:
         p, c, r, run = self.plant, self.controller, self.reference, self.run
         file_system = is_system_file(p.system)
         if p.system not in SYSTEMS and not file_system:
-            raise ConfigError("plant.system", f"must be one of {SYSTEMS} or file:PATH (a system file), got {p.system!r}")
+            raise ConfigError("plant.system",
+                              f"must be one of {SYSTEMS} or file:PATH (a system file), got {p.system!r}")
         for key in ("m", "I"):
             if not getattr(p, key) > 0:
                 raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
