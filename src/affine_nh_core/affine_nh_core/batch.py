@@ -21,6 +21,7 @@ from .controller import ArrayOps, anti_windup, integrals_step, robust_integrals_
 from .plant import check_z_from_q, rk4_substeps, substeps
 from .real_loop import build_actuation, build_noise
 from .resources import check_run_size
+from .system_file import GeneratedModel
 
 BATCH_PARAMETERS = ("m0", "I0", "q0", "z0", "z_dot0", "actuation_delay", "boundary_layer")
 
@@ -49,11 +50,19 @@ def sample_parameters(config: RunConfig, n_runs: int, ranges: Mapping[str, tuple
     return out
 
 
+def _file_parameters(model) -> dict:
+    """The physical parameters of a system-file model (true values), {} for a built-in model."""
+    return model.params() if isinstance(model, GeneratedModel) else {}
+
+
 def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -> tuple:
     sizes = {}
+    file_params = _file_parameters(model)
+    known = ("q0", "z0", "z_dot0", "actuation_delay", "boundary_layer") + tuple(file_params) if file_params \
+        else BATCH_PARAMETERS
     for key, value in parameters.items():
-        if key not in BATCH_PARAMETERS:
-            raise InvalidInputError(f"parameters: unknown key {key!r} (known: {BATCH_PARAMETERS})")
+        if key not in known:
+            raise InvalidInputError(f"parameters: unknown key {key!r} (known: {known})")
         arr = np.asarray(value, float)
         if not np.all(np.isfinite(arr)):
             raise InvalidInputError(f"parameters.{key}: non-finite values")
@@ -67,6 +76,8 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
     base = {"m0": p.m0, "I0": p.I0, "q0": p.q0, "z0": p.z0, "z_dot0": p.z_dot0,
             "actuation_delay": config.run.actuation_delay,
             "boundary_layer": build_robust_options(config).phi(model.k)}
+    dims.update({name: () for name in file_params})   # a system file's parameters vary by name
+    base.update(file_params)
     out = {}
     for key, shape in dims.items():
         arr = np.asarray(parameters.get(key, base[key]), float)
@@ -90,6 +101,45 @@ def _broadcast(config: RunConfig, parameters: Mapping[str, np.ndarray], model) -
     return N, out
 
 
+def _solve_runs(B1, rhs, N: int, cond_max: float):
+    """cond(S^T B) and tau = (S^T B)^-1 rhs for each run, k x k (k != 2); a run whose S^T B is
+    singular gets cond = inf (and is stopped by the caller)."""
+    k = len(rhs)
+    mats = np.empty((N, k, k))
+    for i in range(k):
+        for j in range(k):
+            mats[:, i, j] = B1[i][j]
+    vec = np.empty((N, k))
+    for i in range(k):
+        vec[:, i] = rhs[i]
+    with np.errstate(all="ignore"):
+        finite = np.all(np.isfinite(mats), axis=(1, 2))
+        cond = np.full(N, np.inf)
+        cond[finite] = np.linalg.cond(mats[finite])
+    ok = cond <= cond_max
+    mats[~ok] = np.eye(k)
+    tau = np.linalg.solve(mats, vec[:, :, None])[:, :, 0]
+    tau[~ok] = np.nan
+    return cond, [tau[:, i] for i in range(k)]
+
+
+def _inverse_runs(B1, N: int) -> list:
+    """(S^T B)^-1 of each run as nested lists of (N,) arrays, k x k (k != 2; anti-windup needs it);
+    a run whose S^T B is not finite or not invertible gets the identity (the caller stops it)."""
+    k = len(B1)
+    mats = np.empty((N, k, k))
+    for i in range(k):
+        for j in range(k):
+            mats[:, i, j] = B1[i][j]
+    with np.errstate(all="ignore"):
+        bad = ~np.all(np.isfinite(mats), axis=(1, 2))
+        mats[bad] = np.eye(k)
+        bad |= np.linalg.matrix_rank(mats) < k
+        mats[bad] = np.eye(k)
+        inv = np.linalg.inv(mats)
+    return [[inv[:, i, j] for j in range(k)] for i in range(k)]
+
+
 def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = None,
               progress: Callable[[int, int], None] | None = None, traces: dict | None = None) -> list:
     """Run N closed loops at once; returns N summaries (see the module docstring).
@@ -105,10 +155,12 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     N, par = _broadcast(config, parameters or {}, model)
     check_run_size(config, "batch", runs=N)
     n, k, m, r = model.n, model.k, model.m, model.r
-    if not r == k == 2:  # the controller's S^T B solve below is the closed-form 2 x 2
-        raise InvalidInputError(f"batch: needs a model with r = n - m = 2, got r={r}, n-m={k}")
+    if not r == k:  # the controller inverts S^T B
+        raise InvalidInputError(f"batch: needs a model with r = n - m, got r={r}, n-m={k}")
     pc, g = config.plant, config.controller
     p_true = {"mass": pc.m + par["m0"], "inertia": pc.I + par["I0"]}
+    if _file_parameters(model):
+        p_true = {name: par[name] for name in _file_parameters(model)}
     Ts = config.control_period
     K = config.samples
     n_sub = substeps(Ts, config.run.integrator_dt)
@@ -163,7 +215,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             # 1. plant outputs at t_k (multiplier with the held tau)
             q_dot, z_ddot = rhs(q, zd, tau, np, p_true)
             lam = mult(q, zd, z_ddot, tau, np, p_true)
-            res = resid(q, q_dot, np)
+            res = resid(q, q_dot, np, p_true)
             # 2. controller, eq. (11)-(13), (19), Remark 4, (15) projected
             zdk, zd1k, zd2k, lamdk = zd_all[kk], zd1_all[kk], zd2_all[kk], lam_d_all[kk]
             e1 = [zdk[i] - z[i] for i in range(k)]
@@ -179,23 +231,28 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
             M1, V1, G1, B1 = terms(q_c, qd_c, np)
             rhs_c = [sum(M1[i][j] * zd2k[j] + V1[i][j] * zd1k[j] for j in range(k)) + G1[i] + mu_new[i]
                      for i in range(k)]
-            b11, b12, b21, b22 = B1[0][0], B1[0][1], B1[1][0], B1[1][1]
-            det = b11 * b22 - b12 * b21
-            fro2 = b11 * b11 + b12 * b12 + b21 * b21 + b22 * b22
-            root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
-            cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
-            tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+            if k == 2:
+                b11, b12, b21, b22 = B1[0][0], B1[0][1], B1[1][0], B1[1][1]
+                det = b11 * b22 - b12 * b21
+                fro2 = b11 * b11 + b12 * b12 + b21 * b21 + b22 * b22
+                root = np.sqrt(np.maximum(fro2 * fro2 - 4.0 * det * det, 0.0))
+                cond = np.sqrt((0.5 * (fro2 + root)) / (2.0 * det * det / (fro2 + root)))
+                tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+            else:
+                cond, tau_new = _solve_runs(B1, rhs_c, N, cond_max)
             saturated = np.zeros(N, dtype=bool)
             if limited:
                 flags = saturate(tau_new, limits, ArrayOps)[1]
-                saturated = flags[0] | flags[1]
+                saturated = np.logical_or.reduce(flags)
                 if np.any(saturated):
-                    B1_inverse = [[b22 / det, -b12 / det], [-b21 / det, b11 / det]]
+                    B1_inverse = ([[b22 / det, -b12 / det], [-b21 / det, b11 / det]] if k == 2
+                                  else _inverse_runs(B1, N))
                     mu_aw = anti_windup(mu_new, integrals_new[5], B1_inverse, tau_new, flags, ArrayOps)
                     rhs_c = [rhs_c[i] - mu_new[i] + mu_aw[i] for i in range(k)]
                     mu_new = mu_aw
                     integrals_new = (th, mu_new) + tuple(integrals_new[2:])
-                    tau_new = [(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+                    tau_new = ([(b22 * rhs_c[0] - b12 * rhs_c[1]) / det, (b11 * rhs_c[1] - b21 * rhs_c[0]) / det]
+                               if k == 2 else [sum(B1_inverse[i][j] * rhs_c[j] for j in range(k)) for i in range(k)])
                 tau_new = saturate(tau_new, limits, ArrayOps)[0]
             finite = np.ones(N, dtype=bool)  # as in the single run: state, q', lambda and tau all finite
             for v in (*tau_new, *q, *z, *zd, *q_dot, *lam):
@@ -265,8 +322,9 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
         }
         assert tuple(s) == SUMMARY_KEYS
         s["run"] = j
+        keys = ("q0", "z0", "z_dot0") + tuple(_file_parameters(model)) if _file_parameters(model) else BATCH_PARAMETERS
         s["parameters"] = {key: (float(par[key][j]) if par[key].ndim == 1 else par[key][j].tolist())
-                           for key in BATCH_PARAMETERS}
+                           for key in keys}
         s["error"] = errors[j]
         out.append(s)
     return out

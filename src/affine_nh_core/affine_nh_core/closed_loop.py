@@ -212,7 +212,9 @@ def _assemble(model, reference, t, zd, lam_d, q_d0, blocks):
         e2=e2, mu=mu, multiplier_command=lam_c, multiplier_d=lam_d, tau_saturated=saturated,
         adaptation_frozen=frozen,
         meta={"system": model.name, "coordinate_names": list(model.coordinate_names),
-              "z_names": list(model.z_names), "input_names": list(model.input_names), "model": model.describe()})
+              "z_names": list(model.z_names), "input_names": list(model.input_names), "model": model.describe(),
+              **({"pose_coordinates": list(model.pose_coordinates)} if getattr(model, "pose_coordinates", None)
+                 else {})})
 
 
 def run_closed_loop(config, progress: ProgressCallback | None = None) -> Timeseries:
