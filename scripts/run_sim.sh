@@ -9,7 +9,8 @@
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
 #               loop allows); realtime: wall clock, controller timer at run.control_rate_hz.
 #   --duration  seconds of simulated time (run.duration; default: the configuration's, 20 s)
-#   --config    YAML configuration (default config/paper.yaml)
+#   --config    YAML configuration (default config/paper.yaml; with --plant mavlink the file that
+#               config/vehicle.yaml names as run_config, config/vessel.yaml: the robust defaults)
 #   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
 #   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
 #               (configuration keys plant.*, controller.*, reference.*, run.* and undotted node parameters
@@ -36,6 +37,7 @@
 # node it started is stopped on exit, Ctrl-C or SIGTERM; if a node or the recorder dies the script
 # stops the others and exits 1 naming it.
 # Exit status: 0 run complete, 1 a node failed, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
+# Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -88,6 +90,13 @@ fi
 if [ -n "$DURATION" ] && ! [[ "$DURATION" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]]; then
     die_usage "--duration must be a positive number of seconds, got '$DURATION'"
 fi
+if [ "$PLANT" = mavlink ] && [ -z "$CONFIG" ] \
+   && ! printf '%s\n' "${SETS[@]+"${SETS[@]}"}" | grep -qE '^(scenario|config_file)='; then
+    # a vessel runs the configuration that config/vehicle.yaml names (run_config: the robust defaults of
+    # config/vessel.yaml, chosen from scripts/study.sh robustness; docs/vehicle-bridge.md)
+    VESSEL_RUN="$(sed -n 's/^run_config: *\([^ #]*\).*/\1/p' "$REPO/config/vehicle.yaml")"
+    [ -n "$VESSEL_RUN" ] && CONFIG="$REPO/config/$VESSEL_RUN"
+fi
 if [ -n "$CONFIG" ]; then
     [ -f "$CONFIG" ] || die_usage "--config: no such file '$CONFIG'"
     CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
@@ -128,11 +137,12 @@ fi
 # vehicle.* are the vehicle bridge's, checked by it at start-up.
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
-python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
-import sys
+import os, sys
 from affine_nh_controller.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
+from affine_nh_core.resources import check_run_size
 config, duration, default_config, nodes, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
 overrides, scenario = {}, None
 for kv in sets:
@@ -154,10 +164,17 @@ for kv in sets:
 if duration:
     overrides["run.duration"] = duration
 try:
-    load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+    cfg = load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
+    check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
 PYEOF
+if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
+    python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
+try: BridgeSettings(url=sys.argv[1]).validate()
+except ValueError as exc: sys.exit(f"run_sim.sh: --mavlink-url: {exc}")' "$MAVLINK_URL" \
+        || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }
+fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
 export RCUTILS_LOGGING_BUFFERED_STREAM=0
@@ -184,10 +201,21 @@ node_command() {  # node_command PACKAGE EXECUTABLE: fill CMD with what `ros2 ru
     CMD=("$prefix/lib/$pkg/$exe")
 }
 
+place_on_host() {  # place_on_host EXECUTABLE: prefix CMD with `ip netns exec` when AFFINE_NH_NODE_HOSTS places it
+    local place host="" ns
+    for place in ${AFFINE_NH_NODE_HOSTS:-}; do [ "${place%%=*}" = "$1" ] && host="${place#*=}"; done
+    [ -n "$host" ] || return 0
+    ns="${AFFINE_NH_HOSTS_PREFIX:-anh-}$host"
+    ip netns list 2>/dev/null | awk '{print $1}' | grep -qxF "$ns" \
+        || { echo "run_sim.sh: $1 is placed on host '$host', but no network namespace $ns exists (scripts/hosts.sh up $host)" >&2; return 1; }
+    CMD=(ip netns exec "$ns" "${CMD[@]}")
+}
+
 start_node() {  # start_node LABEL PACKAGE EXECUTABLE [ARG ...]: own process group, log in $LOG_DIR
     local label="$1" pkg="$2" exe="$3"
     shift 3
     node_command "$pkg" "$exe" || return 1
+    place_on_host "$exe" || return 1
     setsid "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
     NODE_PIDS+=("$!")
     NODE_LABELS+=("$label")
@@ -311,6 +339,7 @@ for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag recorder_node || exit 1
+    place_on_host recorder_node || exit 1
     setsid "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"

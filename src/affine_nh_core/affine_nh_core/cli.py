@@ -75,6 +75,7 @@ def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
     from .config import load_config, unused_keys
     from .plant import substeps
+    from .resources import check_run_size
     overrides = parse_overrides(args.set)
     for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
         if getattr(args, option[2:]) is not None and key in overrides:
@@ -101,6 +102,7 @@ def resolve_config(args):
             period = 1.0 / args.rate
             overrides["run.integrator_dt"] = period / substeps(period, base.run.integrator_dt)
     cfg = load_config(config_path, overrides, scenario)
+    check_run_size(cfg, "offline")
     unused = unused_keys(cfg)
     for key in set_keys:
         if key in unused:
@@ -156,6 +158,10 @@ def write_outputs(ts, cfg, out_dir: Path, wall_time_s: float) -> dict:
         paths[path.stem] = path
     model = build_model(cfg)
     paths["trajectory"] = plot_trajectory(ts, out_dir / "trajectory.png", stream=getattr(model, "stream", None))
+    from .config import build_robust_options
+    if build_robust_options(cfg).active:
+        from .plots import ROBUST_STATUS_FILE, plot_robust_status
+        paths["robust_status"] = plot_robust_status(ts, out_dir / ROBUST_STATUS_FILE)
     summary = summarize(ts, cfg.scenario, wall_time_s, cfg.run.control_rate_hz, cfg.run.duration)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     paths["summary"] = out_dir / "summary.json"
@@ -182,7 +188,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     log(f"[simulate] scenario {cfg.scenario}" + (f" from {config_path}" if config_path else "")
         + f": {cfg.run.duration:g} s at {cfg.run.control_rate_hz:g} Hz ({cfg.samples} samples), "
-          f"plant {cfg.plant.system} ({cfg.plant.input_matrix} B, {cfg.plant.integrator} dt={cfg.run.integrator_dt:g} s)")
+          f"plant {cfg.plant.system} ("
+        + ("" if cfg.plant.system.startswith("file:") else f"{cfg.plant.input_matrix} B, ")
+        + f"{cfg.plant.integrator} dt={cfg.run.integrator_dt:g} s)")
     t0 = time.perf_counter()
     try:
         ts = run_closed_loop(cfg, progress=_Progress(enabled=not args.quiet))
@@ -212,7 +220,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"simulate: error: --bag: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
     log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
-        f"(at 10 s {summary['e1_norm_at_10s']:.4g}), theta_hat_max {summary['theta_hat_max']:.4g}, "
+        + (f"(at 10 s {summary['e1_norm_at_10s']:.4g})" if summary['e1_norm_at_10s'] is not None else "")
+        + f", theta_hat_max {summary['theta_hat_max']:.4g}, "
         f"max|tau| {[round(v, 4) for v in summary['tau_max_abs']]}, "
         f"max|constraint residual| {summary['constraint_residual_max_abs']:.3g}")
     log(f"[simulate] wrote into {out_dir}:")

@@ -16,6 +16,8 @@ import yaml
 
 from .controller import DEFAULT_SINGULARITY_CONDITION_MAX, ControllerGains
 from .errors import ConfigError, AffineNHError
+from .resources import check_run_size
+from .system_file import check_initial_state, is_system_file, load_system
 
 class _YamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 floats: `1e-4` is a number (YAML 1.1 wants `1.0e-4`
@@ -49,7 +51,7 @@ INPUT_MATRICES = {"boat_on_river": ("paper", "heading"), "wheeled_robot": ("diff
 class PlantConfig:
     """The true (simulated) system and its initial state."""
 
-    system: str = "boat_on_river"        # boat_on_river | wheeled_robot
+    system: str = "boat_on_river"        # boat_on_river | wheeled_robot | file:PATH (a system file, docs/systems.md)
     m: float = 1.0                       # kg, nominal mass of the vehicle
     I: float = 1.0                       # kg m^2, nominal yaw inertia
     m0: float = 0.1                      # kg, unknown payload mass (the uncertainty)
@@ -64,6 +66,9 @@ class PlantConfig:
     z0: list = field(default_factory=lambda: [0.5, 0.5])
     z_dot0: list = field(default_factory=lambda: [0.5, 0.5])
     integrator: str = "rk4"              # rk4 (fixed step, ZOH tau) | scipy (solve_ivp DOP853)
+    # what a vehicle adds (real_loop.py): the thrusters' own saturation and first-order lag
+    tau_limit: list = field(default_factory=lambda: [0.0])   # N, N m per input (one value: all); 0 = none
+    actuator_time_constant: float = 0.0  # s, first-order lag of the applied tau; 0 = none
 
 
 @dataclass
@@ -80,6 +85,12 @@ class ControllerConfig:
     nominal_I: float = 1.0
     # cond(S^T B) above this raises SingularInputMatrixError
     singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX
+    # robust options (RobustOptions; beyond the paper, docs/core.md), all off by default
+    boundary_layer: list = field(default_factory=lambda: [0.0])  # phi of sat(e2/phi) in (19), per e2 or one; 0 = sgn
+    adaptation_dead_zone: float = 0.0    # delta: Theta_hat frozen while |e2|_1 < delta; 0 = off
+    theta_hat_max: float = 0.0           # projection of Theta_hat onto [0, theta_hat_max]; 0 = off
+    leakage: float = 0.0                 # sigma: Theta_hat' += -sigma (Theta_hat - theta_hat0); 0 = off
+    tau_limit: list = field(default_factory=lambda: [0.0])       # N, N m per input (or one), anti-windup; 0 = none
 
 
 @dataclass
@@ -109,6 +120,10 @@ class RunSection:
     duration: float = 20.0               # s
     control_rate_hz: float = 1000.0      # Hz, Ts = 1 / control_rate_hz
     integrator_dt: float = 0.001         # s, plant RK4 step; must divide Ts
+    # what a vehicle adds (real_loop.py)
+    actuation_delay: float = 0.0         # s, tau applied this much later; a whole number of integrator_dt
+    measurement_noise: list = field(default_factory=lambda: [0.0])  # std of q then q' (2n values, or one)
+    seed: int = -1                       # seed of the measurement noise; required (>= 0) with noise
 
 
 SECTIONS = {"plant": PlantConfig, "controller": ControllerConfig, "reference": ReferenceConfig, "run": RunSection}
@@ -164,6 +179,12 @@ def _coerce(key: str, kind, value, from_string: bool = False):
         if not math.isfinite(v):
             raise ConfigError(key, f"must be finite, got {value!r}")
         return v
+    if kind is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, f"must be an integer, got {value!r}")
+        return value
     if kind is list:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value]
@@ -258,8 +279,10 @@ class RunConfig:
     def validate(self) -> "RunConfig":
         """Check every key; raise ConfigError naming the first offending key. Returns self."""
         p, c, r, run = self.plant, self.controller, self.reference, self.run
-        if p.system not in SYSTEMS:
-            raise ConfigError("plant.system", f"must be one of {SYSTEMS}, got {p.system!r}")
+        file_system = is_system_file(p.system)
+        if p.system not in SYSTEMS and not file_system:
+            raise ConfigError("plant.system",
+                              f"must be one of {SYSTEMS} or file:PATH (a system file), got {p.system!r}")
         for key in ("m", "I"):
             if not getattr(p, key) > 0:
                 raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
@@ -270,7 +293,7 @@ class RunConfig:
             raise ConfigError("plant.stream", f"must be one of {STREAMS}, got {p.stream!r}")
         if not p.river_width > 0:
             raise ConfigError("plant.river_width", f"must be > 0, got {p.river_width!r}")
-        if p.input_matrix not in INPUT_MATRICES[p.system]:
+        if not file_system and p.input_matrix not in INPUT_MATRICES[p.system]:
             raise ConfigError("plant.input_matrix",
                               f"must be one of {INPUT_MATRICES[p.system]} for {p.system}, got {p.input_matrix!r}")
         for key in ("wheel_radius", "axle_half_width"):
@@ -278,13 +301,16 @@ class RunConfig:
                 raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
         if p.integrator not in INTEGRATORS:
             raise ConfigError("plant.integrator", f"must be one of {INTEGRATORS}, got {p.integrator!r}")
-        n, m, k = 3, 1, 2  # both built-in systems
+        definition = load_system(p.system) if file_system else None
+        n, m, k = (definition.n, definition.m, definition.n - definition.m) if file_system else (3, 1, 2)
         for key, length in (("q0", n), ("z0", k), ("z_dot0", k)):
             v = getattr(p, key)
             if len(v) != length:
                 raise ConfigError(f"plant.{key}", f"must have {length} components for {p.system}, got {len(v)}: {v}")
+        if file_system:  # z_i = q_j (model.z_from_q) must agree
+            _check_file_system_start(self, definition)
         # z2 = theta for both systems: the initial state must agree
-        if abs(p.z0[1] - p.q0[2]) > 1e-12:
+        elif abs(p.z0[1] - p.q0[2]) > 1e-12:
             raise ConfigError("plant.z0", f"z0[1] is the heading and must equal q0[2]={p.q0[2]!r}, got {p.z0[1]!r}")
         # controller
         build_gains(self)  # validated: ConfigError names the gain
@@ -293,6 +319,11 @@ class RunConfig:
                 raise ConfigError(f"controller.{key}", f"must be > 0, got {getattr(c, key)!r}")
         if not c.singularity_condition_max > 1.0:
             raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {c.singularity_condition_max!r}")
+        build_robust_options(self).validate(k, k, c.theta_hat0, 1.0 / run.control_rate_hz
+                                            if run.control_rate_hz > 0 else 1.0)  # ConfigError names the key
+        _validate_real_loop(self, n, k)
+        if file_system:  # M SPD, J^T of rank m, S spanning and S^T B regular at q0 (true and nominal values)
+            check_initial_state(definition, p.q0, where="plant.q0", condition_max=c.singularity_condition_max)
         # reference
         if r.type not in REFERENCE_TYPES:
             raise ConfigError("reference.type", f"must be one of {REFERENCE_TYPES}, got {r.type!r}")
@@ -308,8 +339,10 @@ class RunConfig:
         if r.type == "quintic" and not r.t_end > r.t_start:
             raise ConfigError("reference.t_end", f"must be > reference.t_start={r.t_start!r}, got {r.t_end!r}")
         # z2 = theta: the q_d path of eq. (7) must start on the reference's heading, or it never matches z_d
-        heading_d0 = float(build_reference(self).evaluate([0.0])[0][0, 1])
-        if abs(r.q_d0[2] - heading_d0) > 1e-9 * (1.0 + abs(heading_d0)):
+        heading_d0 = None if file_system else float(build_reference(self).evaluate([0.0])[0][0, 1])
+        if file_system:
+            _check_file_system_reference(self, definition)
+        elif abs(r.q_d0[2] - heading_d0) > 1e-9 * (1.0 + abs(heading_d0)):
             raise ConfigError("reference.q_d0", f"q_d0[2] is the desired heading and must equal z_d(0)[1]="
                                                 f"{heading_d0!r} of the reference, got {r.q_d0[2]!r}")
         # run
@@ -326,7 +359,28 @@ class RunConfig:
                               f"must divide the control period 1/control_rate_hz={Ts:.6g} s, got {run.integrator_dt!r}")
         if self.samples < 1:
             raise ConfigError("run.duration", f"gives no sample at {run.control_rate_hz} Hz: {run.duration!r}")
+        check_run_size(self)  # substeps per period, samples, stamps
         return self
+
+
+def _validate_real_loop(cfg: RunConfig, n: int, r: int) -> None:
+    """plant.tau_limit, plant.actuator_time_constant, run.actuation_delay, run.measurement_noise, run.seed."""
+    p, run = cfg.plant, cfg.run
+    if len(p.tau_limit) not in (1, r) or any(v < 0.0 for v in p.tau_limit):
+        raise ConfigError("plant.tau_limit", f"must be 1 or {r} values >= 0 (N, N m; 0 = no limit), got {p.tau_limit}")
+    if not p.actuator_time_constant >= 0.0:
+        raise ConfigError("plant.actuator_time_constant", f"must be >= 0 s, got {p.actuator_time_constant!r}")
+    if len(run.measurement_noise) not in (1, 2 * n) or any(v < 0.0 for v in run.measurement_noise):
+        raise ConfigError("run.measurement_noise", f"must be 1 or {2 * n} standard deviations >= 0 (q then q'), "
+                                                   f"got {run.measurement_noise}")
+    if any(v > 0.0 for v in run.measurement_noise) and run.seed < 0:
+        raise ConfigError("run.seed", "must be set (an integer >= 0) with run.measurement_noise, so that a noisy "
+                                      f"run can be repeated; got {run.seed}")
+    delay, dt = run.actuation_delay, run.integrator_dt
+    steps = delay / dt if dt > 0 else 0.0
+    if not delay >= 0.0 or abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ConfigError("run.actuation_delay", f"must be >= 0 and a whole number of plant steps run.integrator_dt="
+                                                 f"{dt!r} s (the delay is exact, never rounded), got {delay!r}")
 
 
 REFERENCE_KEYS = {"paper_sinusoid": (), "sinusoid": ("offset", "slope", "amplitude", "omega", "phase"),
@@ -338,7 +392,13 @@ def unused_keys(cfg: RunConfig) -> dict:
     reference.type paper_sinusoid): a value given for one of them changes nothing."""
     p, r = cfg.plant, cfg.reference
     out = {}
-    if p.system == "boat_on_river":
+    if is_system_file(p.system):  # the system file gives the parameters, true and nominal
+        for key in ("m", "I", "m0", "I0", "stream", "stream_c", "river_width", "input_matrix", "wheel_radius",
+                    "axle_half_width"):
+            out[f"plant.{key}"] = "plant.system=file:... (the system file gives the model)"
+        for key in ("nominal_m", "nominal_I"):
+            out[f"controller.{key}"] = "plant.system=file:... (the system file gives the nominal values)"
+    elif p.system == "boat_on_river":
         for key in ("wheel_radius", "axle_half_width"):
             out[f"plant.{key}"] = f"plant.system={p.system}"
         if p.stream != "parabolic":
@@ -397,6 +457,28 @@ def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario:
     return cfg.validate()
 
 
+def _check_file_system_start(cfg: RunConfig, definition) -> None:
+    """A system file's initial state: z_i = q_j where z_from_q says so."""
+    p = cfg.plant
+    names = definition.meta["z_names"]
+    for i, j in definition.meta["z_from_q"].items():
+        i = int(i)
+        if abs(p.z0[i] - p.q0[j]) > 1e-12 * (1.0 + abs(p.q0[j])):
+            raise ConfigError("plant.z0", f"z0[{i}] is {names[i]} = q[{j}] and must equal q0[{j}]={p.q0[j]!r}, "
+                                          f"got {p.z0[i]!r}")
+
+
+def _check_file_system_reference(cfg: RunConfig, definition) -> None:
+    """The q_d path of eq. (7) must start where the reference puts the z components that are coordinates."""
+    r = cfg.reference
+    z_d0 = build_reference(cfg).evaluate([0.0])[0][0]
+    for i, j in definition.meta["z_from_q"].items():
+        i = int(i)
+        if abs(r.q_d0[j] - z_d0[i]) > 1e-9 * (1.0 + abs(z_d0[i])):
+            raise ConfigError("reference.q_d0", f"q_d0[{j}] is {definition.meta['z_names'][i]} and must equal "
+                                                f"z_d(0)[{i}]={float(z_d0[i])!r} of the reference, got {r.q_d0[j]!r}")
+
+
 # ---- builders ---------------------------------------------------------------------------------
 def _stream(p: PlantConfig):
     from .boat import LinearStream, ParabolicStream, UniformStream
@@ -407,7 +489,9 @@ def _stream(p: PlantConfig):
     return ParabolicStream(p.stream_c, p.river_width)
 
 
-def _model(p: PlantConfig, m: float, I: float, m0: float, I0: float):
+def _model(p: PlantConfig, m: float, I: float, m0: float, I0: float, nominal: bool = False):
+    if is_system_file(p.system):
+        return load_system(p.system).model(nominal=nominal)
     if p.system == "boat_on_river":
         from .boat import BoatOnRiver
         return BoatOnRiver(m=m, I=I, m0=m0, I0=I0, stream=_stream(p), input_matrix=p.input_matrix)
@@ -424,7 +508,7 @@ def build_model(cfg: RunConfig):
 
 def build_nominal_model(cfg: RunConfig):
     """The controller's nominal model: nominal_m, nominal_I, no payload; same kinematics and B."""
-    return _model(cfg.plant, cfg.controller.nominal_m, cfg.controller.nominal_I, 0.0, 0.0)
+    return _model(cfg.plant, cfg.controller.nominal_m, cfg.controller.nominal_I, 0.0, 0.0, nominal=True)
 
 
 def build_plant(cfg: RunConfig, model=None):
@@ -438,10 +522,19 @@ def build_gains(cfg: RunConfig):
     return ControllerGains(c.alpha1, c.alpha2, c.ks, c.k_lambda, c.gamma, c.theta_hat0).validate()
 
 
+def build_robust_options(cfg: RunConfig):
+    """The controller's RobustOptions from controller.boundary_layer, ... (not yet validated)."""
+    from .controller import RobustOptions
+    c = cfg.controller
+    return RobustOptions(tuple(c.boundary_layer), c.adaptation_dead_zone, c.theta_hat_max, c.leakage,
+                         tuple(c.tau_limit))
+
+
 def build_controller(cfg: RunConfig, nominal_model=None):
     from .controller import AdaptiveController
     return AdaptiveController(nominal_model or build_nominal_model(cfg), build_gains(cfg), cfg.control_period,
-                              singularity_condition_max=cfg.controller.singularity_condition_max)
+                              singularity_condition_max=cfg.controller.singularity_condition_max,
+                              options=build_robust_options(cfg))
 
 
 def build_reference(cfg: RunConfig):

@@ -17,7 +17,9 @@ import numpy as np  # noqa: E402
 from .closed_loop import Timeseries  # noqa: E402
 
 Z_UNITS = {"s": "m", "theta": "rad"}
-Z_LABELS = {"s": "s (distance through water)", "theta": r"$\theta$ (heading)"}
+#: what each component of z is, for legends: e1 has the components of z, e1_dot those of z'
+Z_LABELS = {"s": "s (arc length)", "theta": r"$\theta$ (heading)"}
+Z_RATE_LABELS = {"s": r"$\dot s$ (arc-length rate)", "theta": r"$\dot\theta$ (yaw rate)"}
 INPUT_UNITS = {"tau_surge": "N", "tau_yaw": "N m", "tau_right": "N m", "tau_left": "N m"}
 INPUT_LABELS = {"tau_surge": r"$\tau_1$ (surge force)", "tau_yaw": r"$\tau_2$ (yaw moment)",
                 "tau_right": r"$\tau_1$ (right wheel torque)", "tau_left": r"$\tau_2$ (left wheel torque)"}
@@ -64,8 +66,9 @@ def _error_figure(runs, field: str, symbol: str, path: Path, title: str, rate_un
         for i in range(data.shape[1]):
             unit = Z_UNITS.get(names[i], "")
             unit = f"{unit}{rate_unit}" if unit else ""
+            what = (Z_RATE_LABELS if rate_unit else Z_LABELS).get(names[i], f"component {i + 1} ({names[i]})")
             ax.plot(ts.t, data[:, i], color=COLORS[i % len(COLORS)], ls=LINESTYLES[j % len(LINESTYLES)], lw=1.4,
-                    label=_label(run_label, f"${symbol[:-1]}{{1,{i + 1}}}$ ({names[i]}) [{unit}]"))
+                    label=_label(run_label, f"{what} [{unit}]" if unit else what))
         norm = np.linalg.norm(data, axis=1)
         axn.semilogy(ts.t, np.maximum(norm, 1e-300), color="k", ls=LINESTYLES[j % len(LINESTYLES)], lw=1.2,
                      label=_label(run_label, f"$\\|{symbol}\\|$"))
@@ -155,6 +158,59 @@ def plot_paper_figures(runs, labels: Sequence[str] | None = None, out_dir=".") -
             plot_theta_hat_e_lambda(runs, out_dir / FIGURE_FILES[2]), plot_tau(runs, out_dir / FIGURE_FILES[3])]
 
 
+ROBUST_STATUS_FILE = "fig6_saturation_adaptation.png"
+
+
+def has_robust_status(ts: Timeseries) -> bool:
+    """True when the run carries the flags of the robust options (tau_saturated, adaptation_frozen)."""
+    return any(getattr(ts, name) is not None and not np.all(np.isnan(getattr(ts, name)))
+               for name in ("tau_saturated", "adaptation_frozen"))
+
+
+def plot_robust_status(runs, path, labels=None) -> Path:
+    """Theta_hat with the periods the dead zone froze it, and |tau| with the periods tau_limit saturated it."""
+    runs = _runs(runs, labels)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for j, (run_label, ts) in enumerate(runs):
+        ls = LINESTYLES[j % len(LINESTYLES)]
+        ax1.plot(ts.t, ts.theta_hat, color="tab:blue", ls=ls, lw=1.2, label=_label(run_label, r"$\hat\Theta$"))
+        _shade(ax1, ts.t, ts.adaptation_frozen, "tab:green", _label(run_label, "adaptation frozen (dead zone)"))
+        names = _input_names(ts, ts.tau.shape[1])
+        for i in range(ts.tau.shape[1]):
+            unit = INPUT_UNITS.get(names[i], "")
+            ax2.plot(ts.t, np.abs(ts.tau[:, i]), color=COLORS[i % len(COLORS)], ls=ls, lw=1.0,
+                     label=_label(run_label, f"$|\\tau_{i + 1}|$ [{unit}]"))
+        _shade(ax2, ts.t, ts.tau_saturated, "tab:red", _label(run_label, r"$\tau$ saturated (tau_limit)"))
+    ax1.set(ylabel=r"$\hat\Theta$", title="robust options: adaptation frozen and saturation")
+    ax2.set(xlabel="t [s]", ylabel=r"$|\tau_i|$ [N, N m]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def _shade(ax, t, flags, color, label) -> None:
+    """Shade the spans where flags > 0.5 (NaN: unknown, not shaded)."""
+    if flags is None:
+        return
+    on = np.nan_to_num(np.asarray(flags, float)) > 0.5
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    for n, (start, stop) in enumerate(zip(edges[::2], edges[1::2])):
+        ax.axvspan(t[start], t[min(stop, len(t) - 1)], color=color, alpha=0.2, lw=0,
+                   label=label if n == 0 else None)
+
+
+def _plane_indices(names: list, pose=None) -> tuple:
+    """Columns of q drawn in the plane: the model's pose coordinates, else x and y, else q1 and q2."""
+    for x, y in ((pose or [None, None])[:2], ("x", "y")):
+        if x in names and y in names:
+            return names.index(x), names.index(y)
+    return 0, min(1, len(names) - 1)
+
+
 def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None) -> Path:
     """q against q_d in the plane (x across, horizontal; y downstream, vertical) with the stream
     C(x) drawn as arrows pointing downstream (when `stream` is given, e.g. model.stream)."""
@@ -163,7 +219,7 @@ def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None
     xs, ys = [], []
     for j, (run_label, ts) in enumerate(runs):
         names = list(ts.meta.get("coordinate_names") or ["y", "x", "theta"])
-        ix, iy = names.index("x"), names.index("y")
+        ix, iy = _plane_indices(names, ts.meta.get("pose_coordinates"))
         ls = LINESTYLES[j % len(LINESTYLES)]
         ax.plot(ts.q[:, ix], ts.q[:, iy], color="tab:blue", ls=ls, lw=1.6, label=_label(run_label, "q (actual)"))
         if np.all(np.isfinite(ts.q_d)):
@@ -193,13 +249,20 @@ def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None
                 transform=ax.transAxes, fontsize=8, color="0.3")
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
-    ax.set_xlabel("x [m] (across the river)" if stream is not None else "x [m]")
-    ax.set_ylabel("y [m] (downstream)" if stream is not None else "y [m]")
+    unit = {"x": "x [m]", "y": "y [m]"}
+    ax.set_xlabel("x [m] (across the river)" if stream is not None else unit.get(names[ix], names[ix]))
+    ax.set_ylabel("y [m] (downstream)" if stream is not None else unit.get(names[iy], names[iy]))
     ax.set_aspect("equal", adjustable="box")
     ax.set_title("Trajectory in the plane (o start, square end)")
+    caption = ("The controller tracks z (arc length s and heading), not the position q; "
+               "$q_d$ is eq. (7) integrated along $z_d$ from $q_d(0)$.")
+    if stream is not None:
+        caption += ("\nThe stream carries the boat downstream: by design of the paper's z (s is measured "
+                    "through the water), not a tracking failure.")
+    fig.text(0.5, 0.01, caption, ha="center", va="bottom", fontsize=8, color="0.25", wrap=True)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))   # room for the caption
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)

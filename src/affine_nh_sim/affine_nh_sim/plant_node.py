@@ -23,6 +23,8 @@ from affine_nh_controller.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC,
                                                apply_scheduling, input_qos, output_qos, run_node, sleep_until_phase)
 from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_core.config import build_model, build_plant
+from affine_nh_core.plant import PlantState
+from affine_nh_core.real_loop import build_actuation, build_noise
 from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
 from affine_nh_msgs.msg import ConstrainedState, ControlInput
 from geometry_msgs.msg import PoseStamped
@@ -36,6 +38,7 @@ from .state_conversions import StateMessages
 
 class PlantNode(Node):
     NODE_NAME = "plant_node"
+    LATENCY_SAMPLES = 100_000
     MAX_CATCH_UP = 20        # realtime: at most this many plant periods integrated in one late tick
 
     def __init__(self):
@@ -83,6 +86,14 @@ class PlantNode(Node):
             self.plant = build_plant(config, self.model)
         except AffineNHError as exc:
             raise StartupError(str(exc)) from exc
+        try:   # the real loop of affine_nh_core.real_loop: delay, vehicle limit and lag; measurement noise
+            actuation = build_actuation(config, self.model.r, period=self.Ts if self.mode == "lockstep" else plant_period)
+            noise = build_noise(config, self.model, period=plant_period * self.publish_every)
+        except AffineNHError as exc:
+            raise StartupError(f"parameter {exc}") from exc
+        self.actuation = None if actuation.identity else actuation
+        self.noise = None if noise.identity else noise
+        self.measured = None             # (k, PlantState) published for step k (a re-publication repeats it)
         self.messages = StateMessages(self.model, frame_id, child_frame_id)
         self.clock_msg = Clock()
         self.tau = np.zeros(self.model.r)
@@ -103,7 +114,11 @@ class PlantNode(Node):
         self.last_command_wall = None
         self.command_timed_out = False
         self.rejected = 0
-        self.latencies_ns: list[int] = []    # realtime: receipt of a command minus its state's stamp
+        # realtime: receipt of a command minus its state's stamp; a uniform sample of at most LATENCY_SAMPLES
+        # (Algorithm R) so that a long run does not grow the node's memory; count and max are exact
+        self.latencies_ns = np.empty(self.LATENCY_SAMPLES, dtype=np.int64)
+        self.latency_count, self.latency_max_ns = 0, 0
+        self.latency_rng = np.random.default_rng(0)
         self.wall_start = None
         self.next_progress = 1.0
         self.started = False
@@ -164,8 +179,19 @@ class PlantNode(Node):
     def stamp_ns(self) -> int:
         return self.t0_ns + step_time_ns(self.k, self.step_rate_hz)
 
-    def publish_state(self) -> None:
+    def measured_state(self) -> PlantState:
+        """The plant's state, or with run.measurement_noise what a sensor reports of it (once per step)."""
         state = self.plant.state
+        if self.noise is None:
+            return state
+        if self.measured is None or self.measured[0] != self.k:
+            q, q_dot, z, z_dot = self.noise.measure(state.q.tolist(), state.q_dot.tolist())
+            self.measured = (self.k, PlantState(state.t, np.array(q), np.array(q_dot), np.array(z), np.array(z_dot),
+                                                state.multiplier, state.constraint_residual))
+        return self.measured[1]
+
+    def publish_state(self) -> None:
+        state = self.measured_state()
         stamp = self.stamp_ns()
         # the state first: it is what the controller waits for (the trajectory node already sent the
         # reference for this t_k when it saw the previous /clock)
@@ -203,8 +229,7 @@ class PlantNode(Node):
         else:
             self.tau = tau
             self.last_command_wall = time.monotonic()
-            if len(self.latencies_ns) < 10_000_000:
-                self.latencies_ns.append(time.time_ns() - state_stamp_ns)
+            self.record_latency(time.time_ns() - state_stamp_ns)
             if self.command_timed_out:
                 self.command_timed_out = False
                 self.get_logger().info("control_input resumed")
@@ -224,7 +249,11 @@ class PlantNode(Node):
     def advance(self, tau: np.ndarray, duration: float) -> bool:
         """The core's plant over `duration` with tau held; a divergence ends the node (exit 1) and gives False."""
         try:
-            self.plant.advance(tau, duration)
+            if self.actuation is None:
+                self.plant.advance(tau, duration)
+            else:                        # duration is the period the actuation was built for
+                for tau_applied, steps in self.actuation.schedule([float(v) for v in tau]):
+                    self.plant.advance(tau_applied, steps * self.actuation.h)
         except SimulationDivergedError as exc:
             self.get_logger().error(f"simulation diverged: {exc}")
             self.exit_code = 1
@@ -278,15 +307,29 @@ class PlantNode(Node):
         self.get_logger().info(f"run complete: {t:.3f} s simulated in {wall:.2f} s wall "
                                f"({t / wall if wall > 0 else 0.0:.2f} simulated s per wall s), "
                                f"{self.rejected} command(s) rejected")
-        if self.latencies_ns:
-            lat = np.array(self.latencies_ns) * 1e-6
+        if self.latency_count:
+            lat = self.latencies_ns[:min(self.latency_count, self.LATENCY_SAMPLES)] * 1e-6
             self.get_logger().info(
                 f"state-to-command latency (command receipt minus the stamp of the state it answers, "
-                f"{lat.size} commands): p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, "
-                f"max {lat.max():.3f} ms")
+                + (f"percentiles over a uniform sample of {lat.size}, " if lat.size < self.latency_count else "")
+                + f"{self.latency_count} commands): p50 {np.percentile(lat, 50):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms, "
+                f"max {self.latency_max_ns * 1e-6:.3f} ms")
         self.exit_code = 0
         if not self.done.done():
             self.done.set_result(True)
+
+
+    def record_latency(self, latency_ns: int) -> None:
+        """Keep a uniform sample of the latencies (Algorithm R) and their exact maximum."""
+        i = self.latency_count
+        if i < self.LATENCY_SAMPLES:
+            self.latencies_ns[i] = latency_ns
+        else:
+            j = int(self.latency_rng.integers(0, i + 1))
+            if j < self.LATENCY_SAMPLES:
+                self.latencies_ns[j] = latency_ns
+        self.latency_count = i + 1
+        self.latency_max_ns = max(self.latency_max_ns, latency_ns)
 
 
 def main(args=None) -> int:
