@@ -38,6 +38,9 @@ def _value(field: str, ftype: str, index: int):
     if ftype == "builtin_interfaces/Time":
         from builtin_interfaces.msg import Time
         return Time(sec=2_000_000_000 + index, nanosec=999_999_999 - index)
+    if ftype == "sequence<builtin_interfaces/Time>":
+        from builtin_interfaces.msg import Time
+        return [Time(sec=k, nanosec=999_999_999 - index - k) for k in range(1 + index % 3)]
     if ftype == "double":
         return _DOUBLES[index % len(_DOUBLES)] * (index + 1)
     if ftype == "sequence<double>":
