@@ -54,6 +54,7 @@ COMMAND="$1"; shift
 [[ "$SUBNET" =~ ^(10\.[0-9]{1,3}|192\.168|172\.(1[6-9]|2[0-9]|3[01]))\.[0-9]{1,3}$ ]] \
     || die "--subnet must be the first three octets of a private /24 (10.x.y, 172.16-31.x, 192.168.x), got '$SUBNET'"
 [ -z "$OWNER" ] || [[ "$OWNER" =~ ^[0-9]+$ ]] || die "--owner must be a process id, got '$OWNER'"
+[ -z "$OWNER" ] || kill -0 "$OWNER" 2>/dev/null || die "--owner $OWNER: no such process (the hosts would be removed at once)"
 command -v ip >/dev/null 2>&1 || die "the 'ip' command (iproute2) is not on PATH; install iproute2"
 
 STATE_DIR="${AFFINE_NH_HOSTS_STATE:-/run/affine_nh_hosts}/$PREFIX"

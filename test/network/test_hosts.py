@@ -79,7 +79,8 @@ def test_hosts_bad_input_exit_2_nothing_left():
     for args, message in ((["up", "Alpha"], "host name 'Alpha'"), (["up", "a", "a"], "named twice"),
                           (["exec", "nohost", "true"], "unknown host 'nohost'"),
                           (["link", "nohost", "down"], "unknown host 'nohost'"), (["frob"], "unknown command"),
-                          (["--subnet", "8.8.8", "up", "a"], "private /24")):
+                          (["--subnet", "8.8.8", "up", "a"], "private /24"),
+                          (["up", "--owner", "4194305", "a"], "--owner 4194305: no such process")):
         result = hosts_sh("--prefix", prefix, *args, check=False)
         assert result.returncode == 2 and message in result.stderr, (args, result)
     # no `ip` on PATH
