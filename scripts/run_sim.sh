@@ -232,7 +232,8 @@ signal_group() {  # signal_group SIG PID: the node's process group, or the node 
 stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, then SIGKILL
     local sig pid i alive
     STOPPING=1
-    [ -n "$TICKER" ] && { kill "$TICKER" 2>/dev/null; wait "$TICKER" 2>/dev/null; }
+    # no `wait` on the ticker here: in a trap that interrupted `wait -n` it can block on every child (the nodes)
+    [ -n "$TICKER" ] && kill "$TICKER" 2>/dev/null
     for sig in INT TERM KILL; do
         alive=0
         for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do
@@ -269,7 +270,8 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
 }
 on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
-    trap - INT TERM HUP
+    # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
+    trap 'say "already stopping the nodes (at most ~15 s)"' INT TERM HUP
     trap '' PIPE                          # a closed stdout/stderr must not end the script before the nodes
     [ "$1" = PIPE ] && exec >/dev/null    # stdout went away (run_sim.sh | head): stop quietly
     say "interrupted (SIG$1): stopping the nodes"

@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -244,3 +245,50 @@ def test_a_closed_stdout_stops_every_node(tmp_path, monkeypatch):
     finally:
         for pid, _ in marked_processes(marker):       # whatever failed first, no node outlives the test
             os.kill(pid, signal.SIGKILL)
+
+
+def _run_sim_signalled(tmp_path, monkeypatch, wait_for: bytes, signals: list) -> tuple[int, str]:
+    """Start run_sim.sh in its own process group, send `signals` (signal, delay) to the group once a stdout
+    line holds `wait_for`; return (exit code, stdout), with no node left (asserted)."""
+    _default_environment(monkeypatch)
+    marker = uuid.uuid4().hex
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "8"],
+                            stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"), stdin=subprocess.DEVNULL,
+                            env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
+    out = []
+    try:
+        for line in proc.stdout:
+            out.append(line.decode(errors="replace"))
+            if wait_for in line:
+                break
+        for sig, delay in signals:
+            os.killpg(proc.pid, sig)
+            time.sleep(delay)
+        out.append(proc.stdout.read().decode(errors="replace"))
+        rc = proc.wait(120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    try:
+        assert_no_orphans(marker, tmp_path / "stderr")
+    finally:
+        for pid, _ in marked_processes(marker):
+            os.kill(pid, signal.SIGKILL)
+    return rc, "".join(out)
+
+
+def test_sigterm_to_the_group_mid_run_stops_every_node(tmp_path, monkeypatch):
+    """SIGTERM to run_sim.sh's process group mid-run (what `timeout` and service managers send) once hung: the
+    trap's `wait` on the progress ticker blocked on every child, and the nodes were never signalled."""
+    rc, out = _run_sim_signalled(tmp_path, monkeypatch, b"t = 1.000", [(signal.SIGTERM, 0)])
+    assert rc == 143, out + (tmp_path / "stderr").read_text()
+    assert "stopped; logs in" in out
+    assert "bag finalised" in (tmp_path / "run" / "logs" / "recorder_node.log").read_text()
+
+
+def test_a_second_ctrl_c_while_stopping_leaves_no_node(tmp_path, monkeypatch):
+    """Two Ctrl-C 0.3 s apart at start-up once ended the script in the middle of stopping, leaving nodes running."""
+    rc, out = _run_sim_signalled(tmp_path, monkeypatch, b"started trajectory_node",
+                                 [(signal.SIGINT, 0.3), (signal.SIGINT, 0)])
+    assert rc == 130, out + (tmp_path / "stderr").read_text()
+    assert "already stopping the nodes" in out and "stopped; logs in" in out
