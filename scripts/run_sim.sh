@@ -207,7 +207,7 @@ place_on_host() {  # place_on_host EXECUTABLE: prefix CMD with `ip netns exec` w
     [ -n "$host" ] || return 0
     ns="${AFFINE_NH_HOSTS_PREFIX:-anh-}$host"
     ip netns list 2>/dev/null | awk '{print $1}' | grep -qxF "$ns" \
-        || { echo "run_sim.sh: $1 is placed on host '$host', but no network namespace $ns exists (scripts/hosts.sh up $host)" >&2; return 1; }
+        || { echo "run_sim.sh: $1 is placed on host '$host', but no network namespace $ns exists (scripts/hosts.sh up $host)" >&"$ERR"; return 1; }
     CMD=(ip netns exec "$ns" "${CMD[@]}")
 }
 
