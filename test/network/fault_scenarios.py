@@ -232,6 +232,8 @@ def control_figures(run: Run, bag: Path, after_ns: int = 0) -> dict:
         f["time_to_resume"] = float(t[j] - run.t_clear)
         f["theta_hat_jump_at_resume"] = float(theta[j] - theta[j - 1]) if j > 0 else math.nan
         f["first_sequence_after"] = int(seq[j])
+        before_fault = np.flatnonzero(t < run.t_fault)
+        f["last_sequence_before"] = int(seq[before_fault[-1]]) if before_fault.size else -1
         f["theta_hat_after"] = float(theta[j])
         ok = resumed
         f["peak_tau_after"] = float(np.nanmax(tau[ok]))
@@ -416,7 +418,9 @@ def recorder_scenario(workdir: Path, domain_id: int, fault: str, outage: float, 
         spans = [(g["start_ns"], g["end_ns"]) for g in gap_list if g["topic"] == topic]
         f[f"{name}_lost_in_gaps"] = sum(1 for s, k in within if k not in got and any(a < s < b for a, b in spans))
     # the gap as the recorder reports it: its last RecorderStatus (recorded in its own bag) and bag.sh info
-    last_status = recorded[-1][f"{NS}/recorder_status"][-1][1] if recorded[-1][f"{NS}/recorder_status"] else None
+    # its own statuses only: the measuring recorders publish RecorderStatus on the same topic
+    own = [m for _, m in recorded[-1][f"{NS}/recorder_status"] if Path(m.bag_path).name == bags[-1].name]
+    last_status = own[-1] if own else None
     f["status_gaps"] = [] if last_status is None else [
         {"topic": t, "start": stamp_ns(a) * 1e-9, "end": stamp_ns(b) * 1e-9}
         for t, a, b in zip(last_status.gap_topics, last_status.gap_starts, last_status.gap_ends)]
