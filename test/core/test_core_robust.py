@@ -268,3 +268,15 @@ def test_study_robustness_writes_figure_csv_json(tmp_path):
     assert sgn[0.04]["e1_norm_median_last_20s"] > 10 * sgn[0.0]["e1_norm_median_last_20s"]
     bad = _script("study.sh", "robustness", "--set", "controller.boundary_layer=-2", "--out", str(tmp_path / "b"))
     assert bad.returncode == 2 and "controller.boundary_layer" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_study_robustness_bad_size_and_bad_out_are_bad_input_exit_2(tmp_path):
+    """A run too big for memory and an --out that cannot be a directory: one line, exit 2, before any run."""
+    (tmp_path / "file").write_text("x")
+    for args, text in ((("--duration", "1e9", "--out", str(tmp_path / "big")), "run.duration"),
+                       (("--out", "/proc/x"), "--out /proc/x"),
+                       (("--out", str(tmp_path / "file")), "--out " + str(tmp_path / "file"))):
+        proc = _script("study.sh", "robustness", *args)
+        assert proc.returncode == 2, proc.stderr
+        assert text in proc.stderr and "Traceback" not in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

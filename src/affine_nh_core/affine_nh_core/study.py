@@ -109,6 +109,7 @@ def plot_robustness(rows: list, path, config) -> Path:
 def main(argv=None) -> int:
     """scripts/study.sh robustness [--config FILE] [--vessel FILE] [--duration S] [--rate HZ] [--set K=V] [--out DIR]"""
     import argparse
+    import os
     import sys
     import time
 
@@ -140,9 +141,27 @@ def main(argv=None) -> int:
         print(f"study.sh: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or (root or Path(".")) / "runs" / f"study-robustness-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
+    from .resources import check_run_size
+    try:  # sizes and --out checked before the sweep: both are bad input (exit 2)
+        for cfg, runs in ((config, len(DELAYS_S) * len(BOUNDARY_LAYERS)), (vessel, len(DELAYS_S))):
+            if cfg is not None:
+                check_run_size(cfg, "batch", runs=runs)
+    except ConfigError as exc:
+        print(f"study.sh: {exc}", file=sys.stderr)
+        return 2
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK):
+            raise PermissionError(13, "not writable")
+    except OSError as exc:
+        print(f"study.sh: error: --out {out}: cannot create a writable directory: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     wall = time.perf_counter()
     try:
         result = robustness(config, vessel, out)
+    except ConfigError as exc:  # a bad value found during the sweep is bad input too
+        print(f"study.sh: {exc}", file=sys.stderr)
+        return 2
     except AffineNHError as exc:
         print(f"study.sh: {exc}", file=sys.stderr)
         return 1
