@@ -88,3 +88,14 @@ def test_cli_rejects_a_set_that_would_be_silently_ignored(tmp_path, capsys, args
     assert main([*args, "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert text in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_simulate_bag_that_exists_is_refused_before_the_run(tmp_path):
+    """--bag onto an existing DIR/bag: exit 2 and one line up front (no run, no outputs written)."""
+    out = tmp_path / "run"
+    (out / "bag").mkdir(parents=True)
+    proc = _run("--duration", "2", "--bag", "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    assert "already exists" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert not (out / "summary.json").exists() and not (out / "timeseries.npz").exists()

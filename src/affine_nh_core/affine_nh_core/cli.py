@@ -184,6 +184,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"simulate: error: --out {out_dir}: cannot create: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.bag and (out_dir / args.bag).exists():  # checked before the run, not after it (a bag never overwrites)
+        print(f"simulate: error: --bag: {out_dir / args.bag}: already exists; a recording never overwrites a bag "
+              f"(choose another --out or --bag DIR)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     from .closed_loop import run_closed_loop
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     log(f"[simulate] scenario {cfg.scenario}" + (f" from {config_path}" if config_path else "")
