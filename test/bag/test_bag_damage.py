@@ -90,6 +90,29 @@ def test_repair_out_leaves_the_damaged_bag_untouched(offline_bag, tmp_path):
     assert bag_sh('info', out).returncode == 0
 
 
+def _script(name: str, *args, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(['bash', str(REPO / 'scripts' / name), *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_analyze_and_replay_of_a_damaged_bag_say_what_info_says_exit_2(offline_bag, tmp_path):
+    """A corrupt chunk: analyze.sh and replay.sh (plain and --controller) give bag.sh info's one message
+    (damaged chunk N ..., run scripts/bag.sh repair), exit 2, no ZstdError traceback."""
+    bag = tmp_path / 'bag'
+    shutil.copytree(offline_bag, bag)
+    _flip_middle(bag / 'bag_0.mcap')
+    info = bag_sh('info', bag)
+    said = re.search(r'damaged: chunk \d+ at byte \d+[^.]*', info.stderr)
+    assert info.returncode == 2 and said, info.stderr
+    for name, args in (('analyze.sh', (bag, '--out', tmp_path / 'analysis')), ('replay.sh', (bag,)),
+                       ('replay.sh', (bag, '--controller'))):
+        proc = _script(name, *args)
+        assert proc.returncode == 2, (name, args, proc.stderr)
+        assert 'Traceback' not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert said.group(0) in proc.stderr and f'scripts/bag.sh repair {bag}' in proc.stderr, proc.stderr
+    assert not (tmp_path / 'analysis' / 'summary.json').exists()
+
+
 def test_a_damaged_message_index_is_found_and_rewritten_losing_nothing(offline_bag, tmp_path):
     bag = tmp_path / 'bag'
     shutil.copytree(offline_bag, bag)

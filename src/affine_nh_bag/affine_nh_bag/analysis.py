@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from affine_nh_bag.bagfile import BagError, BagReader
+from affine_nh_bag.bagfile import BagError, BagReader, require_intact
 
 STATE = 'affine_nh_msgs/msg/ConstrainedState'
 REFERENCE = 'affine_nh_msgs/msg/Reference'
@@ -58,6 +58,7 @@ def read_rows(path) -> BagRows:
     from affine_nh_core.closed_loop import Timeseries
 
     reader = BagReader(path)
+    require_intact(reader, path)    # a damaged chunk: what bag.sh info says (repair advice), not a ZstdError
     topics = {kind: _pick_topic(reader, type_name) for kind, type_name in
               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),
                ('control_input', CONTROL))}

@@ -704,6 +704,20 @@ def scan_mcap(path: Path, on_message=None) -> Scan:
     return scan
 
 
+def damage_message(reader: 'BagReader', bag, scan: Scan) -> str:
+    """What `bag.sh info` (and every reader of a damaged bag: analyze.sh, replay.sh) says of a damaged bag."""
+    return (f'{reader.mcap_path}: damaged: {scan.describe(reader.start_ns)}. `scripts/bag.sh repair {bag}` drops what is '
+            f'damaged, keeps every intact chunk and keeps the original beside the repaired bag')
+
+
+def require_intact(reader: 'BagReader', bag) -> Scan:
+    """The Scan of the reader's MCAP file; BagError (damage_message) when a chunk or an index is damaged."""
+    scan = scan_mcap(reader.mcap_path)
+    if scan.damaged:
+        raise BagError(damage_message(reader, bag, scan))
+    return scan
+
+
 @dataclass
 class RepairResult:
     bag: Path

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from affine_nh_bag import definitions
-from affine_nh_bag.bagfile import BagError, BagReader, Scan, format_info, repair, scan_mcap
+from affine_nh_bag.bagfile import BagError, BagReader, Scan, damage_message, format_info, repair, scan_mcap
 from affine_nh_bag.gaps import GapFinder, format_gaps
 
 
@@ -92,8 +92,7 @@ def cmd_info(args) -> int:
         print(format_info(info))
         print(format_gaps(info['gaps'], first_stamp))
     if scan.damaged:
-        raise BagError(f'{reader.mcap_path}: damaged: {scan.describe(reader.start_ns)}. `scripts/bag.sh repair {args.bag}` drops what is '
-                       f'damaged, keeps every intact chunk and keeps the original beside the repaired bag')
+        raise BagError(damage_message(reader, args.bag, scan))
     return 0
 
 

@@ -27,7 +27,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from affine_nh_bag.bagfile import BagError, BagReader
+from affine_nh_bag.bagfile import BagError, BagReader, require_intact
 from affine_nh_bag.recorder_node import _import_type
 from affine_nh_bag.ros_qos import dict_to_profile
 
@@ -55,6 +55,7 @@ class ReplayNode(Node):
         if not self.rate > 0:
             raise BagError(f'parameter rate: must be > 0, got {self.rate}')
         self.reader = BagReader(self.bag_path)
+        require_intact(self.reader, self.bag_path)   # a damaged chunk: bag.sh info's message, not a ZstdError
         unknown = [t for t in topics if t not in self.reader.topics]
         if unknown:
             raise BagError(f'{self.bag_path}: no topic {", ".join(unknown)} in the bag '
@@ -189,6 +190,7 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     from mcap_ros2._dynamic import generate_dynamic
 
     reader = BagReader(bag)
+    require_intact(reader, bag)
     names = {kind: _pick_topic(reader, t) for kind, t in
              (('state', STATE), ('reference', REFERENCE), ('control', CONTROL))}
     missing = [k for k, v in names.items() if v is None]
