@@ -155,3 +155,36 @@ def test_info_and_repair_of_a_directory_that_is_not_a_bag(tmp_path):
         assert res.returncode == 2 and 'Traceback' not in res.stderr, res.stderr
         assert 'not a bag directory' in res.stderr, res.stderr
         assert f'repair {tmp_path}' not in res.stderr, res.stderr
+
+
+def test_analyze_of_a_repaired_bag_reports_it_incomplete_and_keeps_the_configured_rate(offline_bag, tmp_path):
+    """A repaired bag (one chunk dropped): a warning naming the missing span, "complete": false and the gaps
+    in summary.json, the figures still written; the rate is the configured one, not rows / duration
+    (also for a bag without the offline run's own info, like a recorder_node bag)."""
+    import json
+    import sys
+    bag, fixed = tmp_path / 'bag', tmp_path / 'fixed'
+    shutil.copytree(offline_bag, bag)
+    _flip_middle(bag / 'bag_0.mcap')
+    repaired = bag_sh('repair', bag, '--out', fixed)
+    start, end = (int(v) * 1e-9 for v in re.search(r'log time (\d+) \.\. (\d+) ns', repaired.stdout).groups())
+    proc = _script('analyze.sh', fixed, '--out', tmp_path / 'analysis')
+    assert proc.returncode == 0, proc.stderr
+    warning = re.search(r'warning: .* incomplete: no rows for t = ([\d.]+) to ([\d.]+) s', proc.stderr)
+    assert warning, proc.stderr
+    assert float(warning.group(1)) <= start + 0.002 and float(warning.group(2)) >= end - 0.002, proc.stderr
+    summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
+    assert summary['complete'] is False and len(summary['gaps']) == 1 and 'dropped 1 damaged chunk' in summary['repaired']
+    assert summary['gaps'][0]['start_s'] <= start + 0.002 and summary['gaps'][0]['end_s'] >= end - 0.002
+    assert summary['control_rate_hz'] == 1000.0 and summary['samples'] < 6000
+    assert (tmp_path / 'analysis' / 'fig2_e1.png').stat().st_size > 300
+    sys.path.insert(0, str(REPO / 'src' / 'affine_nh_bag'))
+    from affine_nh_bag.analysis import read_rows, summary_of
+    rows = read_rows(fixed)
+    rows.run_info = {}                      # no affine_nh.run nor rate in the meta: it comes from the configuration
+    for key in ('control_rate_hz', 'duration_s'):
+        rows.timeseries.meta.pop(key, None)
+    bare = summary_of(rows, 'paper', 1000.0)
+    assert bare['control_rate_hz'] == 1000.0 and bare['duration_s'] == pytest.approx(6.0, abs=1e-9)
+    intact = read_rows(offline_bag)
+    assert not intact.gaps and not intact.repaired and 'complete' not in summary_of(intact, 'paper', 1000.0)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from affine_nh_bag.bagfile import BagError, BagReader, require_intact
+from affine_nh_bag.gaps import GapFinder
 
 STATE = 'affine_nh_msgs/msg/ConstrainedState'
 REFERENCE = 'affine_nh_msgs/msg/Reference'
@@ -35,6 +36,8 @@ class BagRows:
     notes: list[str] = field(default_factory=list)
     run_info: dict = field(default_factory=dict)
     duration_s: float = 0.0
+    gaps: list[dict] = field(default_factory=list)   # spans with no row (gaps.GapFinder over the row stamps)
+    repaired: str = ''                                # metadata.yaml's repair report (bag.sh repair dropped data)
 
 
 def _ns(stamp) -> int:
@@ -194,7 +197,22 @@ def read_rows(path) -> BagRows:
         run_info = json.loads(reader.custom_data.get('affine_nh.run', '{}'))
     except ValueError:
         pass
-    return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9)
+    gaps = GapFinder()       # issue 14's rule (bag.sh info, recorder_node): rows missing for a span
+    row_topic = topics['controller_status'] if statuses else topics['state']
+    for stamp, _ in rows:
+        gaps.add(row_topic, stamp)
+    found = gaps.as_list()
+    try:  # what recorder_node found while recording (same rule, by publish stamp), for the other topics
+        recorded = [g for g in json.loads(reader.custom_data.get('affine_nh.gaps', '[]'))
+                    if isinstance(g, dict) and g.get('topic') != row_topic and 'start_ns' in g and 'end_ns' in g]
+    except ValueError:
+        recorded = []
+    first = rows[0][0] if rows else 0
+    spans = [dict(g, start_s=(g['start_ns'] - first) * 1e-9, end_s=(g['end_ns'] - first) * 1e-9,
+                  seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
+             for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
+    return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
+                   reader.custom_data.get('affine_nh.repaired', ''))
 
 
 def _clean(value):
@@ -215,13 +233,19 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
     rate = info.get('control_rate_hz')
     duration = info.get('duration_s')
     if rate is None and control_rate_hz and len(ts) > 1:
-        measured = (len(ts) - 1) / float(ts.t[-1] - ts.t[0])
+        # the typical interval (median), not rows / span: a gap (a dropped chunk) must not change the rate
+        measured = 1.0 / float(np.median(np.diff(np.asarray(ts.t, dtype=float))))
         if abs(measured - control_rate_hz) <= 1e-6 * control_rate_hz:
             rate = control_rate_hz
-    if rate is not None and duration is None:
-        duration = len(ts) / float(rate)
-    summary = summarize(ts, scenario, rows.duration_s, rate, duration)
-    return {k: _clean(v) for k, v in summary.items()}
+    if rate is not None and duration is None:   # with gaps, rows / rate would leave the missing spans out
+        duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
+    summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
+    if rows.gaps or rows.repaired:   # incomplete data: said in the summary (a complete bag keeps the offline keys)
+        summary['complete'] = False
+        summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds']}
+                           for g in rows.gaps]
+        summary['repaired'] = rows.repaired or None
+    return summary
 
 
 def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
@@ -240,6 +264,10 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
             log(f'[analyze] {bag}: topic missing: {topic}; its quantities are left out (NaN)')
         for note in rows.notes:
             log(f'[analyze] {bag}: {note}')
+        if rows.gaps or rows.repaired:
+            spans = ', '.join(f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps)
+            log(f'[analyze] warning: {bag} is incomplete: ' + (f'no rows for {spans}' if spans else 'no gap in the rows')
+                + (f'; {rows.repaired}' if rows.repaired else '') + '; summary.json says "complete": false')
         all_rows.append(rows)
     first_info = all_rows[0].run_info
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
