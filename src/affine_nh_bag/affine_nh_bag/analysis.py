@@ -207,7 +207,7 @@ def read_rows(path) -> BagRows:
                     if isinstance(g, dict) and g.get('topic') != row_topic and 'start_ns' in g and 'end_ns' in g]
     except ValueError:
         recorded = []
-    first = rows[0][0] if rows else 0
+    first = rows[0][0] if rows and rows[0][0] > 100_000_000 * 1_000_000_000 else 0   # the figures' t (see above)
     spans = [dict(g, start_s=(g['start_ns'] - first) * 1e-9, end_s=(g['end_ns'] - first) * 1e-9,
                   seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
