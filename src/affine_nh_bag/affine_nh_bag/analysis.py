@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from affine_nh_bag.bagfile import BagError, BagReader, require_intact
+from affine_nh_bag.bagfile import BagError, BagReader
 from affine_nh_bag.gaps import GapFinder
+from affine_nh_bag.repair import require_intact
 
 STATE = 'affine_nh_msgs/msg/ConstrainedState'
 REFERENCE = 'affine_nh_msgs/msg/Reference'
@@ -44,7 +45,8 @@ def _ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _pick_topic(reader: BagReader, type_name: str) -> str | None:
+def pick_topic(reader: BagReader, type_name: str) -> str | None:
+    """The bag's topic of this type (an /affine_nh/ one first, then by name); None when there is none."""
     topics = sorted(t.name for t in reader.topics.values() if t.type == type_name)
     if not topics:
         return None
@@ -62,7 +64,7 @@ def read_rows(path) -> BagRows:
 
     reader = BagReader(path)
     require_intact(reader, path)    # a damaged chunk: what bag.sh info says (repair advice), not a ZstdError
-    topics = {kind: _pick_topic(reader, type_name) for kind, type_name in
+    topics = {kind: pick_topic(reader, type_name) for kind, type_name in
               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),
                ('control_input', CONTROL))}
     missing = [f'{kind} ({type_name})' for (kind, type_name) in

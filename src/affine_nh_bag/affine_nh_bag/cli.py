@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from affine_nh_bag import definitions
-from affine_nh_bag.bagfile import BagError, BagReader, Scan, damage_message, format_info, repair, scan_mcap
+from affine_nh_bag.bagfile import BagError, BagReader, format_info
 from affine_nh_bag.gaps import GapFinder, format_gaps
+from affine_nh_bag.repair import Scan, damage_message, repair, scan_mcap
 
 
 @dataclass

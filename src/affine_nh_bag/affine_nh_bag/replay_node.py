@@ -27,8 +27,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from affine_nh_bag.bagfile import BagError, BagReader, require_intact
+from affine_nh_bag.bagfile import BagError, BagReader
 from affine_nh_bag.recorder_node import _import_type
+from affine_nh_bag.repair import require_intact
 from affine_nh_bag.ros_qos import dict_to_profile
 
 def _declare(node: Node, name: str, default):
@@ -186,12 +187,12 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     controller's control_input with state_stamp t_k before the next pair: the controller sees
     every pair once, in order, whatever the machine's speed.
     """
-    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, _pick_topic
+    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, pick_topic
     from mcap_ros2._dynamic import generate_dynamic
 
     reader = BagReader(bag)
     require_intact(reader, bag)
-    names = {kind: _pick_topic(reader, t) for kind, t in
+    names = {kind: pick_topic(reader, t) for kind, t in
              (('state', STATE), ('reference', REFERENCE), ('control', CONTROL))}
     missing = [k for k, v in names.items() if v is None]
     if missing:
