@@ -15,4 +15,4 @@ source "$REPO/scripts/env.sh" >/dev/null 2>&1 || { bash "$REPO/scripts/setup.sh"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-30}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export MPLBACKEND=Agg
-exec python -m affine_nh_bag.bench "$@"
+exec python -m affine_nh_bag_nodes.bench "$@"

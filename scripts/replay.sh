@@ -17,7 +17,7 @@ case "$1" in -h|--help) usage; exit 0 ;; esac
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh" >/dev/null || { bash "$REPO/scripts/setup.sh" >&2 && source "$REPO/scripts/env.sh"; } \
     || { echo "[replay] environment not set up (scripts/setup.sh failed)" >&2; exit 1; }
-EXE="$(python -c 'from ament_index_python.packages import get_package_prefix as p; print(p("affine_nh_bag"))' 2>/dev/null)/lib/affine_nh_bag/replay_node"
+EXE="$(python -c 'from ament_index_python.packages import get_package_prefix as p; print(p("affine_nh_bag_nodes"))' 2>/dev/null)/lib/affine_nh_bag_nodes/replay_node"
 [ -x "$EXE" ] || { echo "[replay] replay_node is not built: run scripts/setup.sh" >&2; exit 1; }
 
 BAG="$1"; shift

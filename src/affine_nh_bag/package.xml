@@ -3,15 +3,13 @@
 <package format="3">
   <name>affine_nh_bag</name>
   <version>0.1.0</version>
-  <description>MCAP recording (rosbag2 layout), replay, repair, and analysis of affine_nh runs.</description>
+  <description>ROS-free library of affine_nh bags (rosbag2 layout, MCAP): writing, reading, repair, analysis; bag.sh and analyze.sh.</description>
   <maintainer email="maintainers@example.com">affine_nh maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>affine_nh_msgs</exec_depend>
-  <exec_depend>affine_nh_core</exec_depend>
-  <exec_depend>affine_nh_controller</exec_depend>  <!-- the controller replay: controller_node and its parameters -->
-  <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- No rclpy: the ROS nodes over this library are in affine_nh_bag_nodes. -->
+  <exec_depend>affine_nh_msgs</exec_depend>  <!-- the .msg files whose text every bag carries -->
+  <exec_depend>affine_nh_core</exec_depend>  <!-- the analysis: Timeseries, summarize, plots -->
   <exec_depend>std_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -14,12 +14,6 @@ setup(
     zip_safe=True,
     maintainer='affine_nh maintainers',
     maintainer_email='maintainers@example.com',
-    description='MCAP recording (rosbag2 layout), replay, repair, and analysis of affine_nh runs.',
+    description='ROS-free library of affine_nh bags (rosbag2 layout, MCAP): writing, reading, repair, analysis; bag.sh and analyze.sh.',
     license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-            'recorder_node = affine_nh_bag.recorder_node:main',
-            'replay_node = affine_nh_bag.replay_node:main',
-        ],
-    },
 )

@@ -18,7 +18,7 @@ def start_recorder(ros_process, output: Path, *params: str):
     args = ['--ros-args', '-p', f'output:={output}']
     for p in params:
         args += ['-p', p]
-    rec = ros_process('affine_nh_bag', 'recorder_node', *args)
+    rec = ros_process('affine_nh_bag_nodes', 'recorder_node', *args)
     rec.wait_for_output(r'recording to', timeout=30)
     return rec
 

@@ -61,7 +61,7 @@ def test_bag_info_reports_the_missing_span(tmp_path):
 
 
 def test_recorder_if_exists_new_picks_a_free_name(tmp_path):
-    from affine_nh_bag.recorder_node import free_output
+    from affine_nh_bag_nodes.recorder_node import free_output
 
     out = str(tmp_path / "bag")
     assert free_output(out, "new") == out

@@ -176,7 +176,7 @@ def test_recorder_never_overwrites(ros_process, tmp_path):
     bag = tmp_path / 'existing'
     bag.mkdir()
     (bag / 'keep.txt').write_text('precious')
-    rec = ros_process('affine_nh_bag', 'recorder_node', '--ros-args', '-p', f'output:={bag}')
+    rec = ros_process('affine_nh_bag_nodes', 'recorder_node', '--ros-args', '-p', f'output:={bag}')
     assert rec.wait(timeout=30) == 2
     assert f'{bag}: already exists' in rec.output() and 'Traceback' not in rec.output()
     assert [p.name for p in bag.iterdir()] == ['keep.txt']

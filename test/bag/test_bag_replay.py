@@ -46,7 +46,7 @@ def test_replay_publishes_recorded_bytes_with_scaled_timing_and_clock(offline_ba
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
     try:
-        replay = ros_process('affine_nh_bag', 'replay_node', '--ros-args', '-p', f'bag:={offline_bag}',
+        replay = ros_process('affine_nh_bag_nodes', 'replay_node', '--ros-args', '-p', f'bag:={offline_bag}',
                              '-p', 'rate:=0.5', '-p', 'clock:=true', '-p', 'start_delay:=3.0',
                              '-p', "topics:=['/affine_nh/state', '/affine_nh/reference']")
         replay.wait_for_output(r'replaying', 30)
@@ -73,7 +73,7 @@ def test_replay_publishes_recorded_bytes_with_scaled_timing_and_clock(offline_ba
 
 
 def test_replay_rejects_bad_input(tmp_path, ros_process):
-    missing = ros_process('affine_nh_bag', 'replay_node', '--ros-args', '-p', f'bag:={tmp_path / "nope"}')
+    missing = ros_process('affine_nh_bag_nodes', 'replay_node', '--ros-args', '-p', f'bag:={tmp_path / "nope"}')
     assert missing.wait(timeout=30) == 2
     assert f'{tmp_path / "nope"}: no such bag' in missing.output() and 'Traceback' not in missing.output()
     result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(tmp_path), '--controller'],

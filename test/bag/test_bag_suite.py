@@ -52,7 +52,7 @@ def lockstep_bag(tmp_path_factory, request):
     params = ['--ros-args', '-p', 'mode:=lockstep', '-p', f'run.duration:={DURATION}']
     try:
         from helpers import executable_path
-        rec = start(executable_path('affine_nh_bag', 'recorder_node'), '--ros-args', '-p',
+        rec = start(executable_path('affine_nh_bag_nodes', 'recorder_node'), '--ros-args', '-p',
                     f'output:={tmp / "bag"}', '-p', 'suite:=true', name='recorder')
         rec.wait_for_output('recording to', 30)
         ctrl = start(sys.executable, COUNTER, 'affine_nh_controller', 'controller_node', *params, name='controller')

@@ -109,7 +109,7 @@ class Run:
         return proc
 
     def start_recorder(self, key: str, host: str, output: Path, *params: str):
-        proc = self.start(key, host, "affine_nh_bag", "recorder_node", "-p", f"output:={output}", *params)
+        proc = self.start(key, host, "affine_nh_bag_nodes", "recorder_node", "-p", f"output:={output}", *params)
         proc.wait_for_output(r"recording to", 30)
         return proc
 

@@ -7,7 +7,7 @@ subscribers to match before the first message).
 
 Messages go out as the recorded CDR bytes (publish_raw), so what a subscriber receives is
 bit-for-bit what was recorded. Message i is published at wall time start + (log_time_i -
-log_time_0) / rate. ``python -m affine_nh_bag.replay_node --controller BAG`` is the lock-step
+log_time_0) / rate. ``python -m affine_nh_bag_nodes.replay_node --controller BAG`` is the lock-step
 controller regression check of ``scripts/replay.sh --controller`` (see replay_controller()).
 """
 
@@ -28,9 +28,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from affine_nh_bag.bagfile import BagError, BagReader
-from affine_nh_bag.recorder_node import _import_type
+from affine_nh_bag_nodes.recorder_node import _import_type
 from affine_nh_bag.repair import require_intact
-from affine_nh_bag.ros_qos import dict_to_profile
+from affine_nh_bag_nodes.ros_qos import dict_to_profile
 
 def _declare(node: Node, name: str, default):
     """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""

@@ -42,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagWriter
 from affine_nh_bag.gaps import GAP_MIN_S, GapFinder
-from affine_nh_bag.ros_qos import profile_to_dict, request_for_offers
+from affine_nh_bag_nodes.ros_qos import profile_to_dict, request_for_offers
 
 def _declare(node: Node, name: str, default):
     """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""

@@ -1,6 +1,6 @@
 """Benchmark of the recorder (scripts/bench_bag.sh): throughput against a naive baseline, bag size.
 
-    python -m affine_nh_bag.bench [--short] [--messages N]
+    python -m affine_nh_bag_nodes.bench [--short] [--messages N]
 
 1. Throughput, over real DDS between processes, for ConstrainedState messages of the boat's size:
    a publisher process sends N messages as fast as it can (reliable, history deep enough that
@@ -160,14 +160,14 @@ def measure(kind: str, n: int, work: Path) -> dict:
     bag = work / f'{kind}_bag'
     rec_log, pub_log = work / f'{kind}_recorder.log', work / f'{kind}_publisher.log'
     if kind == 'ours':
-        exe = Path(get_package_prefix('affine_nh_bag')) / 'lib' / 'affine_nh_bag' / 'recorder_node'
+        exe = Path(get_package_prefix('affine_nh_bag_nodes')) / 'lib' / 'affine_nh_bag_nodes' / 'recorder_node'
         rec = _start([str(exe), '--ros-args', '-p', f'output:={bag}', '-p', f"topics:=['{TOPIC}']",
                       '-p', f'qos_depth:={n}', '-p', 'status_period:=0.2'], rec_log)
         _wait_for(rec, rec_log, 'recording to', 60)
     else:
-        rec = _start([sys.executable, '-m', 'affine_nh_bag.bench', '--baseline-recorder', str(bag), str(n)], rec_log)
+        rec = _start([sys.executable, '-m', 'affine_nh_bag_nodes.bench', '--baseline-recorder', str(bag), str(n)], rec_log)
         _wait_for(rec, rec_log, 'baseline ready', 60)
-    pub = _start([sys.executable, '-m', 'affine_nh_bag.bench', '--publish', str(n)], pub_log)
+    pub = _start([sys.executable, '-m', 'affine_nh_bag_nodes.bench', '--publish', str(n)], pub_log)
     try:
         _wait_for(pub, pub_log, 'published', 600)
         if kind == 'ours':
