@@ -273,7 +273,7 @@ class RecorderNode(Node):
 
     def custom_data(self) -> dict[str, str]:
         return {
-            'affine_nh.recorder': 'affine_nh_bag recorder_node',
+            'affine_nh.recorder': 'affine_nh_bag_nodes recorder_node',
             'affine_nh.received': json.dumps(dict(zip(self.topics, self.received))),
             'affine_nh.written': json.dumps(dict(zip(self.topics, self.written))),
             'affine_nh.lost': json.dumps(dict(zip(self.topics, self.lost))),

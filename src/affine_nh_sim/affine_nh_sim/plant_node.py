@@ -66,7 +66,7 @@ class PlantNode(Node):
         self.stop_at_duration = declare_node_parameter(
             self, "stop_at_duration", True, "exit 0 when run.duration of simulated time has passed")
         self.wait_for_recorder = declare_node_parameter(
-            self, "wait_for_recorder", False, "start only once a recorder (affine_nh_bag recorder_node) "
+            self, "wait_for_recorder", False, "start only once a recorder (affine_nh_bag_nodes recorder_node) "
             "also subscribes to state, pose, odom and /clock, so a bag holds the run from t = 0")
         frame_id = declare_node_parameter(self, "frame_id", "world", "world frame of state, pose and odom")
         child_frame_id = declare_node_parameter(self, "child_frame_id", "base_link", "body frame of odom")
