@@ -18,18 +18,11 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from .config import parse_overrides
 from .errors import AffineNHError, ConfigError
+from .system_file import checkout_root
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-
-
-def _repo_root() -> Path | None:
-    """The repository root when running from a checkout (config/paper.yaml next to src/)."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / "config" / "paper.yaml").is_file() and (parent / "src").is_dir():
-            return parent
-    return None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,20 +50,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def parse_overrides(items: Sequence[str]) -> dict:
-    """["controller.ks=2", ...] -> {"controller.ks": "2"} (values parsed later as YAML scalars)."""
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise ConfigError(item, "--set needs KEY=VALUE, e.g. controller.ks=2")
-        key, value = item.split("=", 1)
-        key = key.strip()
-        if not key:
-            raise ConfigError(item, "--set has an empty key")
-        out[key] = value.strip()
-    return out
-
-
 def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
     from .config import load_config, unused_keys
@@ -86,7 +65,7 @@ def resolve_config(args):
     config_path = args.config
     scenario = args.scenario
     if config_path is None and scenario in (None, "paper"):
-        root = _repo_root()
+        root = checkout_root()
         if root is not None:
             config_path = root / "config" / "paper.yaml"
         scenario = "paper"
@@ -114,7 +93,7 @@ def resolve_config(args):
 
 def default_out_dir() -> Path:
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    root = _repo_root() or Path.cwd()
+    root = checkout_root() or Path.cwd()
     return root / "runs" / f"sim-{stamp}"
 
 

@@ -10,7 +10,7 @@ import math
 import re
 from dataclasses import dataclass, field, fields, asdict
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
@@ -426,6 +426,20 @@ def _apply_flat(cfg: RunConfig, flat: Mapping[str, Any], from_string: bool) -> R
             raise ConfigError(dotted, f"unknown key (known in {sec}: {known})")
         setattr(getattr(cfg, sec), key, _coerce(dotted, kind, value, from_string))
     return cfg
+
+
+def parse_overrides(items: Sequence[str]) -> dict:
+    """["controller.ks=2", ...] -> {"controller.ks": "2"} (values parsed later as YAML scalars)."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(item, "--set needs KEY=VALUE, e.g. controller.ks=2")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ConfigError(item, "--set has an empty key")
+        out[key] = value.strip()
+    return out
 
 
 def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario: str | None = None) -> RunConfig:

@@ -113,9 +113,9 @@ def main(argv=None) -> int:
     import sys
     import time
 
-    from .cli import _repo_root, parse_overrides
-    from .config import load_config
+    from .config import load_config, parse_overrides
     from .errors import AffineNHError, ConfigError
+    from .system_file import checkout_root
 
     parser = argparse.ArgumentParser(prog="study.sh", description="Studies over the batch. robustness: actuation "
                                      "delay 0-50 ms x boundary layer over a scenario (default: the paper's at "
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a key (both configurations)")
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/study-robustness-<UTC time>)")
     args = parser.parse_args(argv)
-    root = _repo_root()
+    root = checkout_root()
     try:
         overrides = parse_overrides(args.set)
         overrides.update({"run.duration": args.duration, "run.control_rate_hz": args.rate})

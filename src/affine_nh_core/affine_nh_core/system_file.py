@@ -53,6 +53,11 @@ def repository_root() -> Path | None:
     """The checkout this package runs from ($AFFINE_NH_ROOT, or the parent holding config/ and src/)."""
     if os.environ.get("AFFINE_NH_ROOT"):
         return Path(os.environ["AFFINE_NH_ROOT"])
+    return checkout_root()
+
+
+def checkout_root() -> Path | None:
+    """The parent of this package's source holding config/paper.yaml and src/ (None when installed elsewhere)."""
     for parent in Path(__file__).resolve().parents:
         if (parent / "config" / "paper.yaml").is_file() and (parent / "src").is_dir():
             return parent
