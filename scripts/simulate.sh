@@ -10,7 +10,7 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 source "$REPO/scripts/python_env.sh"
 affine_nh_find_python simulate "numpy, scipy, yaml, matplotlib" || exit 1
-# The source tree of affine_nh_core first (it needs no build).
-export PYTHONPATH="$REPO/src/affine_nh_core:$REPO/src/affine_nh_bag${PYTHONPATH:+:$PYTHONPATH}"  # affine_nh_bag: --bag
+# The source trees first (they need no build): the CLI, the core, and affine_nh_bag for --bag.
+export PYTHONPATH="$REPO/src/affine_nh_offline:$REPO/src/affine_nh_core:$REPO/src/affine_nh_bag${PYTHONPATH:+:$PYTHONPATH}"
 export MPLBACKEND=Agg
-exec "$PY" -m affine_nh_core.cli "$@"
+exec "$PY" -m affine_nh_offline.cli "$@"

@@ -7,8 +7,8 @@
 - `ros_process`: a factory that starts a ROS executable the way `ros2 run` resolves it, or a
   Python script, as a real subprocess in the test's domain; stops them all at teardown and prints
   their output when the test failed. See test/helpers.py.
-- `affine_nh_core` is importable even without a build: src/affine_nh_core goes on sys.path only
-  when the installed package does not import.
+- `affine_nh_core` and `affine_nh_offline` are importable even without a build: their src/ trees go
+  on sys.path only when the installed package does not import.
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ TEST_DIR = Path(__file__).resolve().parent
 if str(TEST_DIR) not in sys.path:
     sys.path.insert(0, str(TEST_DIR))  # `from helpers import RosProcess` from any test directory
 
-try:
-    import affine_nh_core  # noqa: F401  (the colcon-built package, via scripts/env.sh)
-except ImportError:
-    sys.path.insert(0, str(REPO_ROOT / "src" / "affine_nh_core"))
+for _package in ("affine_nh_core", "affine_nh_offline"):
+    try:
+        __import__(_package)  # the colcon-built package, via scripts/env.sh
+    except ImportError:
+        sys.path.insert(0, str(REPO_ROOT / "src" / _package))
 
 from helpers import RosProcess, acquire_domain  # noqa: E402
 

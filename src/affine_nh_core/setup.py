@@ -16,9 +16,4 @@ setup(
     maintainer_email='maintainers@example.com',
     description='Mathematics of affine_nh: constrained models, exact plant, adaptive controller, references, offline closed loop (no ROS imports).',
     license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-            'simulate = affine_nh_core.cli:main',
-        ],
-    },
 )

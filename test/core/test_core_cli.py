@@ -84,7 +84,7 @@ def test_plots_overlay_and_trajectory(tmp_path):
     (("--rate", "500", "--set", "run.control_rate_hz=250"), "run.control_rate_hz: given by both --rate and --set"),
 ])
 def test_cli_rejects_a_set_that_would_be_silently_ignored(tmp_path, capsys, args, text):
-    from affine_nh_core.cli import main
+    from affine_nh_offline.cli import main
     assert main([*args, "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert text in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affine_nh_core import cli, system_file
+from affine_nh_core import system_file
+from affine_nh_offline import cli
 from affine_nh_core.boat import BoatOnRiver
 from affine_nh_core.closed_loop import run_closed_loop, summarize
 from affine_nh_core.config import build_model, build_nominal_model, load_config

@@ -1,7 +1,7 @@
 """Command line of the offline closed loop (scripts/simulate.sh):
 
-    python -m affine_nh_core.cli [--config FILE] [--scenario NAME] [--duration S] [--rate HZ]
-                                 [--out DIR] [--set KEY=VALUE ...] [--quiet]
+    python -m affine_nh_offline.cli [--config FILE] [--scenario NAME] [--duration S] [--rate HZ]
+                                    [--out DIR] [--set KEY=VALUE ...] [--quiet]
 
 Writes timeseries.npz, fig2_e1.png, fig3_e1_dot.png, fig4_theta_hat_e_lambda.png, fig5_tau.png,
 trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR.
@@ -18,15 +18,15 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from .config import parse_overrides
-from .errors import AffineNHError, ConfigError
-from .system_file import checkout_root
+from affine_nh_core.config import parse_overrides
+from affine_nh_core.errors import AffineNHError, ConfigError
+from affine_nh_core.system_file import checkout_root
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .config import SCENARIOS
+    from affine_nh_core.config import SCENARIOS
     p = argparse.ArgumentParser(
         prog="simulate.sh",
         description="Run the adaptive controller against the exact constrained plant offline and write the "
@@ -52,9 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def resolve_config(args):
     """RunConfig from the parsed arguments (ConfigError on bad input)."""
-    from .config import load_config, unused_keys
-    from .plant import substeps
-    from .resources import check_run_size
+    from affine_nh_core.config import load_config, unused_keys
+    from affine_nh_core.plant import substeps
+    from affine_nh_core.resources import check_run_size
     overrides = parse_overrides(args.set)
     for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
         if getattr(args, option[2:]) is not None and key in overrides:
@@ -128,18 +128,18 @@ def write_outputs(ts, cfg, out_dir: Path, wall_time_s: float) -> dict:
     """Write timeseries.npz, the figures, summary.json and config.yaml; return ({name: path}, summary).
 
     A bag writer (affine_nh_bag, `--bag FILE`) hooks in after this call in main()."""
-    from .closed_loop import summarize
-    from .config import build_model
-    from .plots import plot_paper_figures, plot_trajectory
+    from affine_nh_core.closed_loop import summarize
+    from affine_nh_core.config import build_model
+    from affine_nh_core.plots import plot_paper_figures, plot_trajectory
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {"timeseries": ts.save_npz(out_dir / "timeseries.npz")}
     for path in plot_paper_figures(ts, out_dir=out_dir):
         paths[path.stem] = path
     model = build_model(cfg)
     paths["trajectory"] = plot_trajectory(ts, out_dir / "trajectory.png", stream=getattr(model, "stream", None))
-    from .config import build_robust_options
+    from affine_nh_core.config import build_robust_options
     if build_robust_options(cfg).active:
-        from .plots import ROBUST_STATUS_FILE, plot_robust_status
+        from affine_nh_core.plots import ROBUST_STATUS_FILE, plot_robust_status
         paths["robust_status"] = plot_robust_status(ts, out_dir / ROBUST_STATUS_FILE)
     summary = summarize(ts, cfg.scenario, wall_time_s, cfg.run.control_rate_hz, cfg.run.duration)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -167,7 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"simulate: error: --bag: {out_dir / args.bag}: already exists; a recording never overwrites a bag "
               f"(choose another --out or --bag DIR)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from .closed_loop import run_closed_loop
+    from affine_nh_core.closed_loop import run_closed_loop
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     log(f"[simulate] scenario {cfg.scenario}" + (f" from {config_path}" if config_path else "")
         + f": {cfg.run.duration:g} s at {cfg.run.control_rate_hz:g} Hz ({cfg.samples} samples), "
@@ -191,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:  # affine_nh_bag (mcap + mcap-ros2-support only; no ROS import)
             from affine_nh_bag.offline import write_timeseries_bag
             from affine_nh_bag.bagfile import BagError
-            from .config import build_reference
+            from affine_nh_core.config import build_reference
         except ImportError as exc:
             print(f"simulate: error: --bag needs affine_nh_bag (src/affine_nh_bag on PYTHONPATH): {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
