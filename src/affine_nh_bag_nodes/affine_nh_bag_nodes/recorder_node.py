@@ -42,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagWriter
 from affine_nh_bag.gaps import GAP_MIN_S, GapFinder
-from affine_nh_bag.ros_qos import profile_to_dict, request_for_offers
+from affine_nh_bag_nodes.ros_qos import profile_to_dict, request_for_offers
 
 def _declare(node: Node, name: str, default):
     """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""
@@ -273,7 +273,7 @@ class RecorderNode(Node):
 
     def custom_data(self) -> dict[str, str]:
         return {
-            'affine_nh.recorder': 'affine_nh_bag recorder_node',
+            'affine_nh.recorder': 'affine_nh_bag_nodes recorder_node',
             'affine_nh.received': json.dumps(dict(zip(self.topics, self.received))),
             'affine_nh.written': json.dumps(dict(zip(self.topics, self.written))),
             'affine_nh.lost': json.dumps(dict(zip(self.topics, self.lost))),
