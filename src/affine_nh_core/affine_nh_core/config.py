@@ -14,7 +14,8 @@ from typing import Any, Mapping
 
 import yaml
 
-from .controller import DEFAULT_SINGULARITY_CONDITION_MAX, ControllerGains
+from . import schema
+from .controller import ControllerGains
 from .errors import ConfigError, AffineNHError
 from .resources import check_run_size
 from .system_file import check_initial_state, is_system_file, load_system
@@ -40,90 +41,90 @@ def yaml_load(text: str):
     return yaml.load(text, Loader=_YamlLoader)
 
 
-SYSTEMS = ("boat_on_river", "wheeled_robot")
-STREAMS = ("linear", "uniform", "parabolic")
-INTEGRATORS = ("rk4", "scipy")
-REFERENCE_TYPES = ("paper_sinusoid", "sinusoid", "constant", "quintic")
-INPUT_MATRICES = {"boat_on_river": ("paper", "heading"), "wheeled_robot": ("differential_drive", "heading")}
+SYSTEMS = schema.choices("plant.system")
+STREAMS = schema.choices("plant.stream")
+INTEGRATORS = schema.choices("plant.integrator")
+REFERENCE_TYPES = schema.choices("reference.type")
+INPUT_MATRICES = schema.choices("plant.input_matrix")
+
+
+def _default(key: str):
+    """A dataclass field whose default is the schema's (parameters.yaml, the one home of each key)."""
+    if isinstance(schema.config_entries()[key].default, list):
+        return field(default_factory=lambda: schema.default(key))
+    return field(default=schema.default(key))
 
 
 @dataclass
 class PlantConfig:
-    """The true (simulated) system and its initial state."""
+    """The true (simulated) system and its initial state (meaning, units, ranges: parameters.yaml)."""
 
-    system: str = "boat_on_river"        # boat_on_river | wheeled_robot | file:PATH (a system file, docs/systems.md)
-    m: float = 1.0                       # kg, nominal mass of the vehicle
-    I: float = 1.0                       # kg m^2, nominal yaw inertia
-    m0: float = 0.1                      # kg, unknown payload mass (the uncertainty)
-    I0: float = 0.1                      # kg m^2, unknown payload inertia
-    stream: str = "linear"               # boat: linear C = c x | uniform C = c | parabolic (peak c)
-    stream_c: float = 1.0                # linear: 1/s; uniform, parabolic: m/s
-    river_width: float = 10.0            # m, parabolic stream: banks at x = 0 and x = river_width
-    input_matrix: str = "paper"          # boat: paper | heading; wheeled_robot: differential_drive | heading
-    wheel_radius: float = 0.1            # m, wheeled_robot
-    axle_half_width: float = 0.25        # m, wheeled_robot
-    q0: list = field(default_factory=lambda: [-1.0, 0.0, 0.5])   # boat [y, x, theta]: theta(0) = z2(0)
-    z0: list = field(default_factory=lambda: [0.5, 0.5])
-    z_dot0: list = field(default_factory=lambda: [0.5, 0.5])
-    integrator: str = "rk4"              # rk4 (fixed step, ZOH tau) | scipy (solve_ivp DOP853)
-    # what a vehicle adds (real_loop.py): the thrusters' own saturation and first-order lag
-    tau_limit: list = field(default_factory=lambda: [0.0])   # N, N m per input (one value: all); 0 = none
-    actuator_time_constant: float = 0.0  # s, first-order lag of the applied tau; 0 = none
+    system: str = _default("plant.system")
+    m: float = _default("plant.m")
+    I: float = _default("plant.I")
+    m0: float = _default("plant.m0")
+    I0: float = _default("plant.I0")
+    stream: str = _default("plant.stream")
+    stream_c: float = _default("plant.stream_c")
+    river_width: float = _default("plant.river_width")
+    input_matrix: str = _default("plant.input_matrix")
+    wheel_radius: float = _default("plant.wheel_radius")
+    axle_half_width: float = _default("plant.axle_half_width")
+    q0: list = _default("plant.q0")
+    z0: list = _default("plant.z0")
+    z_dot0: list = _default("plant.z_dot0")
+    integrator: str = _default("plant.integrator")
+    tau_limit: list = _default("plant.tau_limit")
+    actuator_time_constant: float = _default("plant.actuator_time_constant")
 
 
 @dataclass
 class ControllerConfig:
-    """Gains of eq. (15), (19), (20) (defaults: ControllerGains, the paper's) and the controller's nominal model."""
+    """Gains of eq. (15), (19), (20), the controller's nominal model and the robust options (docs/core.md)."""
 
-    alpha1: float = ControllerGains.alpha1
-    alpha2: float = ControllerGains.alpha2
-    ks: float = ControllerGains.ks
-    k_lambda: float = ControllerGains.k_lambda
-    gamma: float = ControllerGains.gamma
-    theta_hat0: float = ControllerGains.theta_hat0
-    nominal_m: float = 1.0
-    nominal_I: float = 1.0
-    # cond(S^T B) above this raises SingularInputMatrixError
-    singularity_condition_max: float = DEFAULT_SINGULARITY_CONDITION_MAX
-    # robust options (RobustOptions; beyond the paper, docs/core.md), all off by default
-    boundary_layer: list = field(default_factory=lambda: [0.0])  # phi of sat(e2/phi) in (19), per e2 or one; 0 = sgn
-    adaptation_dead_zone: float = 0.0    # delta: Theta_hat frozen while |e2|_1 < delta; 0 = off
-    theta_hat_max: float = 0.0           # projection of Theta_hat onto [0, theta_hat_max]; 0 = off
-    leakage: float = 0.0                 # sigma: Theta_hat' += -sigma (Theta_hat - theta_hat0); 0 = off
-    tau_limit: list = field(default_factory=lambda: [0.0])       # N, N m per input (or one), anti-windup; 0 = none
+    alpha1: float = _default("controller.alpha1")
+    alpha2: float = _default("controller.alpha2")
+    ks: float = _default("controller.ks")
+    k_lambda: float = _default("controller.k_lambda")
+    gamma: float = _default("controller.gamma")
+    theta_hat0: float = _default("controller.theta_hat0")
+    nominal_m: float = _default("controller.nominal_m")
+    nominal_I: float = _default("controller.nominal_I")
+    singularity_condition_max: float = _default("controller.singularity_condition_max")
+    boundary_layer: list = _default("controller.boundary_layer")
+    adaptation_dead_zone: float = _default("controller.adaptation_dead_zone")
+    theta_hat_max: float = _default("controller.theta_hat_max")
+    leakage: float = _default("controller.leakage")
+    tau_limit: list = _default("controller.tau_limit")
 
 
 @dataclass
 class ReferenceConfig:
     """Desired motion z_d(t) and multiplier lambda_d; q_d0 starts the q_d path of eq. (7)."""
 
-    type: str = "paper_sinusoid"         # paper_sinusoid | sinusoid | constant | quintic
-    multiplier_d: list = field(default_factory=lambda: [5.0])
-    q_d0: list = field(default_factory=lambda: [-1.0, 0.0, math.pi / 4.0])
-    # sinusoid: z_d = offset + slope t + amplitude sin(omega t + phase)  (defaults: the paper's)
-    offset: list = field(default_factory=lambda: [2.0, math.pi / 4.0])
-    slope: list = field(default_factory=lambda: [0.0, 0.0])
-    amplitude: list = field(default_factory=lambda: [math.sqrt(2.0), 0.0])
-    omega: list = field(default_factory=lambda: [1.0, 1.0])
-    phase: list = field(default_factory=lambda: [0.0, 0.0])
-    # constant
-    z_d: list = field(default_factory=lambda: [2.0, math.pi / 4.0])
-    # quintic (rest-to-rest from z_start at t_start to z_end at t_end)
-    z_start: list = field(default_factory=lambda: [0.0, math.pi / 4.0])
-    z_end: list = field(default_factory=lambda: [5.0, math.pi / 4.0])
-    t_start: float = 0.0
-    t_end: float = 10.0
+    type: str = _default("reference.type")
+    multiplier_d: list = _default("reference.multiplier_d")
+    q_d0: list = _default("reference.q_d0")
+    offset: list = _default("reference.offset")
+    slope: list = _default("reference.slope")
+    amplitude: list = _default("reference.amplitude")
+    omega: list = _default("reference.omega")
+    phase: list = _default("reference.phase")
+    z_d: list = _default("reference.z_d")
+    z_start: list = _default("reference.z_start")
+    z_end: list = _default("reference.z_end")
+    t_start: float = _default("reference.t_start")
+    t_end: float = _default("reference.t_end")
 
 
 @dataclass
 class RunSection:
-    duration: float = 20.0               # s
-    control_rate_hz: float = 1000.0      # Hz, Ts = 1 / control_rate_hz
-    integrator_dt: float = 0.001         # s, plant RK4 step; must divide Ts
-    # what a vehicle adds (real_loop.py)
-    actuation_delay: float = 0.0         # s, tau applied this much later; a whole number of integrator_dt
-    measurement_noise: list = field(default_factory=lambda: [0.0])  # std of q then q' (2n values, or one)
-    seed: int = -1                       # seed of the measurement noise; required (>= 0) with noise
+    duration: float = _default("run.duration")
+    control_rate_hz: float = _default("run.control_rate_hz")
+    integrator_dt: float = _default("run.integrator_dt")
+    actuation_delay: float = _default("run.actuation_delay")
+    measurement_noise: list = _default("run.measurement_noise")
+    seed: int = _default("run.seed")
 
 
 SECTIONS = {"plant": PlantConfig, "controller": ControllerConfig, "reference": ReferenceConfig, "run": RunSection}
@@ -277,30 +278,20 @@ class RunConfig:
 
     # ---- validation -------------------------------------------------------------------------
     def validate(self) -> "RunConfig":
-        """Check every key; raise ConfigError naming the first offending key. Returns self."""
+        """Check every key; raise ConfigError naming the first offending key. Returns self.
+
+        The range and choices of each key are parameters.yaml's (schema.check_config); what depends on
+        other keys (lengths, plant.input_matrix per system, headings, periods) is checked here."""
         p, c, r, run = self.plant, self.controller, self.reference, self.run
         file_system = is_system_file(p.system)
         if p.system not in SYSTEMS and not file_system:
-            raise ConfigError("plant.system",
-                              f"must be one of {SYSTEMS} or file:PATH (a system file), got {p.system!r}")
-        for key in ("m", "I"):
-            if not getattr(p, key) > 0:
-                raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
-        for key in ("m0", "I0"):
-            if not getattr(p, key) >= 0:
-                raise ConfigError(f"plant.{key}", f"must be >= 0, got {getattr(p, key)!r}")
-        if p.stream not in STREAMS:
-            raise ConfigError("plant.stream", f"must be one of {STREAMS}, got {p.stream!r}")
-        if not p.river_width > 0:
-            raise ConfigError("plant.river_width", f"must be > 0, got {p.river_width!r}")
+            raise ConfigError("plant.system", f"must be one of {SYSTEMS} or {schema.config_entries()['plant.system'].also}"
+                                              f", got {p.system!r}")
+        build_gains(self)  # ControllerGains' own checks first: a gain that is no finite number says so
+        schema.check_config(self.to_flat_dict())
         if not file_system and p.input_matrix not in INPUT_MATRICES[p.system]:
             raise ConfigError("plant.input_matrix",
                               f"must be one of {INPUT_MATRICES[p.system]} for {p.system}, got {p.input_matrix!r}")
-        for key in ("wheel_radius", "axle_half_width"):
-            if not getattr(p, key) > 0:
-                raise ConfigError(f"plant.{key}", f"must be > 0, got {getattr(p, key)!r}")
-        if p.integrator not in INTEGRATORS:
-            raise ConfigError("plant.integrator", f"must be one of {INTEGRATORS}, got {p.integrator!r}")
         definition = load_system(p.system) if file_system else None
         n, m, k = (definition.n, definition.m, definition.n - definition.m) if file_system else (3, 1, 2)
         for key, length in (("q0", n), ("z0", k), ("z_dot0", k)):
@@ -313,20 +304,12 @@ class RunConfig:
         elif abs(p.z0[1] - p.q0[2]) > 1e-12:
             raise ConfigError("plant.z0", f"z0[1] is the heading and must equal q0[2]={p.q0[2]!r}, got {p.z0[1]!r}")
         # controller
-        build_gains(self)  # validated: ConfigError names the gain
-        for key in ("nominal_m", "nominal_I"):
-            if not getattr(c, key) > 0:
-                raise ConfigError(f"controller.{key}", f"must be > 0, got {getattr(c, key)!r}")
-        if not c.singularity_condition_max > 1.0:
-            raise ConfigError("controller.singularity_condition_max", f"must be > 1, got {c.singularity_condition_max!r}")
         build_robust_options(self).validate(k, k, c.theta_hat0, 1.0 / run.control_rate_hz
                                             if run.control_rate_hz > 0 else 1.0)  # ConfigError names the key
         _validate_real_loop(self, n, k)
         if file_system:  # M SPD, J^T of rank m, S spanning and S^T B regular at q0 (true and nominal values)
             check_initial_state(definition, p.q0, where="plant.q0", condition_max=c.singularity_condition_max)
         # reference
-        if r.type not in REFERENCE_TYPES:
-            raise ConfigError("reference.type", f"must be one of {REFERENCE_TYPES}, got {r.type!r}")
         if len(r.multiplier_d) != m:
             raise ConfigError("reference.multiplier_d", f"must have {m} components, got {len(r.multiplier_d)}")
         if len(r.q_d0) != n:
@@ -346,15 +329,9 @@ class RunConfig:
             raise ConfigError("reference.q_d0", f"q_d0[2] is the desired heading and must equal z_d(0)[1]="
                                                 f"{heading_d0!r} of the reference, got {r.q_d0[2]!r}")
         # run
-        if not run.duration > 0:
-            raise ConfigError("run.duration", f"must be > 0, got {run.duration!r}")
-        if not run.control_rate_hz > 0:
-            raise ConfigError("run.control_rate_hz", f"must be > 0, got {run.control_rate_hz!r}")
-        if not run.integrator_dt > 0:
-            raise ConfigError("run.integrator_dt", f"must be > 0, got {run.integrator_dt!r}")
         Ts = 1.0 / run.control_rate_hz
         ratio = Ts / run.integrator_dt
-        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        if not math.isfinite(ratio) or ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
             raise ConfigError("run.integrator_dt",
                               f"must divide the control period 1/control_rate_hz={Ts:.6g} s, got {run.integrator_dt!r}")
         if self.samples < 1:
@@ -368,8 +345,6 @@ def _validate_real_loop(cfg: RunConfig, n: int, r: int) -> None:
     p, run = cfg.plant, cfg.run
     if len(p.tau_limit) not in (1, r) or any(v < 0.0 for v in p.tau_limit):
         raise ConfigError("plant.tau_limit", f"must be 1 or {r} values >= 0 (N, N m; 0 = no limit), got {p.tau_limit}")
-    if not p.actuator_time_constant >= 0.0:
-        raise ConfigError("plant.actuator_time_constant", f"must be >= 0 s, got {p.actuator_time_constant!r}")
     if len(run.measurement_noise) not in (1, 2 * n) or any(v < 0.0 for v in run.measurement_noise):
         raise ConfigError("run.measurement_noise", f"must be 1 or {2 * n} standard deviations >= 0 (q then q'), "
                                                    f"got {run.measurement_noise}")
