@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable
 
+from affine_nh_core import schema
 from affine_nh_core.config import SECTIONS, RunConfig, load_config
 from affine_nh_core.errors import ConfigError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -26,92 +27,34 @@ class StartupError(Exception):
     """A node cannot start: the message names the parameter (or resource) at fault."""
 
 
-# What each key means, and the range the core's validation enforces (an open bound at the lower
-# end is shown as the closed FloatingPointRange nearest to it; the core rejects the bound itself).
-# Keys not listed get a generic description and no range.
 _INF = math.inf
-KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
-    "plant.system": ("system model: boat_on_river | wheeled_robot | file:PATH (a system file, docs/systems.md)",
-                     None, None),
-    "plant.m": ("kg, mass m of the vehicle (true plant: m + m0)", 0.0, _INF),
-    "plant.I": ("kg m^2, yaw inertia I of the vehicle (true plant: I + I0)", 0.0, _INF),
-    "plant.m0": ("kg, payload mass m0, unknown to the controller", 0.0, _INF),
-    "plant.I0": ("kg m^2, payload inertia I0, unknown to the controller", 0.0, _INF),
-    "plant.stream": ("boat: stream profile C(x): linear (c x) | uniform (c) | parabolic (peak c)", None, None),
-    "plant.stream_c": ("boat: stream constant c (linear: 1/s; uniform, parabolic: m/s)", None, None),
-    "plant.river_width": ("m, parabolic stream: banks at x = 0 and x = river_width", 0.0, _INF),
-    "plant.input_matrix": ("B: boat paper | heading (B = S); wheeled_robot differential_drive | heading", None, None),
-    "plant.wheel_radius": ("m, wheeled_robot wheel radius", 0.0, _INF),
-    "plant.axle_half_width": ("m, wheeled_robot half axle width", 0.0, _INF),
-    "plant.q0": ("initial configuration q(0), n values (boat: [y m, x m, theta rad])", None, None),
-    "plant.z0": ("initial internal state z(0), n - m values (boat: [s m, theta rad]); z0[1] = q0[2]", None, None),
-    "plant.z_dot0": ("initial z'(0), n - m values", None, None),
-    "plant.integrator": ("plant integrator: rk4 (fixed step, zero-order hold tau) | scipy", None, None),
-    "plant.tau_limit": ("N, N m: the vehicle's own saturation of tau, per input or one for all; 0 = none", None, None),
-    "plant.actuator_time_constant": ("s, first-order lag of the applied tau; 0 = none", 0.0, _INF),
-    "controller.alpha1": ("alpha1 of e2 = e1' + alpha1 e1, eq. (13); Theorem 1 needs > 0.5", 0.5, _INF),
-    "controller.alpha2": ("alpha2 of rho = e2' + alpha2 e2, eq. (13); Theorem 1 needs > 1", 1.0, _INF),
-    "controller.ks": ("ks of eq. (15), (19); Theorem 1 needs > 0", 0.0, _INF),
-    "controller.k_lambda": ("k_lambda of lambda_c = lambda_d - k_lambda e_lambda, eq. (15); >= 0", 0.0, _INF),
-    "controller.gamma": ("gamma, adaptation gain of eq. (20); Theorem 1 needs > 0", 0.0, _INF),
-    "controller.theta_hat0": ("Theta_hat(0) of eq. (20), >= 0; takes effect at the next ~/reset", 0.0, _INF),
-    "controller.nominal_m": ("kg, mass of the controller's nominal model", 0.0, _INF),
-    "controller.nominal_I": ("kg m^2, inertia of the controller's nominal model", 0.0, _INF),
-    "controller.singularity_condition_max": ("cond(S^T B) above which tau = 0 and status singular; > 1", 1.0, _INF),
-    "controller.boundary_layer": ("phi of sat(e2/phi) in place of sgn(e2) in eq. (19), per e2 component or one; "
-                                  "0 = sgn (the paper); changeable at run time", None, None),
-    "controller.adaptation_dead_zone": ("delta: Theta_hat frozen while |e2|_1 < delta; 0 = off; changeable at run "
-                                        "time", 0.0, _INF),
-    "controller.theta_hat_max": ("projection of Theta_hat onto [0, theta_hat_max], >= theta_hat0; 0 = off; "
-                                 "changeable at run time", 0.0, _INF),
-    "controller.leakage": ("sigma: Theta_hat' += -sigma (Theta_hat - theta_hat0); 0 = off; changeable at run time",
-                           0.0, _INF),
-    "controller.tau_limit": ("N, N m: |tau_i| <= limit_i with anti-windup of the mu integral (19), per input or one;"
-                             " 0 = none", None, None),
-    "reference.type": ("reference z_d(t): paper_sinusoid | sinusoid | constant | quintic", None, None),
-    "reference.multiplier_d": ("desired multiplier lambda_d, m values (boat: N)", None, None),
-    "reference.q_d0": ("start of the desired path q_d of eq. (7), n values", None, None),
-    "run.duration": ("s, length of a run (the plant stops there)", 0.0, _INF),
-    "run.control_rate_hz": ("Hz, control rate 1/Ts (controller timer; lock-step period)", 0.0, _INF),
-    "run.integrator_dt": ("s, fixed RK4 substep of the plant; must divide 1/control_rate_hz", 0.0, _INF),
-    "run.actuation_delay": ("s, tau applied this much later by the plant; a whole number of plant steps", 0.0, _INF),
-    "run.measurement_noise": ("std of the measured q then q' (2n values, or one for all); needs run.seed", None, None),
-    "run.seed": ("seed of run.measurement_noise (an integer >= 0; -1 = unset)", None, None),
-}
 
+
+def _info(entry: schema.Entry) -> tuple[str, float | None, float | None]:
+    """(description, low, high) of a configuration key from the schema; a float key's range only."""
+    text = (f"{entry.unit}, " if entry.unit else "") + entry.describe()
+    if entry.range is not None:
+        text += f"; {entry.range.text}" + (f" ({entry.reason})" if entry.reason else "")
+    if not entry.read_only:
+        text += "; changeable at run time"
+    if entry.range is None or entry.type != "float":
+        return text, None, None
+    return text, entry.range.low, _INF if entry.range.high is None else entry.range.high
+
+
+# What each key means, and the range the core's validation enforces, from affine_nh_core's
+# parameters.yaml (an open bound at the lower end is shown as the closed FloatingPointRange nearest
+# to it; the core rejects the bound itself).
+KEY_INFO: dict[str, tuple[str, float | None, float | None]] = {
+    key: _info(entry) for key, entry in schema.config_entries().items()}
 
 _PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE = "plant_node", "controller_node", "trajectory_node", "vehicle_bridge"
 _EVERY_NODE = (_PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE)
-#: Every undotted (node-specific) parameter of the suite's nodes, and the nodes that declare it. The one
-#: list that `scripts/run_sim.sh --set` and `replay.sh --controller --set` are checked against;
-#: declare_node_parameter refuses a name (or a node) missing here, so it cannot fall behind the nodes.
-NODE_PARAMETERS: dict[str, tuple[str, ...]] = {
-    "config_file": _EVERY_NODE,
-    "scenario": _EVERY_NODE,
-    "mode": (_PLANT, _CONTROLLER, _TRAJECTORY),
-    "realtime_priority": (_PLANT, _CONTROLLER, _TRAJECTORY),
-    "cpu_affinity": (_PLANT, _CONTROLLER, _TRAJECTORY),
-    "frame_id": (_PLANT, _TRAJECTORY, _BRIDGE),
-    "child_frame_id": (_PLANT, _BRIDGE),
-    "stop_at_duration": (_PLANT, _BRIDGE),
-    "plant_rate_hz": (_PLANT,),
-    "state_rate_hz": (_PLANT,),
-    "pose_rate_hz": (_PLANT,),
-    "command_timeout": (_PLANT,),
-    "lockstep_retry_period": (_PLANT,),
-    "wait_for_recorder": (_PLANT,),
-    "state_timeout": (_CONTROLLER,),
-    "reference_timeout": (_CONTROLLER,),
-    "trigger": (_CONTROLLER,),
-    "timer_phase": (_CONTROLLER,),
-    "log_period": (_CONTROLLER,),
-    "publish_rate_hz": (_TRAJECTORY,),
-    "path_rate_hz": (_TRAJECTORY,),
-    "start_on_first_state": (_TRAJECTORY,),
-    "run_nodes": (_TRAJECTORY,),
-    "status_rate_hz": (_BRIDGE,),
-    "vehicle_config": (_BRIDGE,),
-}
+#: Every undotted (node-specific) parameter of the suite's nodes, and the nodes that declare it (the
+#: `node` section of affine_nh_core's parameters.yaml). The one list that `scripts/run_sim.sh --set` and
+#: `replay.sh --controller --set` are checked against; declare_node_parameter refuses a name (or a
+#: node) missing here, so it cannot fall behind the nodes.
+NODE_PARAMETERS: dict[str, tuple[str, ...]] = {name: entry.nodes for name, entry in schema.node_entries().items()}
 #: dotted node parameters (the vehicle bridge's), checked by that node at start-up
 NODE_PARAMETER_SECTIONS = ("mavlink", "vehicle")
 
@@ -136,13 +79,13 @@ def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | N
     own = sorted(name for name, declared in NODE_PARAMETERS.items() if set(declared) & set(nodes))
     head, _, leaf = key.rpartition(".")
     if head:
-        if head.split(".", 1)[0] in SECTIONS and leaf in own and key not in RunConfig().to_flat_dict():
+        if head.split(".", 1)[0] in SECTIONS and leaf in own and key not in schema.config_entries():
             return (f"{key} is not a configuration key; {leaf} is a parameter of "
                     f"{', '.join(n for n in NODE_PARAMETERS[leaf] if n in nodes)}: --set {leaf}=VALUE")
         return None
     if key in own:
         return None
-    config_keys = sorted(RunConfig().to_flat_dict())
+    config_keys = sorted(schema.config_entries())
     by_leaf: dict[str, list[str]] = {}
     for dotted in config_keys:
         by_leaf.setdefault(dotted.rsplit(".", 1)[1], []).append(dotted)
@@ -171,7 +114,7 @@ def default_config_path() -> str | None:
 
 
 def _descriptor(key: str, default: Any, read_only: bool) -> ParameterDescriptor:
-    text, low, high = KEY_INFO.get(key, (f"configuration key {key} (see config/paper.yaml)", None, None))
+    text, low, high = KEY_INFO.get(key, (f"configuration key {key} (see affine_nh_core/parameters.yaml)", None, None))
     descriptor = ParameterDescriptor(
         name=key,
         description=text,
@@ -216,11 +159,39 @@ def _ros_value(value: Any) -> Any:
     return value
 
 
-def declare_node_parameter(node: Node, name: str, default: Any, description: str,
+def _from_schema(node: Node, name: str, default: Any, given: dict[str, Any]) -> dict[str, Any]:
+    """description, low, high, choices of a node parameter from parameters.yaml; what the caller gives
+    as well must agree with it (a programming error otherwise, like a name missing there)."""
+    entry = schema.node_entries()[name]
+    rng = entry.range
+    wanted = {"description": entry.describe(node.get_name()), "low": None if rng is None else rng.low,
+              "high": None if rng is None else rng.high,
+              "choices": None if entry.choices is None else tuple(entry.choices)}
+    declared = entry.default
+    if isinstance(declared, dict):
+        declared = declared.get(node.get_name(), declared.get("from"))
+    if not (isinstance(entry.default, dict) and "from" in entry.default) and declared != default:
+        given = dict(given, default=default)
+        wanted["default"] = declared
+    for field_name, value in given.items():
+        if value is not None and (tuple(value) if field_name == "choices" else value) != wanted[field_name]:
+            raise StartupError(f"parameter {name}: {field_name} {value!r} of {node.get_name()} disagrees with "
+                               f"affine_nh_core/parameters.yaml ({wanted[field_name]!r}): change it there")
+    wanted.pop("default", None)
+    return wanted
+
+
+def declare_node_parameter(node: Node, name: str, default: Any, description: str | None = None,
                            low: float | None = None, high: float | None = None,
                            read_only: bool = True, choices: Iterable[str] | None = None) -> Any:
-    """Declare a node-specific parameter with a descriptor, check its range or choices, return its value."""
+    """Declare a node-specific parameter with a descriptor, check its range or choices, return its value.
+
+    A parameter of parameters.yaml's `node` section takes its description, range and choices from there."""
     require_registered(node, name)
+    if name in schema.node_entries():
+        spec = _from_schema(node, name, default, {"description": description, "low": low, "high": high,
+                                                  "choices": None if choices is None else tuple(choices)})
+        description, low, high, choices = spec["description"], spec["low"], spec["high"], spec["choices"]
     descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
                                      dynamic_typing=isinstance(default, float))
     if low is not None and isinstance(default, float):
