@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import schema
 from ._validate import all_finite, as_list, as_scalar
 from .errors import ConfigError, InvalidInputError, SingularInputMatrixError, format_vector, AffineNHError
 from .model import ConstrainedModel, condition_number_small, solve_small
@@ -37,31 +38,24 @@ from .model import ConstrainedModel, condition_number_small, solve_small
 #: Default bound on cond(S^T B) above which the controller refuses to invert it.  With the paper's
 #: B, cond = 1/|sin 2 theta|, so 100 rejects |theta| < 0.005 rad around 0 and pi/2: tau would be
 #: amplified by more than 100x there.
-DEFAULT_SINGULARITY_CONDITION_MAX = 100.0
+DEFAULT_SINGULARITY_CONDITION_MAX = schema.default("controller.singularity_condition_max")
 
 
 @dataclass(frozen=True)
 class ControllerGains:
-    """Design gains; the proof of Theorem 1 needs alpha1 > 1/2, alpha2 > 1, ks > 0, gamma > 0."""
+    """Design gains; the proof of Theorem 1 needs alpha1 > 1/2, alpha2 > 1, ks > 0, gamma > 0
+    (defaults and ranges: parameters.yaml's controller.*)."""
 
-    alpha1: float = 1.0
-    alpha2: float = 2.0
-    ks: float = 1.0
-    k_lambda: float = 2.0
-    gamma: float = 10.0
-    theta_hat0: float = 1.0
+    alpha1: float = schema.default("controller.alpha1")
+    alpha2: float = schema.default("controller.alpha2")
+    ks: float = schema.default("controller.ks")
+    k_lambda: float = schema.default("controller.k_lambda")
+    gamma: float = schema.default("controller.gamma")
+    theta_hat0: float = schema.default("controller.theta_hat0")
 
     def validate(self) -> "ControllerGains":
         """Return self if every gain is in range, else raise ConfigError naming the key."""
-        rules = {
-            "alpha1": (lambda v: v > 0.5, "must be > 0.5 (proof of Theorem 1)"),
-            "alpha2": (lambda v: v > 1.0, "must be > 1 (proof of Theorem 1)"),
-            "ks": (lambda v: v > 0.0, "must be > 0 (proof of Theorem 1)"),
-            "k_lambda": (lambda v: v >= 0.0, "must be >= 0"),
-            "gamma": (lambda v: v > 0.0, "must be > 0 (adaptation rate 1/gamma, eq. 20)"),
-            "theta_hat0": (lambda v: v >= 0.0, "must be >= 0 (estimate of a positive bound)"),
-        }
-        for key, (ok, text) in rules.items():
+        for key in ("alpha1", "alpha2", "ks", "k_lambda", "gamma", "theta_hat0"):
             value = getattr(self, key)
             try:
                 if isinstance(value, (str, bytes, bool)):  # float("2") and float(True) would pass, then
@@ -71,8 +65,9 @@ class ControllerGains:
                 raise ConfigError(f"controller.{key}", f"must be a number, got {value!r}") from None
             if not math.isfinite(v):
                 raise ConfigError(f"controller.{key}", f"must be finite, got {value!r}")
-            if not ok(v):
-                raise ConfigError(f"controller.{key}", f"{text}, got {value!r}")
+            entry = schema.config_entries()[f"controller.{key}"]
+            if not entry.range.contains(v):
+                raise ConfigError(f"controller.{key}", f"{entry.error_text()}, got {value!r}")
         return self
 
 
