@@ -60,23 +60,14 @@ class ControllerNode(Node):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
         self.params = ConfigParameters(self, writable=GAIN_KEYS + OPTION_KEYS)
         config = self.params.config
-        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        # default, meaning, range or choices of each: affine_nh_core/parameters.yaml
+        self.mode = declare_node_parameter(self, "mode", choices=MODES)
         apply_scheduling(self)
-        self.state_timeout = declare_node_parameter(
-            self, "state_timeout", 0.05, "s, realtime: a state older than this gives tau = 0, status stale", low=0.0)
-        self.reference_timeout = declare_node_parameter(
-            self, "reference_timeout", 0.05, "s, realtime: a reference older than this gives tau = 0, status stale",
-            low=0.0)
-        self.trigger = declare_node_parameter(
-            self, "trigger", "timer", "realtime: 'timer' computes at the tick of the fixed-rate timer; 'arrival' "
-            "once per timer period, on the first new state in it or at the tick when none came; 'state' once "
-            "per new state (telemetry-paced vehicles)", choices=("timer", "arrival", "state"))
-        self.timer_phase = declare_node_parameter(
-            self, "timer_phase", 0.5, "realtime: timer offset from the wall-clock grid of the period, "
-            "as a fraction of it (the plant samples at phase 0); with trigger 'arrival' the deadline "
-            "of a period's state", low=0.0, high=1.0)
-        self.log_period = declare_node_parameter(
-            self, "log_period", 1.0, "s of controller time between progress lines (0 = off)", low=0.0)
+        self.state_timeout = declare_node_parameter(self, "state_timeout")
+        self.reference_timeout = declare_node_parameter(self, "reference_timeout")
+        self.trigger = declare_node_parameter(self, "trigger")
+        self.timer_phase = declare_node_parameter(self, "timer_phase")
+        self.log_period = declare_node_parameter(self, "log_period")
 
         self.model = build_nominal_model(config)
         self.controller = build_controller(config, self.model)

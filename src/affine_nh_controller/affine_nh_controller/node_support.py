@@ -12,6 +12,7 @@ from collections import Counter
 from typing import Callable
 
 import rclpy
+from affine_nh_core import schema
 from affine_nh_core.errors import AffineNHError
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -245,12 +246,11 @@ def apply_scheduling(node: Node) -> None:
     without it the node says so once and runs with normal scheduling. 0 and "" (the defaults)
     change nothing.
     """
-    priority = declare_node_parameter(node, "realtime_priority", 0, "SCHED_FIFO priority of the process's "
-                                      "threads (1-99; 0 = normal scheduling)", low=0, high=99)
+    priority = declare_node_parameter(node, "realtime_priority")   # default, range: affine_nh_core/parameters.yaml
     # dynamically typed: -p cpu_affinity:=1 arrives as an integer, -p cpu_affinity:=0,1 as a string
     require_registered(node, "cpu_affinity")
     affinity = str(node.declare_parameter("cpu_affinity", "", ParameterDescriptor(
-        description="CPUs to pin the process's threads to, comma-separated ('' = unchanged)", read_only=True,
+        description=schema.node_entries()["cpu_affinity"].describe(), read_only=True,
         dynamic_typing=True)).value)
     try:
         cpus = {int(c) for c in affinity.split(",") if c.strip()}

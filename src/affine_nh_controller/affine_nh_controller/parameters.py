@@ -159,39 +159,41 @@ def _ros_value(value: Any) -> Any:
     return value
 
 
-def _from_schema(node: Node, name: str, default: Any, given: dict[str, Any]) -> dict[str, Any]:
-    """description, low, high, choices of a node parameter from parameters.yaml; what the caller gives
-    as well must agree with it (a programming error otherwise, like a name missing there)."""
-    entry = schema.node_entries()[name]
-    rng = entry.range
-    wanted = {"description": entry.describe(node.get_name()), "low": None if rng is None else rng.low,
-              "high": None if rng is None else rng.high,
+def _from_schema(node: Node, name: str, given: dict[str, Any]) -> dict[str, Any]:
+    """default, description, low, high, choices of a node parameter from parameters.yaml. What the caller
+    gives as well must agree with it (a programming error otherwise, like a name missing there); a
+    default that is another value's ({from: KEY}) is the caller's."""
+    entry, node_name = schema.node_entries()[name], node.get_name()
+    rng, default = entry.range, entry.default
+    if isinstance(default, dict) and "from" in default:
+        if given["default"] is None:
+            raise StartupError(f"parameter {name}: its default is {default['from']}'s value: pass it")
+        default = given["default"]
+    elif isinstance(default, dict):
+        default = default[node_name]
+    wanted = {"default": default, "description": entry.describe(node_name),
+              "low": None if rng is None else rng.low, "high": None if rng is None else rng.high,
               "choices": None if entry.choices is None else tuple(entry.choices)}
-    declared = entry.default
-    if isinstance(declared, dict):
-        declared = declared.get(node.get_name(), declared.get("from"))
-    if not (isinstance(entry.default, dict) and "from" in entry.default) and declared != default:
-        given = dict(given, default=default)
-        wanted["default"] = declared
     for field_name, value in given.items():
-        if value is not None and (tuple(value) if field_name == "choices" else value) != wanted[field_name]:
-            raise StartupError(f"parameter {name}: {field_name} {value!r} of {node.get_name()} disagrees with "
+        if value is not None and value != wanted[field_name]:
+            raise StartupError(f"parameter {name}: {field_name} {value!r} of {node_name} disagrees with "
                                f"affine_nh_core/parameters.yaml ({wanted[field_name]!r}): change it there")
-    wanted.pop("default", None)
     return wanted
 
 
-def declare_node_parameter(node: Node, name: str, default: Any, description: str | None = None,
+def declare_node_parameter(node: Node, name: str, default: Any = None, description: str | None = None,
                            low: float | None = None, high: float | None = None,
                            read_only: bool = True, choices: Iterable[str] | None = None) -> Any:
     """Declare a node-specific parameter with a descriptor, check its range or choices, return its value.
 
-    A parameter of parameters.yaml's `node` section takes its description, range and choices from there."""
+    A parameter of parameters.yaml's `node` section takes its default (unless it is another value's),
+    description, range and choices from there; the others (mavlink.*, vehicle.*) give them here."""
     require_registered(node, name)
     if name in schema.node_entries():
-        spec = _from_schema(node, name, default, {"description": description, "low": low, "high": high,
-                                                  "choices": None if choices is None else tuple(choices)})
-        description, low, high, choices = spec["description"], spec["low"], spec["high"], spec["choices"]
+        spec = _from_schema(node, name, {"default": default, "description": description, "low": low, "high": high,
+                                         "choices": None if choices is None else tuple(choices)})
+        default, description, low, high, choices = (spec[k] for k in ("default", "description", "low", "high",
+                                                                      "choices"))
     descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
                                      dynamic_typing=isinstance(default, float))
     if low is not None and isinstance(default, float):
@@ -226,11 +228,8 @@ class ConfigParameters:
     def __init__(self, node: Node, writable: Iterable[str] = ()):
         self.node = node
         self.writable = frozenset(writable)
-        self.config_file = declare_node_parameter(
-            node, "config_file", "", "YAML configuration of affine_nh_core ('' = the repository's config/paper.yaml)")
-        self.scenario = declare_node_parameter(
-            node, "scenario", "", "named scenario of affine_nh_core (paper, wheeled_robot, ...); "
-            "with no config_file it replaces config/paper.yaml, with one the file applies on top of it")
+        self.config_file = declare_node_parameter(node, "config_file")
+        self.scenario = declare_node_parameter(node, "scenario")
         path = self.config_file or (None if self.scenario else default_config_path())
         self.config_path = path
         try:

@@ -45,16 +45,14 @@ class TrajectoryNode(Node):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
         self.params = ConfigParameters(self)
         config = self.params.config
-        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        # default, meaning, range or choices of each: affine_nh_core/parameters.yaml
+        self.mode = declare_node_parameter(self, "mode", choices=MODES)
         apply_scheduling(self)
         self.rate_hz = float(config.run.control_rate_hz)
-        self.publish_rate_hz = declare_node_parameter(
-            self, "publish_rate_hz", self.rate_hz, "Hz, realtime: Reference publication rate", low=1e-3)
-        self.path_rate_hz = declare_node_parameter(
-            self, "path_rate_hz", 20.0, "Hz of trajectory time, pose density of the desired_path", low=1e-3)
-        self.start_on_first_state = declare_node_parameter(
-            self, "start_on_first_state", True, "realtime: t = 0 of the reference is the stamp of the first state")
-        self.frame_id = declare_node_parameter(self, "frame_id", "world", "frame of desired_path and references")
+        self.publish_rate_hz = declare_node_parameter(self, "publish_rate_hz", self.rate_hz)
+        self.path_rate_hz = declare_node_parameter(self, "path_rate_hz")
+        self.start_on_first_state = declare_node_parameter(self, "start_on_first_state")
+        self.frame_id = declare_node_parameter(self, "frame_id")
 
         self.model = build_model(config)
         self.reference = build_reference(config)
@@ -79,9 +77,7 @@ class TrajectoryNode(Node):
                 self.t0_ns = self.get_clock().now().nanoseconds
             self.timer = self.create_timer(1.0 / self.publish_rate_hz, self.on_timer)
         self.publish_path()
-        run_nodes = declare_node_parameter(
-            self, "run_nodes", "", "node names of this run, comma-separated ('' = not watched): an endpoint "
-            "of any other node on the suite's topics stops the run (exit 1)")
+        run_nodes = declare_node_parameter(self, "run_nodes")
         self.exit_code = 0
         self.done = Future()
         if run_nodes:

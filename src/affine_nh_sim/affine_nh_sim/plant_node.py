@@ -48,28 +48,18 @@ class PlantNode(Node):
         flat = config.to_flat_dict()
         self.control_rate_hz = float(flat["run.control_rate_hz"])
         self.samples = config.samples                         # K = round(duration * rate)
-        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        # default, meaning, range or choices of each: affine_nh_core/parameters.yaml
+        self.mode = declare_node_parameter(self, "mode", choices=MODES)
         apply_scheduling(self)
-        self.plant_rate_hz = declare_node_parameter(
-            self, "plant_rate_hz", self.control_rate_hz,
-            "Hz, realtime: integration timer (each tick advances 1/plant_rate_hz s)", low=1e-3)
-        self.state_rate_hz = declare_node_parameter(
-            self, "state_rate_hz", self.plant_rate_hz,
-            "Hz, realtime: state publication rate (plant_rate_hz / state_rate_hz must be an integer)", low=1e-3)
-        self.pose_rate_hz = declare_node_parameter(
-            self, "pose_rate_hz", 50.0, "Hz of simulated time, pose and odom publication rate (0 = off)", low=0.0)
-        self.command_timeout = declare_node_parameter(
-            self, "command_timeout", 0.1, "s, realtime: zero tau when no ControlInput came for this long", low=0.0)
-        self.retry_period = declare_node_parameter(
-            self, "lockstep_retry_period", 0.5,
-            "s, lockstep: re-publish /clock and the state when no ControlInput answered for this long", low=1e-3)
-        self.stop_at_duration = declare_node_parameter(
-            self, "stop_at_duration", True, "exit 0 when run.duration of simulated time has passed")
-        self.wait_for_recorder = declare_node_parameter(
-            self, "wait_for_recorder", False, "start only once a recorder (affine_nh_bag recorder_node) "
-            "also subscribes to state, pose, odom and /clock, so a bag holds the run from t = 0")
-        frame_id = declare_node_parameter(self, "frame_id", "world", "world frame of state, pose and odom")
-        child_frame_id = declare_node_parameter(self, "child_frame_id", "base_link", "body frame of odom")
+        self.plant_rate_hz = declare_node_parameter(self, "plant_rate_hz", self.control_rate_hz)
+        self.state_rate_hz = declare_node_parameter(self, "state_rate_hz", self.plant_rate_hz)
+        self.pose_rate_hz = declare_node_parameter(self, "pose_rate_hz")
+        self.command_timeout = declare_node_parameter(self, "command_timeout")
+        self.retry_period = declare_node_parameter(self, "lockstep_retry_period")
+        self.stop_at_duration = declare_node_parameter(self, "stop_at_duration")
+        self.wait_for_recorder = declare_node_parameter(self, "wait_for_recorder")
+        frame_id = declare_node_parameter(self, "frame_id")
+        child_frame_id = declare_node_parameter(self, "child_frame_id")
 
         self.Ts = 1.0 / self.control_rate_hz
         plant_period = 1.0 / (self.plant_rate_hz if self.mode == "realtime" else self.control_rate_hz)

@@ -77,13 +77,11 @@ class VehicleBridgeNode(Node):
         self.model = build_model(config)
         self.settings = self._declare_settings()
         self.vessel = self._declare_vessel()
-        frame_id = declare_node_parameter(self, "frame_id", "world", "world frame of state, pose and odom")
-        child_frame_id = declare_node_parameter(self, "child_frame_id", "base_link", "body frame of odom")
-        self.status_rate_hz = declare_node_parameter(self, "status_rate_hz", 10.0,
-                                                     "Hz, bridge_status while no command is sent", low=0.1)
-        self.stop_at_duration = declare_node_parameter(
-            self, "stop_at_duration", False, "exit 0 when run.duration s have passed since the first state "
-            "(scripts/run_sim.sh --plant mavlink); the vehicle's failsafe then takes over")
+        # default, meaning and range of each: affine_nh_core/parameters.yaml
+        frame_id = declare_node_parameter(self, "frame_id")
+        child_frame_id = declare_node_parameter(self, "child_frame_id")
+        self.status_rate_hz = declare_node_parameter(self, "status_rate_hz")
+        self.stop_at_duration = declare_node_parameter(self, "stop_at_duration")
         self.duration = float(config.run.duration)
         self.first_state_wall = None
         self.exit_code = 0
@@ -161,8 +159,7 @@ class VehicleBridgeNode(Node):
             raise StartupError(str(exc)) from exc
 
     def _declare_vessel(self) -> VesselConfig:
-        path = declare_node_parameter(self, "vehicle_config", "",
-                                      "YAML with a `vehicle:` section ('' = the repository's config/vehicle.yaml)")
+        path = declare_node_parameter(self, "vehicle_config")
         try:
             base = load_vessel_config(path or default_vehicle_config_path())
         except ConfigError as exc:
