@@ -8,7 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>affine_nh_core</exec_depend>
-  <exec_depend>affine_nh_bag</exec_depend>  <!-- --bag -->
+  <exec_depend>affine_nh_bag</exec_depend>  <!-- for the option bag -->
 
   <test_depend>python3-pytest</test_depend>
 
