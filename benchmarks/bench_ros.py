@@ -163,7 +163,7 @@ def baseline_round_trip(node: Node, executor, log_dir: Path, count: int) -> np.n
 LEAN_ECHO = textwrap.dedent("""
     import rclpy
     from rclpy.node import Node
-    from affine_nh_controller.node_support import DATA_QOS, LeanExecutor
+    from affine_nh_ros.node_support import DATA_QOS, LeanExecutor
     from affine_nh_msgs.msg import ControlInput
     rclpy.init()
     node = Node("bench_lean_echo")
@@ -186,7 +186,7 @@ def lean_round_trips(log_dir: Path, count: int, paced_rate: float) -> tuple[np.n
     no computation), then `count` sent one per period of a timer at `paced_rate` (a realtime loop with
     no computation: the CPUs idle between periods, as they do in the realtime run).
     """
-    from affine_nh_controller.node_support import DATA_QOS, LeanExecutor
+    from affine_nh_ros.node_support import DATA_QOS, LeanExecutor
     from affine_nh_msgs.msg import ControlInput
     script = log_dir / "bench_lean_echo.py"
     script.write_text(LEAN_ECHO)

@@ -13,7 +13,7 @@ set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 case "${1:-}" in -h|--help) sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; exit 0 ;; esac
 # shellcheck disable=SC1091
-if ! { source "$REPO/scripts/env.sh" >/dev/null 2>&1 && python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_controller' >/dev/null 2>&1; }; then
+if ! { source "$REPO/scripts/env.sh" >/dev/null 2>&1 && python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_ros, affine_nh_controller' >/dev/null 2>&1; }; then
     echo "[bench_faults] environment missing: running scripts/setup.sh" >&2
     bash "$REPO/scripts/setup.sh" || { echo "[bench_faults] scripts/setup.sh failed" >&2; exit 1; }
     # shellcheck disable=SC1091

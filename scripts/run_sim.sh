@@ -124,7 +124,7 @@ LOG_DIR="$OUT/logs"
 env_ok() {
     # shellcheck disable=SC1091
     source "$REPO/scripts/env.sh" >/dev/null 2>&1 \
-        && python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_controller, affine_nh_sim' >/dev/null 2>&1
+        && python -c 'import rclpy, affine_nh_msgs.msg, affine_nh_ros, affine_nh_controller, affine_nh_sim' >/dev/null 2>&1
 }
 if ! env_ok; then
     say "environment not built yet: running scripts/setup.sh"
@@ -133,14 +133,14 @@ if ! env_ok; then
 fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
 # parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,
-# undotted node parameters against affine_nh_controller.parameters.NODE_PARAMETERS; mavlink.* and
+# undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS; mavlink.* and
 # vehicle.* are the vehicle bridge's, checked by it at start-up.
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import os, sys
-from affine_nh_controller.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
+from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
 from affine_nh_core.resources import check_run_size
 config, duration, default_config, nodes, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]

@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>affine_nh_msgs</exec_depend>
   <exec_depend>affine_nh_core</exec_depend>
+  <exec_depend>affine_nh_ros</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -333,7 +333,7 @@ def test_pose_coordinates_of_a_system_file(tmp_path):
     ts = run_closed_loop(cfg)
     assert ts.meta["pose_coordinates"] == ["px", "py", "theta"]
     assert plot_trajectory(ts, tmp_path / "trajectory.png").is_file()
-    conversions = pytest.importorskip("affine_nh_controller.conversions")
+    conversions = pytest.importorskip("affine_nh_ros.conversions")
     assert conversions.planar_pose_indices(model) == (0, 1, 2)
     no_pose = tmp_path / "disk_no_pose.yaml"
     no_pose.write_text(text)

@@ -199,7 +199,7 @@ def test_node_parameters_list_matches_what_the_nodes_declare(ros_domain):
     """NODE_PARAMETERS (what --set is checked against) lists exactly the undotted parameters each node declares."""
     import rclpy
     from affine_nh_controller.controller_node import ControllerNode
-    from affine_nh_controller.parameters import NODE_PARAMETERS
+    from affine_nh_ros.parameters import NODE_PARAMETERS
     from affine_nh_controller.trajectory_node import TrajectoryNode
     from affine_nh_sim.plant_node import PlantNode
 

@@ -305,7 +305,7 @@ def replay_controller_main(argv: list[str]) -> int:
                    help='controller parameter override, e.g. --set controller.ks=2 (repeatable)')
     p.add_argument('--timeout', type=float, default=10.0, help='s to wait for each control_input')
     a = p.parse_args(argv)
-    from affine_nh_controller.parameters import check_parameter_key  # the node parameters' one list
+    from affine_nh_ros.parameters import check_parameter_key  # the node parameters' one list
     controller_args = []
     if a.config:
         controller_args += ['-p', f'config_file:={Path(a.config).resolve()}']

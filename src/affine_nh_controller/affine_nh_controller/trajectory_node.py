@@ -26,11 +26,11 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from .conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
+from affine_nh_ros.conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
                           step_index, step_time_ns, yaw_to_quaternion)
-from .node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
+from affine_nh_ros.node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
                            REFERENCE_TOPIC, STATE_TOPIC, GraphGuard, apply_scheduling, output_qos, run_node)
-from .parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
 
 
 class TrajectoryNode(Node):

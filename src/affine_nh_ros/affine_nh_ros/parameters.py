@@ -122,7 +122,7 @@ def require_registered(node: Node, name: str) -> None:
         return      # configuration / mavlink.* / vehicle.* keys, or a node outside the suite
     if node.get_name() not in NODE_PARAMETERS.get(name, ()):
         raise StartupError(f"parameter {name}: not listed for {node.get_name()} in "
-                           "affine_nh_controller.parameters.NODE_PARAMETERS (add it there)")
+                           "affine_nh_ros.parameters.NODE_PARAMETERS (add it there)")
 
 
 def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | None:

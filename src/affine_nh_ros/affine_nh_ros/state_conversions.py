@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from affine_nh_controller.conversions import ns_to_stamp, planar_pose_indices, to_msg_array, yaw_to_quaternion
+from .conversions import ns_to_stamp, planar_pose_indices, to_msg_array, yaw_to_quaternion
 from affine_nh_core.model import ConstrainedModel
 from affine_nh_core.plant import PlantState
 from affine_nh_msgs.msg import ConstrainedState
