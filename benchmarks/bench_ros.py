@@ -163,7 +163,8 @@ def baseline_round_trip(node: Node, executor, log_dir: Path, count: int) -> np.n
 LEAN_ECHO = textwrap.dedent("""
     import rclpy
     from rclpy.node import Node
-    from affine_nh_ros.node_support import DATA_QOS, LeanExecutor
+    from affine_nh_ros.executor import LeanExecutor
+    from affine_nh_ros.topics import DATA_QOS
     from affine_nh_msgs.msg import ControlInput
     rclpy.init()
     node = Node("bench_lean_echo")
@@ -186,7 +187,8 @@ def lean_round_trips(log_dir: Path, count: int, paced_rate: float) -> tuple[np.n
     no computation), then `count` sent one per period of a timer at `paced_rate` (a realtime loop with
     no computation: the CPUs idle between periods, as they do in the realtime run).
     """
-    from affine_nh_ros.node_support import DATA_QOS, LeanExecutor
+    from affine_nh_ros.executor import LeanExecutor
+    from affine_nh_ros.topics import DATA_QOS
     from affine_nh_msgs.msg import ControlInput
     script = log_dir / "bench_lean_echo.py"
     script.write_text(LEAN_ECHO)
@@ -245,7 +247,7 @@ def lean_round_trips(log_dir: Path, count: int, paced_rate: float) -> tuple[np.n
 
 # ---- the suite --------------------------------------------------------------------------------
 def scheduling_args(node_name: str, enabled: bool) -> list[str]:
-    """Real-time scheduling of a node in the realtime run (see node_support.apply_scheduling).
+    """Real-time scheduling of a node in the realtime run (see affine_nh_ros.scheduling.apply_scheduling).
 
     SCHED_FIFO for the controller and the plant (80) and the trajectory node (70); with two or more
     CPUs the controller gets the last one to itself and the plant and trajectory share the others.

@@ -9,7 +9,7 @@
   periodic heartbeat comes, and delivers nothing more of that topic until it has it. With 3 s a
   lock-step topic at 1.6 kHz runs through its 1000-sample history before the repair (lost
   samples), and a plant that waits at its end for its readers' acknowledgements
-  (node_support.flush_publishers) waited 1.5 to 1.8 s; with 0.1 s, 0.18 to 0.26 s. Lock-step speed
+  (affine_nh_ros.executor.flush_publishers) waited 1.5 to 1.8 s; with 0.1 s, 0.18 to 0.26 s. Lock-step speed
   was the same (1.25 / 1.41 against 1.27 / 1.40 simulated s per wall s).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

@@ -351,7 +351,7 @@ if [ "$RECORD" = 1 ]; then
         || { echo "run_sim.sh: recorder_node did not start; last lines of $LOG_DIR/recorder_node.log:" >&"$ERR"
              tail -n 15 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
 fi
-# real-time scheduling (node_support.apply_scheduling): realtime mode, simulated plant, when permitted
+# real-time scheduling (affine_nh_ros.scheduling.apply_scheduling): realtime mode, simulated plant, when permitted
 SCHED=0
 if [ "$SCHEDULING" = auto ] && [ "$MODE" = realtime ] && [ "$PLANT" = sim ]; then
     if why=$(python -c 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))' 2>&1); then

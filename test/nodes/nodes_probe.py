@@ -13,7 +13,7 @@ import time
 from typing import Callable
 
 import rclpy
-from affine_nh_ros.node_support import LeanExecutor
+from affine_nh_ros.executor import LeanExecutor
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -43,6 +43,7 @@ from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagWriter
 from affine_nh_bag.gaps import GAP_MIN_S, GapFinder
 from affine_nh_bag.ros_qos import profile_to_dict, request_for_offers
+from affine_nh_ros.topics import CLOCK_TOPIC, DEFAULT_NAMESPACE, RECORDER_STATUS_TOPIC, SUITE_TOPICS
 
 def _declare(node: Node, name: str, default):
     """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""
@@ -50,18 +51,7 @@ def _declare(node: Node, name: str, default):
     return node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
 
 
-DEFAULT_REGEX = r'^(/affine_nh/.*|/clock)$'
-# The ROS graph of docs/architecture.md: topic (relative to `namespace`): (type, latched)
-SUITE_TOPICS = {
-    'state': ('affine_nh_msgs/msg/ConstrainedState', False),
-    'reference': ('affine_nh_msgs/msg/Reference', False),
-    'control_input': ('affine_nh_msgs/msg/ControlInput', False),
-    'controller_status': ('affine_nh_msgs/msg/ControllerStatus', False),
-    'pose': ('geometry_msgs/msg/PoseStamped', False),
-    'odom': ('nav_msgs/msg/Odometry', False),
-    'desired_path': ('nav_msgs/msg/Path', True),
-    '/clock': ('rosgraph_msgs/msg/Clock', False),
-}
+DEFAULT_REGEX = rf'^({re.escape(DEFAULT_NAMESPACE)}/.*|{re.escape(CLOCK_TOPIC)})$'
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
 _STOP = object()
@@ -86,7 +76,7 @@ class RecorderNode(Node):
         self.topic_list = [t for t in self.topic_list if t]
         regex = _declare(self, 'regex', '').value
         suite = bool(_declare(self, 'suite', False).value)
-        namespace = str(_declare(self, 'namespace', '/affine_nh').value).rstrip('/')
+        namespace = str(_declare(self, 'namespace', DEFAULT_NAMESPACE).value).rstrip('/')
         if not regex and not self.topic_list:
             regex = DEFAULT_REGEX
         self.regex = re.compile(regex) if regex else None
@@ -94,7 +84,7 @@ class RecorderNode(Node):
         self.qos_depth = int(_declare(self, 'qos_depth', 1000).value)
         discovery_period = float(_declare(self, 'discovery_period', 0.25).value)
         status_period = float(_declare(self, 'status_period', 1.0).value)
-        status_topic = _declare(self, 'status_topic', '/affine_nh/recorder_status').value
+        status_topic = _declare(self, 'status_topic', f'{DEFAULT_NAMESPACE}/{RECORDER_STATUS_TOPIC}').value
         chunk_size = int(_declare(self, 'chunk_size', 512 * 1024).value)
         compression = _declare(self, 'compression', 'zstd').value
         max_chunk_interval = float(_declare(self, 'max_chunk_interval', 1.0).value)
@@ -125,7 +115,7 @@ class RecorderNode(Node):
         self.create_timer(status_period, self._publish_status)
         self.get_logger().info(f'recording to {self.writer.path} '
                                f'(topics {self.topic_list or "-"}, regex {regex or "-"})')
-        if suite:  # subscribe now, before the nodes start: nothing they publish is missed
+        if suite:  # subscribe now, before the nodes start: nothing they publish is missed (in the table's order)
             for suffix, (type_name, latched) in SUITE_TOPICS.items():
                 name = suffix if suffix.startswith('/') else f'{namespace}/{suffix}'
                 self._subscribe(name, type_name, None, latched)

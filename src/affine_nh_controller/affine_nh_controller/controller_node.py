@@ -35,12 +35,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from affine_nh_ros.conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg, state_from_msg,
-                          to_msg_array)
-from affine_nh_ros.node_support import (CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DEFAULT_NAMESPACE, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, apply_scheduling, input_qos, output_qos, run_node,
-                           sleep_until_phase)
+from affine_nh_ros.conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg,
+                                       state_from_msg, to_msg_array)
+from affine_nh_ros.executor import run_node
 from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.scheduling import apply_scheduling, sleep_until_phase
+from affine_nh_ros.topics import (CONTROLLER_STATUS_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE, MODES,
+                                  REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
 
 #: the parameters that may change while running (everything else is read-only after start-up)
 GAIN_KEYS = ("controller.alpha1", "controller.alpha2", "controller.ks", "controller.k_lambda",

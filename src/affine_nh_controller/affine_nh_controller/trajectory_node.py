@@ -12,7 +12,7 @@ mode:=realtime  a timer at publish_rate_hz publishes the sample t_k = k Ts neare
     (stamped t0 + t_k), where t0 is the stamp of the first state received (so the reference starts
     with the plant; start_on_first_state:=false starts it when the node starts).
 run_nodes (scripts/run_sim.sh sets it): the node names of the run; an endpoint of any other node on
-    the suite's topics ends this node with exit 1 (node_support.GraphGuard: two runs never mix).
+    the suite's topics ends this node with exit 1 (affine_nh_ros.graph_guard.GraphGuard: two runs never mix).
 """
 from __future__ import annotations
 
@@ -27,10 +27,13 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from affine_nh_ros.conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
-                          step_index, step_time_ns, yaw_to_quaternion)
-from affine_nh_ros.node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, GraphGuard, apply_scheduling, output_qos, run_node)
+                                       step_index, step_time_ns, yaw_to_quaternion)
+from affine_nh_ros.executor import run_node
+from affine_nh_ros.graph_guard import GraphGuard
 from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.scheduling import apply_scheduling
+from affine_nh_ros.topics import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
+                                  REFERENCE_TOPIC, STATE_TOPIC, output_qos)
 
 
 class TrajectoryNode(Node):

@@ -3,7 +3,8 @@
 Stamps are handled as integer nanoseconds so that lock-step times compare exactly. Every array
 read from a message is checked for length and finiteness; a rejection raises the core's
 InvalidInputError with a message that names the message and the field ("state.q[1] = nan ...").
-No mathematics here: only copying, checking and stamping.
+No mathematics here: only copying, checking and stamping. StateMessages holds the messages a plant
+(plant_node, the vehicle bridge) publishes, allocated once and refilled, so a period allocates none.
 """
 from __future__ import annotations
 
@@ -16,7 +17,10 @@ from affine_nh_core.errors import InvalidInputError
 from affine_nh_core.model import ConstrainedModel
 from affine_nh_core.plant import PlantState
 from affine_nh_core.reference import ReferenceSample
+from affine_nh_msgs.msg import ConstrainedState
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 
 NS_PER_S = 1_000_000_000
 
@@ -94,7 +98,7 @@ def _require_finite(values: np.ndarray, name: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
-# ConstrainedState (parsing; building lives in affine_nh_sim.state_conversions next to the plant)
+# ConstrainedState
 def state_from_msg(msg, model: ConstrainedModel) -> tuple[int, PlantState]:
     """ConstrainedState -> (stamp in ns, PlantState with t = stamp in s). Raises InvalidInputError."""
     n, m = model.n, model.m
@@ -112,6 +116,22 @@ def state_from_msg(msg, model: ConstrainedModel) -> tuple[int, PlantState]:
         constraint_residual=field_array(msg, "constraint_residual", (0, m), "state"),
     )
     return stamp_ns, state
+
+
+def fill_state_msg(msg: ConstrainedState, state: PlantState, stamp_ns: int, frame_id: str, system: str,
+                   multiplier_is_estimate: bool = False) -> ConstrainedState:
+    """Write a PlantState into a ConstrainedState stamped `stamp_ns` (the time the state refers to)."""
+    ns_to_stamp(stamp_ns, msg.header.stamp)
+    msg.header.frame_id = frame_id
+    msg.system = system
+    msg.q = to_msg_array(state.q)
+    msg.q_dot = to_msg_array(state.q_dot)
+    msg.z = to_msg_array(state.z)
+    msg.z_dot = to_msg_array(state.z_dot)
+    msg.multiplier = to_msg_array(state.multiplier)
+    msg.constraint_residual = to_msg_array(state.constraint_residual)
+    msg.multiplier_is_estimate = bool(multiplier_is_estimate)
+    return msg
 
 
 # ---------------------------------------------------------------------------------------------
@@ -187,3 +207,55 @@ def yaw_to_quaternion(yaw: float, out) -> None:
     out.y = 0.0
     out.z = math.sin(0.5 * yaw)
     out.w = math.cos(0.5 * yaw)
+
+
+# ---------------------------------------------------------------------------------------------
+# the messages of a plant: ConstrainedState, and for standard tools PoseStamped and Odometry
+class StateMessages:
+    """The three messages of a plant, preallocated for one model and refilled each period.
+
+    World frame `frame_id` (right-handed, z up; the model's x, y coordinates and heading, see
+    planar_pose_indices); Odometry twist in `child_frame_id`
+    (the body frame: surge along the heading, sway to its left, yaw rate).
+    """
+
+    def __init__(self, model: ConstrainedModel, frame_id: str = "world", child_frame_id: str = "base_link"):
+        self.model = model
+        self.frame_id = frame_id
+        self.child_frame_id = child_frame_id
+        self.ix, self.iy, self.iheading = planar_pose_indices(model)
+        self.state = ConstrainedState()
+        self.pose = PoseStamped()
+        self.pose.header.frame_id = frame_id
+        self.odom = Odometry()
+        self.odom.header.frame_id = frame_id
+        self.odom.child_frame_id = child_frame_id
+
+    def fill_state(self, state: PlantState, stamp_ns: int, multiplier_is_estimate: bool = False) -> ConstrainedState:
+        return fill_state_msg(self.state, state, stamp_ns, self.frame_id, self.model.name, multiplier_is_estimate)
+
+    def _yaw(self, q) -> float:
+        return float(q[self.iheading]) if self.iheading is not None else 0.0
+
+    def fill_pose(self, q: np.ndarray, stamp_ns: int) -> PoseStamped:
+        ns_to_stamp(stamp_ns, self.pose.header.stamp)
+        position = self.pose.pose.position
+        position.x, position.y, position.z = float(q[self.ix]), float(q[self.iy]), 0.0
+        yaw_to_quaternion(self._yaw(q), self.pose.pose.orientation)
+        return self.pose
+
+    def fill_odometry(self, q: np.ndarray, q_dot: np.ndarray, stamp_ns: int) -> Odometry:
+        ns_to_stamp(stamp_ns, self.odom.header.stamp)
+        pose = self.odom.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = float(q[self.ix]), float(q[self.iy]), 0.0
+        yaw = self._yaw(q)
+        yaw_to_quaternion(yaw, pose.orientation)
+        # world-frame velocity expressed in the body frame (rotation by -yaw about z)
+        vx, vy = float(q_dot[self.ix]), float(q_dot[self.iy])
+        c, s = math.cos(yaw), math.sin(yaw)
+        twist = self.odom.twist.twist
+        twist.linear.x = c * vx + s * vy
+        twist.linear.y = -s * vx + c * vy
+        twist.linear.z = 0.0
+        twist.angular.z = float(q_dot[self.iheading]) if self.iheading is not None else 0.0
+        return self.odom

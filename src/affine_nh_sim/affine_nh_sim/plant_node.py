@@ -17,11 +17,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from affine_nh_ros.conversions import NS_PER_S, ns_to_stamp, step_time_ns, tau_from_msg
-from affine_nh_ros.node_support import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE,
-                                               MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC,
-                                               apply_scheduling, input_qos, output_qos, run_node, sleep_until_phase)
+from affine_nh_ros.conversions import NS_PER_S, StateMessages, ns_to_stamp, step_time_ns, tau_from_msg
+from affine_nh_ros.executor import run_node
 from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
+from affine_nh_ros.scheduling import apply_scheduling, sleep_until_phase
+from affine_nh_ros.topics import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE, MODES, ODOM_TOPIC,
+                                  POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
 from affine_nh_core.config import build_model, build_plant
 from affine_nh_core.plant import PlantState
 from affine_nh_core.real_loop import build_actuation, build_noise
@@ -32,8 +33,6 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-
-from affine_nh_ros.state_conversions import StateMessages
 
 
 class PlantNode(Node):

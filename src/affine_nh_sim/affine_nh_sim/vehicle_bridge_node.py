@@ -25,10 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from affine_nh_ros.conversions import NS_PER_S, ns_to_stamp, tau_from_msg
-from affine_nh_ros.node_support import (CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, ODOM_TOPIC,
-                                               POSE_TOPIC, STATE_TOPIC, run_node)
+from affine_nh_ros.conversions import NS_PER_S, StateMessages, ns_to_stamp, tau_from_msg
+from affine_nh_ros.executor import run_node
 from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
+from affine_nh_ros.topics import (BRIDGE_STATUS_TOPIC, COMMAND_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
+                                  ODOM_TOPIC, POSE_TOPIC, RAW_TELEMETRY_TOPIC, STATE_TOPIC)
 from affine_nh_core.config import build_model
 from affine_nh_core.errors import AffineNHError, ConfigError, InvalidInputError
 from affine_nh_core.plant import PlantState
@@ -41,11 +42,6 @@ from rclpy.task import Future
 from sensor_msgs.msg import Joy
 
 from .mavlink_bridge import COMMAND_MESSAGES, BridgeSettings, CommandReport, MavlinkVehicleBridge
-from affine_nh_ros.state_conversions import StateMessages
-
-BRIDGE_STATUS_TOPIC = "bridge_status"
-RAW_TELEMETRY_TOPIC = "vehicle/local_ned"
-COMMAND_TOPIC = "vehicle/command"
 
 
 def default_vehicle_config_path() -> str | None:

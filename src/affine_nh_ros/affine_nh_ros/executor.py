@@ -1,0 +1,183 @@
+"""The executor of a suite node and its main(): LeanExecutor, run_node, flushing publishers at the end."""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Callable
+
+import rclpy
+from affine_nh_core.errors import AffineNHError
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+from .parameters import StartupError
+
+
+class LeanExecutor(Executor):
+    """A single-threaded executor for one node with a fixed set of entities, doing per wait only what it must.
+
+    rclpy's SingleThreadedExecutor rebuilds its entity lists, a context stack and a new wait set and
+    runs each callback as a Task through a generator on every wait: measured here as about half of a
+    node's CPU per lock-step period. This one keeps the node's subscriptions, timers and services
+    in lists (rebuilt only when the node wakes the executor, i.e. an entity was created or
+    destroyed), reuses one wait set, and calls the callbacks directly. Callbacks never overlap, as
+    with the SingleThreadedExecutor. Clients complete the future of call_async. Not handled:
+    coroutine callbacks, tasks and waitables (the QoS event handlers of publishers and
+    subscriptions: an incompatible-QoS notice is not logged); the nodes of this suite use none.
+    """
+
+    def __init__(self, *, context=None):
+        super().__init__(context=context)
+        self._stale = True
+
+    def wake(self) -> None:
+        self._stale = True            # an entity was added or removed: rebuild before the next wait
+        super().wake()
+
+    def _rebuild(self) -> None:
+        self._stale = False
+        node = next(iter(self._nodes))
+        self._subs = list(node.subscriptions)
+        self._timers = list(node.timers)
+        self._services = list(node.services)
+        self._clients = list(node.clients)
+        self._guards = [self._guard, self._sigint_gc]
+        self._wait_set = _rclpy.WaitSet(len(self._subs), len(self._guards), len(self._timers),
+                                        len(self._clients), len(self._services), 0, self._context.handle)
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        if len(self._nodes) != 1:
+            raise RuntimeError("LeanExecutor runs exactly one node")
+        if self._stale:
+            self._rebuild()
+        ws = self._wait_set
+        ws.clear_entities()
+        for sub in self._subs:
+            ws.add_subscription(sub.handle)
+        for tmr in self._timers:
+            ws.add_timer(tmr.handle)
+        for srv in self._services:
+            ws.add_service(srv.handle)
+        for cli in self._clients:
+            ws.add_client(cli.handle)
+        for gc in self._guards:
+            ws.add_guard_condition(gc.handle)
+        ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        for i, tmr in enumerate(self._timers):
+            if ws.is_ready("timer", i) and tmr.handle.is_timer_ready():
+                tmr.handle.call_timer()
+                tmr.callback()
+                if self._stale:
+                    return            # the callback created or destroyed an entity: the rest waits
+        for i, sub in enumerate(self._subs):
+            if ws.is_ready("subscription", i):
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is not None:
+                    sub.callback(taken[0])
+                if self._stale:
+                    return
+        for i, srv in enumerate(self._services):
+            if ws.is_ready("service", i):
+                request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                if header is not None:
+                    srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+                if self._stale:
+                    return
+        for i, cli in enumerate(self._clients):
+            if ws.is_ready("client", i):
+                header, response = cli.handle.take_response(cli.srv_type.Response)
+                if header is not None:
+                    try:
+                        future = cli.get_pending_request(header.request_id.sequence_number)
+                    except KeyError:      # the request was cancelled
+                        continue
+                    future._set_executor(self)
+                    future.set_result(response)
+
+    def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
+        self.spin_once(timeout_sec if isinstance(timeout_sec, (int, float)) else None)
+
+
+
+def make_executor():
+    """The LeanExecutor (see there); AFFINE_NH_EXECUTOR=single selects rclpy's SingleThreadedExecutor.
+
+    rclpy.experimental.EventsExecutor (rclpy 7.1.6 wheels) was measured here to busy-poll (about a
+    third of a core per node in a lock-step run) and not to return from spin() on SIGINT, so it is
+    not used.
+    """
+    if os.environ.get("AFFINE_NH_EXECUTOR", "lean") == "single":
+        return SingleThreadedExecutor()
+    return LeanExecutor()
+
+
+#: s a node that finishes on its own waits for its readers' acknowledgements. Fast DDS repairs a sample
+#: a reader missed (a full shared-memory queue) only at the writer's next periodic heartbeat, up to 3 s
+#: later, and a reliable reader delivers nothing after the gap until then: a writer that exits before
+#: took every later sample of that topic with it (seen: a recorder got 9 of 150 poses of a run).
+FLUSH_TIMEOUT = 5.0
+
+
+def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until every reliable reader has acknowledged all the node published; warn naming the topics that did not."""
+    deadline = time.monotonic() + timeout
+    unacknowledged = []
+    for publisher in list(node.publishers):
+        remaining = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(seconds=remaining)):
+            unacknowledged.append(publisher.topic_name)
+    if unacknowledged:
+        node.get_logger().warning(f"exiting with samples not acknowledged after {timeout:g} s on "
+                                  f"{', '.join(unacknowledged)}: a reader there may miss the end of the run")
+    return not unacknowledged
+
+
+def run_node(node_class: Callable[[], Node], args=None) -> int:
+    """main() of a node: init, build (startup errors -> message naming the parameter, exit 2), spin, clean exit.
+
+    A node may finish on its own by completing `node.done` (an rclpy Future); it then waits for
+    its readers to acknowledge what it published (flush_publishers) and its `exit_code` attribute
+    is returned. SIGINT/SIGTERM end the spin and return 0.
+    """
+    rclpy.init(args=args)
+    node = None
+    exit_code = 0
+    try:
+        node = node_class()
+        executor = make_executor()
+        executor.add_node(node)
+        done = getattr(node, "done", None)
+        if done is not None:
+            executor.spin_until_future_complete(done)
+            if rclpy.ok():               # finished on its own, not stopped by a signal
+                flush_publishers(node)
+        else:
+            executor.spin()
+        exit_code = int(getattr(node, "exit_code", 0))
+    except (StartupError, AffineNHError) as exc:
+        name = getattr(node_class, "NODE_NAME", getattr(node_class, "__name__", "node"))
+        message = f"{name}: cannot start: {exc}"
+        print(message, file=sys.stderr, flush=True)
+        exit_code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        exit_code = int(getattr(node, "exit_code", 0)) if node is not None else 0
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
+        exit_code = int(getattr(node, "exit_code", 0)) if node is not None else 0
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - shutting down anyway
+                pass
+        if rclpy.ok():
+            rclpy.shutdown()
+    return exit_code

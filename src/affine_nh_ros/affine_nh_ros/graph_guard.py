@@ -1,0 +1,85 @@
+"""GraphGuard: one run per ROS graph (docs/interfaces.md, "One run per domain")."""
+from __future__ import annotations
+
+import os
+from collections import Counter
+from typing import Callable
+
+from rclpy.node import Node
+
+from .topics import SUITE_TOPICS
+
+
+class GraphGuard:
+    """One run per ROS graph: stop the run when a suite topic has an endpoint that is not the run's own.
+
+    The rule (docs/interfaces.md, "One run per domain"): each node of the run (`run_nodes`, by node
+    name) has at most one publisher and one subscription on each of SUITE_TOPICS. An endpoint of any
+    other node (a stray node, `ros2 topic pub`/`echo`) or a second one under a run node's name (a second
+    run's node) is foreign: the data would mix, so `on_foreign(message)` is called once. Checked every
+    PERIOD s of wall time; the endpoint lists are read only when a count changed (at start-up).
+    """
+    PERIOD = 0.5
+    #: checks an endpoint may stay without a node name (discovery in progress) before it counts as foreign
+    UNNAMED_CHECKS = 10
+    _UNKNOWN = "_NODE_NAME_UNKNOWN_"
+
+    def __init__(self, node: Node, run_nodes: list[str], on_foreign: Callable[[str], None]):
+        self.node = node
+        self.run_nodes = list(run_nodes)
+        self.on_foreign = on_foreign
+        self.topics = [node.resolve_topic_name(t) for t in SUITE_TOPICS]
+        self.counts: dict[tuple[str, str], int] = {}
+        self.unnamed_checks = 0
+        self.tripped = False
+        self.timer = node.create_timer(self.PERIOD, self.check)
+
+    def check(self) -> None:
+        if self.tripped:
+            return
+        node = self.node
+        unnamed = False
+        for topic in self.topics:
+            for kind, count, infos in (("publisher", node.count_publishers, node.get_publishers_info_by_topic),
+                                       ("subscription", node.count_subscribers,
+                                        node.get_subscriptions_info_by_topic)):
+                n = count(topic)
+                if self.counts.get((topic, kind)) == n:
+                    continue
+                foreign, waiting = self.foreign(infos(topic))
+                if not waiting:
+                    self.counts[(topic, kind)] = n      # read again next time while a name is unknown
+                unnamed = unnamed or waiting
+                if foreign:
+                    self.trip(kind, topic, foreign)
+                    return
+        self.unnamed_checks = self.unnamed_checks + 1 if unnamed else 0
+
+    def trip(self, kind: str, topic: str, foreign: list[str]) -> None:
+        self.tripped = True
+        self.on_foreign(
+            f"foreign {kind} on {topic}: {'; '.join(foreign)} (this run's nodes: {', '.join(self.run_nodes)}; "
+            f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}). Another run or a stray node on this domain "
+            "would mix its messages into the run's: stop it, or run on a free domain (unset ROS_DOMAIN_ID)")
+
+    def foreign(self, endpoints) -> tuple[list[str], bool]:
+        """(the endpoints beyond one per run node, described by node; whether a node name is not known yet)."""
+        seen = Counter()
+        found = []
+        waiting = False
+        for info in endpoints:
+            name = info.node_name
+            if not name or name == self._UNKNOWN:   # discovered before its participant's node list
+                waiting = True
+                if self.unnamed_checks >= self.UNNAMED_CHECKS:
+                    found.append(f"an endpoint without a ROS node name (still unnamed after "
+                                 f"{self.UNNAMED_CHECKS * self.PERIOD:g} s)")
+                continue
+            fqn = info.node_namespace.rstrip("/") + "/" + name
+            seen[name] += 1
+            if name not in self.run_nodes:
+                found.append(f"node {fqn} is not part of this run")
+            elif seen[name] == 2:
+                found.append(f"a second node named {fqn} (another run, or one killed less than about 20 s "
+                             "ago: DDS keeps a dead process's endpoints until its lease ends)")
+        return found, waiting

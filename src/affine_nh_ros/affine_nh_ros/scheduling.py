@@ -1,0 +1,70 @@
+"""Real-time scheduling of a node's process and wall-clock phase alignment of its timers."""
+from __future__ import annotations
+
+import os
+import time
+from typing import Callable
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from .parameters import StartupError, declare_node_parameter, require_registered
+
+
+def apply_scheduling(node: Node) -> None:
+    """Optional real-time scheduling of the node's process: parameters realtime_priority and cpu_affinity.
+
+    realtime_priority > 0 puts every thread of the process (the executor's and the DDS threads)
+    under SCHED_FIFO at that priority, so the control loop preempts ordinary processes on a busy
+    machine (the kernel still leaves them 5% of each CPU, sched_rt_runtime_us). cpu_affinity
+    ("1", "0,1") pins the threads to those CPUs. Both need the permission (root or CAP_SYS_NICE);
+    without it the node says so once and runs with normal scheduling. 0 and "" (the defaults)
+    change nothing.
+    """
+    priority = declare_node_parameter(node, "realtime_priority", 0, "SCHED_FIFO priority of the process's "
+                                      "threads (1-99; 0 = normal scheduling)", low=0, high=99)
+    # dynamically typed: -p cpu_affinity:=1 arrives as an integer, -p cpu_affinity:=0,1 as a string
+    require_registered(node, "cpu_affinity")
+    affinity = str(node.declare_parameter("cpu_affinity", "", ParameterDescriptor(
+        description="CPUs to pin the process's threads to, comma-separated ('' = unchanged)", read_only=True,
+        dynamic_typing=True)).value)
+    try:
+        cpus = {int(c) for c in affinity.split(",") if c.strip()}
+    except ValueError as exc:
+        raise StartupError(f"parameter cpu_affinity: expected CPU numbers like '0,1', got {affinity!r}") from exc
+    if not priority and not cpus:
+        return
+    done = []
+    try:
+        for tid in (int(t) for t in os.listdir("/proc/self/task")):
+            if cpus:
+                os.sched_setaffinity(tid, cpus)
+            if priority:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        node.get_logger().warning(f"realtime_priority={priority} cpu_affinity={affinity!r} not applied "
+                                  f"({exc}): running with normal scheduling")
+        return
+    if priority:
+        done.append(f"SCHED_FIFO priority {priority}")
+    if cpus:
+        done.append(f"CPUs {sorted(cpus)}")
+    node.get_logger().info(f"scheduling: {', '.join(done)}")
+
+
+def sleep_until_phase(period_ns: int, phase_ns: int, clock_ns: Callable[[], int] = time.time_ns,
+                      margin_ns: int = 200_000) -> int:
+    """Sleep until the next wall-clock instant t with t = phase (mod period); return t in ns.
+
+    A timer created right after this fires at t + period, t + 2 period, ... so timers of
+    different processes created this way keep a fixed phase to each other (the plant's samples
+    at phase 0, the controller at a fraction of the period after them).
+    """
+    now = clock_ns()
+    target = now - (now % period_ns) + phase_ns % period_ns
+    while target < now + margin_ns:
+        target += period_ns
+    delay = target - clock_ns()
+    if delay > 0:
+        time.sleep(delay / 1e9)
+    return target
