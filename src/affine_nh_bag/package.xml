@@ -10,7 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>affine_nh_msgs</exec_depend>
   <exec_depend>affine_nh_core</exec_depend>
-  <exec_depend>affine_nh_ros</exec_depend>  <!-- the node parameters' list (replay --controller --set) -->
+  <exec_depend>affine_nh_ros</exec_depend>  <!-- the node parameters' list, checked by the controller replay -->
   <exec_depend>affine_nh_controller</exec_depend>  <!-- the controller replay: controller_node -->
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
