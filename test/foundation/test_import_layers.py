@@ -116,7 +116,11 @@ def find_dependency_violations(src: Path = SRC) -> list[str]:
     found = []
     for package in packages(src):
         allowed = rule_for(package, src) | USES_WITHOUT_IMPORT.get(package, frozenset())
-        root = ET.parse(src / package / "package.xml").getroot()
+        try:
+            root = ET.parse(src / package / "package.xml").getroot()
+        except ET.ParseError as exc:   # e.g. '--' inside a comment: colcon then leaves the package out
+            found.append(f"src/{package}/package.xml: not well-formed XML ({exc})")
+            continue
         for element in root:
             if element.tag.endswith("depend") and (element.text or "").startswith("affine_nh_") \
                     and element.text not in allowed:
@@ -213,6 +217,9 @@ def test_a_tree_with_violations_and_an_unknown_package(tmp_path):
         "src/affine_nh_core/package.xml: <depend>affine_nh_ros</depend>, which affine_nh_core must not depend on",
         "src/affine_nh_sim/package.xml: <exec_depend>affine_nh_controller</exec_depend>, "
         "which affine_nh_sim must not depend on"]
+    (src / "affine_nh_sim" / "package.xml").write_text("<package><depend>affine_nh_ros</depend>  <!-- --set --></package>")
+    assert find_dependency_violations(src)[1].startswith(
+        "src/affine_nh_sim/package.xml: not well-formed XML (not well-formed (invalid token): line 1")
     _tree(tmp_path, {"affine_nh_viewer/package.xml": "<package/>"})
     with pytest.raises(AssertionError, match="no import rule for affine_nh_viewer"):
         find_violations(src)
