@@ -8,7 +8,7 @@ from affine_nh_core.config import RunConfig
 
 
 def test_key_info_and_descriptors_take_their_ranges_from_the_schema():
-    from affine_nh_controller.parameters import KEY_INFO, _descriptor
+    from affine_nh_ros.parameters import KEY_INFO, _descriptor
     assert set(KEY_INFO) == set(schema.config_entries())
     for key, default in RunConfig().to_flat_dict().items():
         entry = schema.config_entries()[key]
@@ -24,7 +24,7 @@ def test_key_info_and_descriptors_take_their_ranges_from_the_schema():
 
 
 def test_node_parameters_are_the_schemas_node_section():
-    from affine_nh_controller.parameters import NODE_PARAMETERS
+    from affine_nh_ros.parameters import NODE_PARAMETERS
     assert NODE_PARAMETERS == {name: e.nodes for name, e in schema.node_entries().items()}
 
 
@@ -35,7 +35,7 @@ def test_the_controllers_run_time_keys_are_the_schemas_dynamic_ones():
 
 def test_a_node_parameter_declared_unlike_the_schema_is_refused_and_like_it_described(ros_domain):
     import rclpy
-    from affine_nh_controller.parameters import StartupError, declare_node_parameter
+    from affine_nh_ros.parameters import StartupError, declare_node_parameter
     rclpy.init()
     try:
         node = rclpy.create_node("controller_node")
