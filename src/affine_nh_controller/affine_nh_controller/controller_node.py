@@ -38,8 +38,9 @@ from std_srvs.srv import Trigger
 from affine_nh_ros.conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg,
                                        state_from_msg, to_msg_array)
 from affine_nh_ros.executor import run_node
+from affine_nh_ros.pacer import make_controller_pacer
 from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
-from affine_nh_ros.scheduling import apply_scheduling, sleep_until_phase
+from affine_nh_ros.scheduling import apply_scheduling
 from affine_nh_ros.topics import (CONTROLLER_STATUS_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE, MODES,
                                   REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
 
@@ -90,7 +91,6 @@ class ControllerNode(Node):
         self.references = {}              # lockstep: stamp ns -> ReferenceSample
         self.invalid = {}                 # "state"/"reference" -> detail of the last rejected message
         self.last_output = None
-        self.last_computed_ns = None      # lockstep: the state stamp already answered
         self.sequence = 0
         self.next_log_ns = 0
         self.first_log_ns = 0 if self.mode == "lockstep" else None
@@ -99,13 +99,10 @@ class ControllerNode(Node):
         self.status_msg = ControllerStatus()
         self.zero_tau = np.zeros(self.r)
         self.last_waiting_status = 0.0
-        self.computed_in_period = False   # realtime, trigger arrival: this timer period's command is out
 
-        self.timer = None
-        if self.mode == "realtime":
-            period_ns = int(round(NS_PER_S / self.control_rate_hz))
-            sleep_until_phase(period_ns, int(self.timer_phase * period_ns))
-            self.timer = self.create_timer(1.0 / self.control_rate_hz, self.on_timer)
+        # when update runs (mode x trigger): affine_nh_ros.pacer
+        self.pacer = make_controller_pacer(self, self.mode, self.trigger, self.control_rate_hz, self.timer_phase)
+        self.pacer.start()
         self.get_logger().info(
             f"adaptive controller on {self.model.describe()} (nominal model), mode={self.mode}, "
             f"{self.control_rate_hz:g} Hz, gains {self._gains_text(self.controller.gains, self.controller.options)}")
@@ -129,16 +126,8 @@ class ControllerNode(Node):
                                     stamp_ns=self._stamp_of(msg), state_stamp_ns=self.state_ns or 0)
             return
         self.invalid.pop("state", None)
-        repeated = stamp_ns == self.state_ns
         self.state, self.state_ns = state, stamp_ns
-        if self.mode == "lockstep":
-            if repeated and stamp_ns == self.last_computed_ns:
-                self.control_pub.publish(self.control_msg)   # the plant re-published: answer again
-            else:
-                self.lockstep_step()
-        elif not repeated and (self.trigger == "state"
-                               or (self.trigger == "arrival" and not self.computed_in_period)):
-            self.computed_in_period = self.realtime_step(compute=True)
+        self.pacer.on_state(stamp_ns)
 
     def on_reference(self, msg: Reference) -> None:
         try:
@@ -151,42 +140,40 @@ class ControllerNode(Node):
             self.references[stamp_ns] = sample      # published up to 64 periods ahead of the state
             if len(self.references) > self.MAX_REFERENCES:   # no state is coming for these: keep the newest
                 del self.references[min(self.references)]
-            self.lockstep_step()
         else:
             self.reference, self.reference_ns = sample, stamp_ns
+        self.pacer.on_reference(stamp_ns)
 
     @staticmethod
     def _stamp_of(msg) -> int:
         return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
-    # ---- lockstep ---------------------------------------------------------------------------
-    def lockstep_step(self) -> None:
-        """Compute once for the state stamp t_k as soon as the reference for t_k is there too."""
-        if self.state is None or self.state_ns == self.last_computed_ns:
-            return
-        reference = self.references.pop(self.state_ns, None)
-        if reference is None:
-            return
-        self.last_computed_ns = self.state_ns
-        self.compute(self.state, reference, now_ns=self.state_ns, reference_ns=self.state_ns)
+    # ---- the step the pacer calls ----------------------------------------------------------
+    def update(self, time_ns: int, period_ns: int) -> bool:
+        """One control period at time_ns (lockstep: the state stamp t_k); True when a command went out."""
+        if self.mode == "lockstep":       # the state and the reference stamped t_k
+            reference = self.references.pop(time_ns, None)
+            if reference is None:
+                return False
+            self.compute(self.state, reference, now_ns=time_ns, reference_ns=time_ns)
+            return True
+        return self.realtime_step(time_ns, compute=True)
+
+    def watch(self, time_ns: int) -> None:
+        """Realtime: the missing and stale input checks alone (trigger state, between states)."""
+        self.realtime_step(time_ns, compute=False)
+
+    def resend(self) -> None:
+        """Lockstep: the plant re-published a state already answered: the same command again."""
+        self.control_pub.publish(self.control_msg)
 
     # ---- realtime ---------------------------------------------------------------------------
-    def on_timer(self) -> None:
-        if self.trigger == "arrival":
-            if self.computed_in_period:    # this period's command went out when its state arrived
-                self.computed_in_period = False
-                return
-            self.realtime_step(compute=True)   # the deadline: no new state in this period, use the latest
-            return
-        self.realtime_step(compute=self.trigger == "timer")
-
-    def realtime_step(self, compute: bool) -> bool:
+    def realtime_step(self, now_ns: int, compute: bool) -> bool:
         """Check for missing or stale input (status, tau = 0); compute when asked and all is fresh.
 
         Returns True when a command went out (computed, or tau = 0 for stale input), False when
         the controller is still waiting for its first state and reference.
         """
-        now_ns = self.get_clock().now().nanoseconds
         if self.state is None or self.reference is None:
             if time.monotonic() - self.last_waiting_status > 0.1:
                 self.last_waiting_status = time.monotonic()
