@@ -17,10 +17,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from affine_nh_ros.conversions import NS_PER_S, StateMessages, ns_to_stamp, step_time_ns, tau_from_msg
+from affine_nh_ros.conversions import StateMessages, ns_to_stamp, step_time_ns, tau_from_msg
 from affine_nh_ros.executor import run_node
+from affine_nh_ros.pacer import make_plant_pacer
 from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
-from affine_nh_ros.scheduling import apply_scheduling, sleep_until_phase
+from affine_nh_ros.scheduling import apply_scheduling
 from affine_nh_ros.topics import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE, MODES, ODOM_TOPIC,
                                   POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
 from affine_nh_core.config import build_model, build_plant
@@ -110,9 +111,8 @@ class PlantNode(Node):
         self.latency_rng = np.random.default_rng(0)
         self.wall_start = None
         self.next_progress = 1.0
-        self.started = False
-        self.step_timer = None
-        self.retry_timer = None
+        # when the plant steps (lockstep on each command, realtime at a fixed rate): affine_nh_ros.pacer
+        self.pacer = make_plant_pacer(self, self.mode, plant_period, self.retry_period, self.MAX_CATCH_UP)
         self.startup_timer = self.create_timer(0.02, self.check_startup)
         self.waiting_since = time.monotonic()
         self.get_logger().info(
@@ -147,22 +147,15 @@ class PlantNode(Node):
             return
         self.startup_timer.cancel()
         self.destroy_timer(self.startup_timer)
-        self.started = True
         self.wall_start = time.monotonic()
-        if self.mode == "lockstep":
-            self.t0_ns = 0
-            self.publish_state()
-            self.retry_timer = self.create_timer(self.retry_period / 4.0, self.check_retry)
-        else:
-            period_ns = int(round(self.plant_period * NS_PER_S))
-            self.t0_ns = sleep_until_phase(period_ns, 0)   # samples on the wall-clock grid of the period
-            # the timer first: its ticks keep the phase of the instant it is created (publishing the
-            # first state before it put the ticks, and so the states, 0.1-0.3 ms after the grid; the
-            # controller at timer_phase 0.5 then often found last period's state the newest)
-            self.step_timer = self.create_timer(self.plant_period, self.realtime_tick)
-            self.last_command_wall = time.monotonic()
-            self.publish_state()
+        self.pacer.start()
         self.get_logger().info(f"controller found: running ({self.mode})")
+
+    def begin(self, t0_ns: int) -> None:
+        """The pacer started: t = 0 is t0_ns; publish the first state."""
+        self.t0_ns = t0_ns
+        self.last_command_wall = time.monotonic()
+        self.publish_state()
 
     # ---- publishing -------------------------------------------------------------------------
     def stamp_ns(self) -> int:
@@ -211,17 +204,16 @@ class PlantNode(Node):
             self.get_logger().warning(f"control_input rejected ({exc}); holding the previous tau",
                                       throttle_duration_sec=1.0)
             return
-        if self.mode == "lockstep":
-            if not self.started or self.done.done() or state_stamp_ns != self.stamp_ns():
-                return          # an answer to an earlier (re-published) state: already applied
-            self.step(tau)
-        else:
-            self.tau = tau
-            self.last_command_wall = time.monotonic()
-            self.record_latency(time.time_ns() - state_stamp_ns)
-            if self.command_timed_out:
-                self.command_timed_out = False
-                self.get_logger().info("control_input resumed")
+        self.pacer.on_command(state_stamp_ns, tau)
+
+    def hold(self, state_stamp_ns: int, tau: np.ndarray) -> None:
+        """Realtime: hold tau for the coming plant periods (zero-order hold) and record its latency."""
+        self.tau = tau
+        self.last_command_wall = time.monotonic()
+        self.record_latency(time.time_ns() - state_stamp_ns)
+        if self.command_timed_out:
+            self.command_timed_out = False
+            self.get_logger().info("control_input resumed")
 
     def step(self, tau: np.ndarray) -> None:
         """Lockstep: advance one control period with tau held, then publish t_{k+1} (or finish)."""
@@ -250,31 +242,22 @@ class PlantNode(Node):
             return False
         return True
 
-    def check_retry(self) -> None:
+    def republish(self) -> None:
         """Lockstep: re-publish the current state when nobody answered (a message lost at start-up)."""
-        if self.done.done() or time.monotonic() - self.last_publish_wall < self.retry_period:
-            return
         self.get_logger().warning(f"no control_input for t = {self.k * self.Ts:.6f} s after "
                                   f"{self.retry_period:g} s; re-publishing /clock and the state",
                                   throttle_duration_sec=5.0)
         self.publish_state()
 
     # ---- realtime ---------------------------------------------------------------------------
-    def realtime_tick(self) -> None:
-        period_ns = int(round(self.plant_period * NS_PER_S))
+    def advance_periods(self, steps: int, t0_ns: int) -> None:
+        """Realtime: integrate `steps` plant periods with tau held (zero after command_timeout), t = 0 at t0_ns."""
+        self.t0_ns = t0_ns
         if self.last_command_wall is not None and time.monotonic() - self.last_command_wall > self.command_timeout:
             if not self.command_timed_out:
                 self.command_timed_out = True
                 self.get_logger().warning(f"no control_input for {self.command_timeout:g} s: applying zero tau")
             self.tau = np.zeros(self.model.r)
-        steps = int((time.time_ns() - self.t0_ns) // period_ns - self.k)
-        if steps > self.MAX_CATCH_UP:
-            # the machine could not keep up: pause simulated time rather than jump without integrating
-            self.t0_ns += (steps - self.MAX_CATCH_UP) * period_ns
-            self.get_logger().warning(f"plant fell {steps} periods behind the wall clock; simulated time paused "
-                                      f"for {(steps - self.MAX_CATCH_UP) * self.plant_period * 1e3:.1f} ms",
-                                      throttle_duration_sec=5.0)
-            steps = self.MAX_CATCH_UP
         publish = False
         for _ in range(steps):
             if not self.advance(self.tau, self.plant_period):
