@@ -53,6 +53,7 @@ def test_factory_picks_the_policy():
     assert isinstance(make_controller_pacer(node, "realtime", "arrival", 1000.0, 0.5), ArrivalPacer)
     pacer = make_controller_pacer(node, "realtime", "state", 500.0, 0.25)
     assert isinstance(pacer, StatePacer) and pacer.period_ns == 2 * MS and pacer.phase_ns == MS // 2
+    assert pacer.period_s == 1.0 / 500.0     # the timer gets the period in s as the nodes computed it
 
 
 def test_lockstep_once_per_stamp_when_state_and_reference_are_there():
@@ -87,7 +88,7 @@ def test_lockstep_repeated_state_not_yet_answered_is_tried_again():
 
 def test_timer_pacer_computes_at_each_tick_only():
     node = FakeController()
-    pacer = TimerPacer(node, MS, MS // 2, wall_ns=lambda: 10 * MS)
+    pacer = TimerPacer(node, 1e-3, MS // 2, wall_ns=lambda: 10 * MS)
     pacer.start()
     assert len(node.timers) == 1 and node.timers[0][0] == pytest.approx(1e-3)
     pacer.on_state(1)
@@ -102,7 +103,7 @@ def test_timer_pacer_computes_at_each_tick_only():
 
 def test_arrival_once_per_period_on_first_new_state_or_at_the_deadline():
     node = FakeController()
-    pacer = ArrivalPacer(node, MS, MS // 2, wall_ns=lambda: 0)
+    pacer = ArrivalPacer(node, 1e-3, MS // 2, wall_ns=lambda: 0)
     pacer.start()
     node.now = 1
     pacer.on_state(100)                      # first new state of the period: computed at once
@@ -121,7 +122,7 @@ def test_arrival_once_per_period_on_first_new_state_or_at_the_deadline():
 
 def test_arrival_waiting_controller_does_not_use_up_the_period():
     node = FakeController()
-    pacer = ArrivalPacer(node, MS, 0, wall_ns=lambda: 0)
+    pacer = ArrivalPacer(node, 1e-3, 0, wall_ns=lambda: 0)
     pacer.start()
     node.ready = False                       # update sent nothing (no reference yet)
     pacer.on_state(100)
@@ -136,7 +137,7 @@ def test_arrival_waiting_controller_does_not_use_up_the_period():
 
 def test_state_trigger_once_per_new_state_timer_only_watches():
     node = FakeController()
-    pacer = StatePacer(node, 2 * MS, 0, wall_ns=lambda: 0)
+    pacer = StatePacer(node, 2e-3, 0, wall_ns=lambda: 0)
     pacer.on_state(50)                       # not started: nothing
     pacer.start()
     node.now = 7

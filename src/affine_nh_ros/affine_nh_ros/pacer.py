@@ -30,18 +30,19 @@ from .scheduling import sleep_until_phase
 
 
 class _Timed:
-    """A wall-clock timer at period_ns, created by start() at phase_ns of the period and removed by stop()."""
+    """A wall-clock timer of period_s, created by start() at phase_ns of the period and removed by stop()."""
 
-    def __init__(self, node: Node, period_ns: int, phase_ns: int = 0,
+    def __init__(self, node: Node, period_s: float, phase_ns: int = 0,
                  wall_ns: Callable[[], int] = time.time_ns):
-        self.node, self.period_ns, self.phase_ns, self.wall_ns = node, period_ns, phase_ns, wall_ns
+        self.node, self.period_s, self.phase_ns, self.wall_ns = node, period_s, phase_ns, wall_ns
+        self.period_ns = int(round(period_s * NS_PER_S))
         self.running = False            # stopped: arrivals are ignored and there is no timer
         self.timer = None
 
     def start(self) -> int:
         """Sleep to the next instant at phase_ns of the period, create the timer; return that instant (ns)."""
         t0_ns = sleep_until_phase(self.period_ns, self.phase_ns, clock_ns=self.wall_ns)
-        self.timer = self.node.create_timer(self.period_ns / NS_PER_S, self.tick)
+        self.timer = self.node.create_timer(self.period_s, self.tick)
         self.running = True
         return t0_ns
 
@@ -164,7 +165,7 @@ def make_controller_pacer(node: Node, mode: str, trigger: str, rate_hz: float, p
     period_ns = int(round(NS_PER_S / rate_hz))
     if mode == "lockstep":
         return LockstepPacer(node, period_ns)
-    return CONTROLLER_PACERS[trigger](node, period_ns, int(phase * period_ns))
+    return CONTROLLER_PACERS[trigger](node, 1.0 / rate_hz, int(phase * period_ns))
 
 
 # ---- plant ------------------------------------------------------------------------------------
@@ -203,8 +204,8 @@ class FixedRatePacer(_Timed):
     """Wall clock: at each tick, integrate the plant periods the wall clock has passed since t0 on
     the period's grid; more than max_catch_up of them pause simulated time instead."""
 
-    def __init__(self, node: Node, period_ns: int, max_catch_up: int, wall_ns: Callable[[], int] = time.time_ns):
-        super().__init__(node, period_ns, 0, wall_ns)
+    def __init__(self, node: Node, period_s: float, max_catch_up: int, wall_ns: Callable[[], int] = time.time_ns):
+        super().__init__(node, period_s, 0, wall_ns)
         self.max_catch_up = max_catch_up
         self.t0_ns = 0
         self.periods = 0                # periods handed to the node
@@ -238,4 +239,4 @@ def make_plant_pacer(node: Node, mode: str, plant_period: float, retry_period: f
     """The plant's pacer: lockstep (advance on command, with retry) or realtime (fixed rate, bounded catch-up)."""
     if mode == "lockstep":
         return LockstepPlantPacer(node, retry_period)
-    return FixedRatePacer(node, int(round(plant_period * NS_PER_S)), max_catch_up)
+    return FixedRatePacer(node, plant_period, max_catch_up)
