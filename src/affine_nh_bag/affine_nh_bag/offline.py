@@ -56,7 +56,8 @@ def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
     `run_info` (e.g. scenario, control_rate_hz, duration_s, config YAML) goes into custom_data
     as JSON under ``affine_nh.run`` so that analysis reproduces the offline summary.
     """
-    writer = BagWriter(path)
+    # chunks by size only (no wall-clock flush: nothing is live here), so the same run gives the same chunks
+    writer = BagWriter(path, max_chunk_interval_s=None)
     qos = [qos_profile('keep_last', 10, 'reliable', 'volatile')]
     channels = {suffix: writer.add_topic(f'{namespace}/{suffix}', type_name, qos)
                 for suffix, type_name in TOPICS.items()}
