@@ -409,8 +409,10 @@ for p in ports:
     start_node vehicle_bridge affine_nh_sim vehicle_bridge --ros-args "${PARAMS[@]}" \
         -p "mavlink.url:=$url" -p stop_at_duration:=true || return 1
     PLANT_PID="${NODE_PIDS[-1]}"
-    for i in $(seq 1 300); do grep -q "MAVLink connection opened" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
+    # until the URL is open, or cannot be opened now (the bridge retries; the wait loop shows its warnings)
+    for i in $(seq 1 300); do grep -qE "MAVLink connection opened|retrying every" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
         group_alive "$PLANT_PID" || break; sleep 0.1; done
+    group_alive "$PLANT_PID" || return 0   # it refused its parameters: the wait below reports it (exit 2)
     if [ -n "$emulator_url" ]; then
         sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
         # the controller computes once per new state (trigger:=state), whatever the telemetry phase

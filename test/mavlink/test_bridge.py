@@ -391,10 +391,11 @@ def test_bad_mavlink_input_and_bad_commands(ros_process, probe):
         vehicle.close()
 
 
-@pytest.mark.parametrize("url,expected", [("udpin:192.0.2.1:14651", "cannot open")])
+@pytest.mark.parametrize("url,expected", [("udpout:nonexistent.invalid:14651", "host 'nonexistent.invalid' does not resolve now")])
 def test_url_that_cannot_be_opened(ros_process, probe, url, expected):
-    """A URL that may work later (an address not on this machine yet) is retried; test_impossible_url.py
-    has the URLs that never can (exit 2)."""
+    """A URL that may work later (an outgoing URL whose host name does not resolve yet: DNS on a vehicle)
+    is retried, and the warning is repeated while it lasts; test_impossible_url.py has the URLs that never
+    can (exit 2), among them a listening URL whose host is not an address of this machine."""
     from affine_nh_msgs.msg import BridgeStatus
     probe.record("/bad/bridge_status", BridgeStatus)
     bridge = ros_process("affine_nh_sim", "vehicle_bridge", "--ros-args", "-r", "__ns:=/bad", "-p",
@@ -406,7 +407,9 @@ def test_url_that_cannot_be_opened(ros_process, probe, url, expected):
     log(f"{url}: bridge_status link_up {status.link_up}, detail {status.detail!r}")
     assert bridge.running and not status.link_up and expected in status.detail
     assert "Traceback" not in bridge.output()
-    assert bridge.output().count(expected) == 1      # said once, retried quietly
+    assert bridge.output().count("; retrying every 0.5 s, no commands sent") == 1    # said once at once,
+    bridge.wait_for_output("still no MAVLink connection: ", timeout=60)              # then every 10 s
+    assert bridge.running and "Traceback" not in bridge.output()
 
 
 @pytest.mark.parametrize("command_message", ["manual_control", "rc_override"])

@@ -5,6 +5,7 @@ bridge node, and from the emulator (issue 10, item 8). Retries stay for a vehicl
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import uuid
@@ -14,7 +15,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "test" / "nodes"))
-from test_run_sim import RUN_SIM, assert_no_orphans  # noqa: E402
+from test_run_sim import RUN_SIM, assert_no_orphans, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -24,10 +25,13 @@ IMPOSSIBLE = [("udpin:127.0.0.1:99999", "port 99999 out of range 1..65535"),
               ("udpout:bad_host!:14550", "host 'bad_host!' is neither an IPv4 address nor a valid host name"),
               ("udpout:0.0.0.0:14550", "0.0.0.0 is not a destination"),
               ("serial:/dev/ttyUSB0", "unknown scheme 'serial'"),
-              ("udpin:127.0.0.1", "expected udpin:HOST:PORT")]
+              ("udpin:127.0.0.1", "expected udpin:HOST:PORT"),
+              # a listening URL binds its host: one that is not an address of this machine never works
+              ("udpin:nonexistent.invalid:14550", "host 'nonexistent.invalid' does not resolve"),
+              ("tcpin:192.0.2.1:5760", "host '192.0.2.1' is not an address of this machine")]
 
 
-@pytest.mark.parametrize("url, reason", IMPOSSIBLE[:3])
+@pytest.mark.parametrize("url, reason", IMPOSSIBLE[:3] + IMPOSSIBLE[-2:])
 def test_run_sim_refuses_an_impossible_url_before_any_node(tmp_path, url, reason):
     out, marker = tmp_path / "run", uuid.uuid4().hex
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
@@ -60,3 +64,26 @@ def test_emulator_exits_2_on_an_impossible_url():
     assert res.returncode == 2, res.stderr
     assert "MAVLink URL 'udpout:127.0.0.1:99999': port 99999 out of range" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_run_sim_warns_while_an_outgoing_host_does_not_resolve(tmp_path):
+    """udpout to a name that does not resolve (DNS may come up later on a vehicle): the run waits, but says
+    why on its output at once (not after a silent wait), and Ctrl-C leaves nothing behind."""
+    out, marker, stdout = tmp_path / "run", uuid.uuid4().hex, tmp_path / "stdout"
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    url = "udpout:nonexistent.invalid:14550"
+    run = subprocess.Popen([str(RUN_SIM), "--plant", "mavlink", "--mavlink-url", url, "--out", str(out)],
+                           stdout=open(stdout, "wb"), stderr=subprocess.PIPE, text=True, env=env,
+                           stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        wait_until(lambda: "does not resolve now" in stdout.read_text(), 120, "the bridge's warning", stdout)
+        text = stdout.read_text()
+        assert f"vehicle_bridge: MAVLink URL {url!r}: host 'nonexistent.invalid' does not resolve now" in text, text
+        assert "started vehicle_emulator" not in text, text
+        run.send_signal(signal.SIGINT)
+        assert run.wait(timeout=60) == 130, stdout.read_text() + run.stderr.read()
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+        assert_no_orphans(marker, stdout)

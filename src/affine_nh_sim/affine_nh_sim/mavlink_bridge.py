@@ -112,6 +112,7 @@ class BridgeCounters:
 
 class MavlinkVehicleBridge:
     """Telemetry in, thrust out. Methods take `now` from one local clock (time.time by default)."""
+    REPEAT_WARNING_S = 10.0          # s between repeated warnings while a URL cannot be opened
 
     def __init__(self, model, z0, vessel: VesselConfig, settings: BridgeSettings,
                  log: Callable[[str, str], None] = lambda level, text: print(f"[{level}] {text}")) -> None:
@@ -130,6 +131,8 @@ class MavlinkVehicleBridge:
         self.counters = BridgeCounters()
         self.connection = None
         self.connect_error = ""
+        self.connect_failed_since = self.connect_warned = -math.inf
+        self.connect_attempts = 0
         self.last_connect_attempt = -math.inf
         self.armed = False
         self.vehicle_type: Optional[int] = None
@@ -152,13 +155,24 @@ class MavlinkVehicleBridge:
             self.connection = open_mavlink(self.settings.url, self.settings.source_system,
                                            self.settings.source_component)
         except MavlinkUrlError as exc:
-            if str(exc) != self.connect_error:
-                self.log("error", f"{exc}; retrying every {self.settings.reconnect_period} s, no commands sent")
-            self.connect_error = str(exc)
+            self._connect_failed(now, str(exc))
             return False
         self.connect_error = ""
         self.log("info", f"MAVLink connection opened: {self.settings.url}")
         return True
+
+    def _connect_failed(self, now: float, error: str) -> None:
+        """A new reason is said at once, the same one again every REPEAT_WARNING_S: waiting is never silent."""
+        period = self.settings.reconnect_period
+        if error != self.connect_error:
+            self.log("error", f"{error}; retrying every {period} s, no commands sent")
+            self.connect_error, self.connect_failed_since, self.connect_warned = error, now, now
+            self.connect_attempts = 0
+        self.connect_attempts += 1
+        if now - self.connect_warned >= max(self.REPEAT_WARNING_S, period):
+            self.connect_warned = now
+            self.log("warn", f"still no MAVLink connection: {self.connect_attempts} attempts in "
+                             f"{now - self.connect_failed_since:.0f} s ({error}); retrying every {period} s")
 
     def close(self) -> None:
         if self.connection is not None:

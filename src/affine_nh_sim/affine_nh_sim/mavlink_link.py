@@ -7,9 +7,11 @@ logic that uses them is in `mavlink_bridge.py`; the ROS node only moves its resu
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import re
+import socket
 from dataclasses import dataclass
 from typing import Optional
 
@@ -39,9 +41,10 @@ def check_mavlink_url(url: str) -> str:
     """Validate a MAVLink URL that could ever work: udpin:/udpout:/udp:/tcp:/tcpin:HOST:PORT (HOST an IPv4
     address or a host name, PORT 1..65535), or a serial device /dev/...[,BAUD].
 
-    Only what no retry can fix is rejected (syntax, scheme, port, host syntax); a host that does not
-    resolve yet, an address not (yet) on this machine or a device not plugged in are left to the
-    connection, which retries.  Returns the URL; raises MavlinkUrlError naming the URL and the reason.
+    Only what no retry can fix is rejected (syntax, scheme, port, host syntax, and for a listening URL
+    a host that is not an address of this machine); an outgoing URL's host that does not resolve yet
+    or a device not plugged in are left to the connection, which retries (docs/vehicle-bridge.md).
+    Returns the URL; raises MavlinkUrlError naming the URL and the reason.
     """
     if not isinstance(url, str) or not url.strip():
         raise MavlinkUrlError(f"MAVLink URL {url!r}: empty")
@@ -55,6 +58,8 @@ def check_mavlink_url(url: str) -> str:
         if not 1 <= port <= 65535:
             raise MavlinkUrlError(f"MAVLink URL {url!r}: port {port} out of range 1..65535")
         _check_host(url, scheme, host)
+        if scheme in _LISTENING:
+            _check_local_host(url, scheme, host)
         return url
     if url.startswith("/dev/"):
         device, _, baud = url.partition(",")
@@ -89,9 +94,42 @@ def _check_host(url: str, scheme: str, host: str) -> None:
         raise MavlinkUrlError(f"MAVLink URL {url!r}: host {host!r} is neither an IPv4 address nor a valid host name")
 
 
+def _check_local_host(url: str, scheme: str, host: str) -> None:
+    """A listening URL binds HOST: it must resolve to an address of this machine (0.0.0.0: every one)."""
+    hint = f"{scheme} listens on an address of this machine (every interface: {scheme}:0.0.0.0:PORT)"
+    try:
+        addresses = sorted({info[4][0] for info in socket.getaddrinfo(host, None, socket.AF_INET)})
+    except socket.gaierror as exc:
+        raise MavlinkUrlError(f"MAVLink URL {url!r}: host {host!r} does not resolve ({exc.strerror}); {hint}") from None
+    for address in addresses:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind((address, 0))
+                return
+            except OSError as exc:
+                if exc.errno != errno.EADDRNOTAVAIL:
+                    return          # another problem (a permission): the connection reports it
+    named = f" ({', '.join(addresses)})" if addresses != [host] else ""
+    raise MavlinkUrlError(f"MAVLink URL {url!r}: host {host!r}{named} is not an address of this machine; {hint}")
+
+
+def _check_resolves(url: str) -> None:
+    """An outgoing URL's host name must resolve before opening (pymavlink's udpout would drop every packet
+    silently); a name that does not resolve now may later (DNS on a vehicle), so the caller retries."""
+    match = _NET.match(url)
+    if not match or match.group(1) in _LISTENING:
+        return
+    try:
+        socket.getaddrinfo(match.group(2), None, socket.AF_INET)
+    except socket.gaierror as exc:
+        raise MavlinkUrlError(f"MAVLink URL {url!r}: host {match.group(2)!r} does not resolve now "
+                              f"({exc.strerror})") from None
+
+
 def open_mavlink(url: str, source_system: int, source_component: int):
     """Open a pymavlink connection; raises MavlinkUrlError (never another exception type)."""
     url = check_mavlink_url(url)
+    _check_resolves(url)
     kwargs = dict(source_system=source_system, source_component=source_component, robust_parsing=True)
     try:
         if url.startswith("/dev/"):
