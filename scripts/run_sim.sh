@@ -308,6 +308,15 @@ report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before t
     tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"
     RECORDER_PID=""
 }
+mark_mixed_bag() {  # the graph guard stopped the run: say so in the bag (bag.sh info shows it, analyze.sh refuses it)
+    local reason
+    [ "$RECORD" = 1 ] && [ -f "$OUT/bag/metadata.yaml" ] || return 0
+    reason="$(grep -m1 -oE 'foreign (publisher|subscription) on .*' "$LOG_DIR/trajectory_node.log" 2>/dev/null)"
+    [ -n "$reason" ] || return 0
+    python -c 'import sys; from affine_nh_bag.bagfile import mark_mixed; mark_mixed(sys.argv[1], sys.argv[2])' \
+        "$OUT/bag" "${reason%%. Another run*}" 2>&"$ERR" \
+        && say "the bag $OUT/bag is marked as mixed data (scripts/bag.sh info shows why; scripts/analyze.sh refuses it)"
+}
 fail_if_a_node_died() {  # while waiting before the run: a node that already ended fails the run at once
     local i rc
     if [ -n "$RECORDER_PID" ] && ! group_alive "$RECORDER_PID"; then
@@ -323,6 +332,7 @@ fail_if_a_node_died() {  # while waiting before the run: a node that already end
         report_exit "${NODE_LABELS[$i]}" "${NODE_PIDS[$i]}" "$rc"
         stop_nodes
         stop_recorder
+        mark_mixed_bag
         say "failed before the run started; the other nodes were stopped; logs in $LOG_DIR"
         [ "$rc" = 2 ] && exit 2     # the node refused a parameter (run_node: "cannot start"): bad input
         exit 1
@@ -474,6 +484,7 @@ if [ "$RESULT" = recorder ]; then
     exit 1
 fi
 if [ "$RESULT" != ok ]; then
+    mark_mixed_bag
     say "failed; the other nodes were stopped; logs in $LOG_DIR"
     [ "$RECORD" = 1 ] && say "bag of the run so far: $OUT/bag"
     [ "$RESULT" = refused ] && exit 2

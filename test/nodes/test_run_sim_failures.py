@@ -160,6 +160,44 @@ def test_a_foreign_publisher_stops_the_run(tmp_path, ros_domain):
     assert "run complete" not in run.stdout.replace("plant: run complete", ""), run.stdout
     assert not (run.out / "summary.json").exists()
     run.assert_nothing_left()
+    _assert_marked_mixed(run, tmp_path, "foreign publisher on /affine_nh/state: node /")
+
+
+def _assert_marked_mixed(run: Run, tmp_path: Path, reason: str) -> None:
+    """The bag left behind says why the run was stopped (bag.sh info), and analyze.sh refuses it (exit 2)."""
+    bag = run.out / "bag"
+    assert f"the bag {bag} is marked as mixed data" in run.stdout, run.stdout
+    info = subprocess.run([str(REPO / "scripts" / "bag.sh"), "info", str(bag)], capture_output=True, text=True,
+                          timeout=120)
+    assert info.returncode == 0, info.stderr
+    assert f"MIXED:        the run was stopped for mixed data ({reason}" in info.stdout, info.stdout
+    analysis = tmp_path / "analysis"
+    res = subprocess.run([str(REPO / "scripts" / "analyze.sh"), str(bag), "--out", str(analysis)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert f"analyze.sh: error: {bag}: the run was stopped for mixed data ({reason}" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and not (analysis / "summary.json").exists(), res.stderr
+
+
+def test_a_stray_suite_node_started_by_hand_stops_the_run(tmp_path, ros_domain):
+    """issue 10 G: a controller_node started by hand holds no domain lock; a run on its domain is stopped by
+    the graph guard (exit 1), which names the node and says what to do; the bag is marked as mixed."""
+    stray = RosProcess.ros_run("affine_nh_controller", "controller_node", domain_id=ros_domain,
+                               log_path=tmp_path / "stray.log")
+    try:
+        stray.wait_for_output("adaptive controller on", timeout=60)
+        run = Run(tmp_path, "--duration", "3", domain=ros_domain)
+        rc = run.wait(180)
+        assert stray.running, stray.output()         # the run stopped only its own nodes
+    finally:
+        stray.stop()
+    assert rc == 1, run.stdout + run.stderr
+    named = "a second node named /affine_nh/controller_node (another run's, one started by hand"
+    assert "trajectory_node (pid" in run.stderr and named in run.stderr, run.stderr
+    assert "pgrep -af controller_node" in run.stderr and "run on a free domain (unset ROS_DOMAIN_ID)" in run.stderr
+    assert "run complete" not in run.stdout and not (run.out / "summary.json").exists(), run.stdout
+    run.assert_nothing_left()
+    _assert_marked_mixed(run, tmp_path, "foreign ")
 
 
 # ---- item 3: a dead recorder --------------------------------------------------------------------

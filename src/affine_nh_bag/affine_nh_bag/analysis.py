@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from affine_nh_bag.bagfile import BagError, BagReader, require_intact
+from affine_nh_bag.bagfile import MIXED_KEY, BagError, BagReader, require_intact
 from affine_nh_bag.gaps import GapFinder
 
 STATE = 'affine_nh_msgs/msg/ConstrainedState'
@@ -61,6 +61,10 @@ def read_rows(path) -> BagRows:
     from affine_nh_core.closed_loop import Timeseries
 
     reader = BagReader(path)
+    if reader.custom_data.get(MIXED_KEY):   # another node's messages may be in it: no figure, no summary
+        raise BagError(f'{reader.path}: the run was stopped for mixed data ({reader.custom_data[MIXED_KEY]}); '
+                       'its messages may include another node\'s, so it is not analysed: run again on a free '
+                       'domain (docs/bags.md, "Mixed data")')
     require_intact(reader, path)    # a damaged chunk: what bag.sh info says (repair advice), not a ZstdError
     topics = {kind: _pick_topic(reader, type_name) for kind, type_name in
               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),

@@ -269,6 +269,18 @@ def write_metadata_file(bag_dir: Path, info: dict) -> None:
     os.replace(tmp, bag_dir / METADATA_FILE)
 
 
+#: custom_data key: why the run was stopped for mixed data (run_sim.sh after GraphGuard tripped); analysis refuses it
+MIXED_KEY = 'affine_nh.mixed'
+
+
+def mark_mixed(bag_dir: str | os.PathLike, reason: str) -> None:
+    """Write into a finalised bag's metadata.yaml that its run was stopped for mixed data, and why."""
+    meta = yaml.safe_load((Path(bag_dir) / METADATA_FILE).read_text())
+    info = meta['rosbag2_bagfile_information']
+    info['custom_data'] = dict(info.get('custom_data') or {}, **{MIXED_KEY: reason})
+    write_metadata_file(Path(bag_dir), meta)
+
+
 # -------------------------------------------------------------------------------------- reading
 
 def _check_magic(path: Path) -> None:
@@ -468,12 +480,15 @@ class BagReader:
                 'chunks': self.summary.statistics.chunk_count if self.summary.statistics else 0,
                 'compression': sorted({c.compression or 'none' for c in self.summary.chunk_indexes}),
                 'topics': topics, 'lost_total': sum(t['lost'] for t in topics),
-                'custom_data': self.custom_data, 'has_metadata_yaml': self.metadata is not None}
+                'custom_data': self.custom_data, 'has_metadata_yaml': self.metadata is not None,
+                'mixed': self.custom_data.get(MIXED_KEY) or None}
 
 
 def format_info(info: dict) -> str:
     """Human-readable `bag.sh info` text."""
     lines = [f'Bag:          {info["path"]}',
+             *([f'MIXED:        the run was stopped for mixed data ({info["mixed"]}); scripts/analyze.sh '
+                'refuses this bag'] if info.get('mixed') else []),
              f'File:         {info["file"]} ({info["size_bytes"] / 1024:.1f} KiB, '
              f'{info["chunks"]} chunks, compression {",".join(info["compression"]) or "none"})',
              f'Duration:     {info["duration_s"]:.3f} s (wall clock, log time)',
@@ -494,7 +509,7 @@ def format_info(info: dict) -> str:
         lines.append(f'  {t["name"]:<{width}}  {t["type"]:<{twidth}}  {t["count"]:>8} msgs  '
                      f'{t["rate_hz"]:>9.2f} Hz{sim}  lost {t["lost"]}  qos {qtxt}{schema}')
     for key, value in sorted(info['custom_data'].items()):
-        if key != 'affine_nh.lost':
+        if key not in ('affine_nh.lost', MIXED_KEY):
             text = str(value).replace('\n', ' ')
             lines.append(f'custom_data {key}: {text[:150]}{"..." if len(text) > 150 else ""}')
     return '\n'.join(lines)

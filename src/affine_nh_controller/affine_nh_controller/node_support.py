@@ -364,6 +364,7 @@ class GraphGuard:
             if name not in self.run_nodes:
                 found.append(f"node {fqn} is not part of this run")
             elif seen[name] == 2:
-                found.append(f"a second node named {fqn} (another run, or one killed less than about 20 s "
-                             "ago: DDS keeps a dead process's endpoints until its lease ends)")
+                found.append(f"a second node named {fqn} (another run's, one started by hand, or one killed less "
+                             "than about 20 s ago: DDS keeps a dead process's endpoints until its lease ends; "
+                             f"find a live one with: pgrep -af {name})")
         return found, waiting
