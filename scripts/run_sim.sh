@@ -34,8 +34,8 @@
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
 # 1-49 (flock under /tmp/affine_nh_domains), and refuses a domain another run holds (exit 2); a node of
 # another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
-# node it started is stopped on exit, Ctrl-C or SIGTERM; if a node or the recorder dies the script
-# stops the others and exits 1 naming it.
+# node it started is stopped on exit, Ctrl-C or SIGTERM, and gets SIGTERM if the script itself is killed
+# (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it.
 # Exit status: 0 run complete, 1 a node failed, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
 # Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
@@ -185,6 +185,9 @@ export ROS_LOG_DIR="$LOG_DIR/ros"   # rcl's own per-process log files
 exec {ERR}>&2 2>/dev/null
 # ---- starting and stopping nodes --------------------------------------------------------------
 NODE_PIDS=()      # one process group per node (setsid), group id = pid
+# Each node gets SIGTERM when this script dies, even by SIGKILL (PR_SET_PDEATHSIG, util-linux setpriv): the
+# nodes stop cleanly, the recorder finalises the bag, and the domain lock goes with the last of them.
+DIE_WITH_RUN=(); setpriv --pdeathsig TERM true 2>/dev/null && DIE_WITH_RUN=(setpriv --pdeathsig TERM)
 NODE_LABELS=()
 STOPPING=0
 TICKER=""
@@ -216,7 +219,7 @@ start_node() {  # start_node LABEL PACKAGE EXECUTABLE [ARG ...]: own process gro
     shift 3
     node_command "$pkg" "$exe" || return 1
     place_on_host "$exe" || return 1
-    setsid "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
     NODE_PIDS+=("$!")
     NODE_LABELS+=("$label")
     say "started $label (pid $!): ${CMD[*]} $*"
@@ -352,7 +355,7 @@ say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag recorder_node || exit 1
     place_on_host recorder_node || exit 1
-    setsid "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
     for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break
@@ -426,7 +429,7 @@ for p in ports:
     if [ -n "$emulator_url" ]; then
         sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
         # the controller computes once per new state (trigger:=state), whatever the telemetry phase
-        setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
+        setsid "${DIE_WITH_RUN[@]}" bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
             --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
         NODE_PIDS+=("$!")
         NODE_LABELS+=(vehicle_emulator)

@@ -216,6 +216,32 @@ def test_a_dead_recorder_stops_the_run(tmp_path, monkeypatch):
     run.assert_nothing_left()
 
 
+# ---- the kill trial: run_sim.sh itself hung up on or killed ------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL])
+def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, sig):
+    """SIGHUP (a closed terminal) stops the run (exit 129); SIGKILL cannot be trapped, so each node gets SIGTERM
+    when the script dies (PR_SET_PDEATHSIG): nothing is left, the bag is finalised and the domain is free."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--mode", "realtime", "--duration", "60")
+    run.wait_for("plant: t = 1.000 s")
+    domain = run.stdout.split("ROS_DOMAIN_ID=", 1)[1].split(",", 1)[0]
+    os.kill(run.proc.pid, sig)
+    rc = run.proc.wait(timeout=120)
+    assert rc == (129 if sig == signal.SIGHUP else -signal.SIGKILL), run.stdout + run.stderr
+    wait_until(lambda: not marked_processes(run.marker), 60, "the nodes to stop", run.stdout_path)
+    run.assert_nothing_left()
+    recorder_log = (run.out / "logs" / "recorder_node.log").read_text()
+    assert "bag finalised" in recorder_log, recorder_log
+    info = subprocess.run([str(REPO / "scripts" / "bag.sh"), "info", str(run.out / "bag")], capture_output=True,
+                          text=True, timeout=120)
+    assert info.returncode == 0, info.stderr
+    if sig == signal.SIGKILL:   # the lock went with the nodes: a run on that domain starts
+        monkeypatch.setenv("ROS_DOMAIN_ID", domain)
+        after = Run(tmp_path, "--duration", "1", "--no-record", domain=int(domain), out="after")
+        assert after.wait(180) == 0, after.stdout + after.stderr
+        after.assert_nothing_left()
+
+
 # ---- item 5: --set keys no node declares ----------------------------------------------------------
 @pytest.mark.parametrize("setting, named", [
     ("ks=2", "has a parameter 'ks'; did you mean controller.ks?"),
