@@ -31,6 +31,11 @@ _affine_nh_free_domain() {  # a domain in 1-49 that no run holds now (a suggesti
     done
 }
 
+affine_nh_domains_in_use() {  # the ROS_DOMAIN_IDs in the environment of live processes this user can read
+    # (a node started by hand holds no lock: its domain is skipped while a free one without nodes exists)
+    grep -zahs '^ROS_DOMAIN_ID=[0-9]*$' /proc/[0-9]*/environ 2>/dev/null | tr '\0' '\n' | sed 's/^ROS_DOMAIN_ID=//' | sort -nu
+}
+
 affine_nh_pick_domain() {  # affine_nh_pick_domain NAME [WHAT]: NAME prefixes the messages (run_sim.sh)
     local name="${1:-ros_domain.sh}" what="${2:-${1:-ros_domain.sh}}" id start i pass holder free
     mkdir -p "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null && chmod 1777 "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null
@@ -52,12 +57,16 @@ affine_nh_pick_domain() {  # affine_nh_pick_domain NAME [WHAT]: NAME prefixes th
         return 0
     fi
     # first a domain no run has held for 30 s (a node killed there leaves endpoints in the graph for
-    # about 20 s, which GraphGuard would take for another run's), then any free one
+    # about 20 s, which GraphGuard would take for another run's) and no live process names in its
+    # environment (a node started by hand), then any free one
+    local in_use
+    in_use=" $(affine_nh_domains_in_use | tr '\n' ' ') "
     start=$(( RANDOM % 49 ))
     for pass in rested any; do
         for i in $(seq 0 48); do
             id=$(( (start + i) % 49 + 1 ))
-            if [ "$pass" = rested ] && [ -n "$(find "$AFFINE_NH_DOMAIN_DIR/run_sim-$id.lock" -newermt '-30 seconds' 2>/dev/null)" ]; then
+            if [ "$pass" = rested ] && { [[ "$in_use" == *" $id "* ]] \
+                   || [ -n "$(find "$AFFINE_NH_DOMAIN_DIR/run_sim-$id.lock" -newermt '-30 seconds' 2>/dev/null)" ]; }; then
                 continue
             fi
             if _affine_nh_hold_domain "$id" "$what"; then export ROS_DOMAIN_ID=$id; return 0; fi

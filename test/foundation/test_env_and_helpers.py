@@ -97,6 +97,32 @@ def test_picked_ros_domain_stays_locked_while_the_shell_runs():
     assert "ID=77" in kept.stdout, kept.stdout + kept.stderr
 
 
+def test_picker_skips_a_domain_where_a_process_without_lock_lives():
+    """A node started by hand (ROS_DOMAIN_ID=k, no lock) makes the picker prefer another free domain (issue 10 G).
+    RANDOM is seeded so that the picker's first candidate is k; k is chosen free and rested (no run for 30 s)."""
+    result = bash(textwrap.dedent(f"""\
+        source '{REPO}/scripts/ros_domain.sh'
+        for seed in $(seq 1 200); do
+            RANDOM=$seed; k=$(( RANDOM % 49 + 1 ))
+            lock=/tmp/affine_nh_domains/run_sim-$k.lock
+            [[ " $(affine_nh_domains_in_use | tr '\\n' ' ') " == *" $k "* ]] && continue
+            [ -n "$(find "$lock" -newermt '-40 seconds' 2>/dev/null)" ] && continue
+            {{ [ ! -e "$lock" ] || flock -n "$lock" true; }} && break
+        done
+        ROS_DOMAIN_ID=$k sleep 60 &
+        stray=$!
+        sleep 0.2
+        echo "IN_USE=$(affine_nh_domains_in_use | tr '\\n' ,)"
+        RANDOM=$seed; affine_nh_pick_domain
+        echo "K=$k PICKED=$ROS_DOMAIN_ID"
+        kill $stray
+        """))
+    assert result.returncode == 0, result.stdout + result.stderr
+    k = result.stdout.split("K=")[1].split()[0]
+    assert f",{k}," in "," + result.stdout.split("IN_USE=")[1].split()[0], result.stdout
+    assert f"PICKED={k}\n" not in result.stdout and "PICKED=" in result.stdout, result.stdout
+
+
 def test_env_sh_keeps_the_users_discovery_range():
     result = bash(f"source '{ENV_SH}'; echo RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE",
                   env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
