@@ -1,4 +1,4 @@
-"""Unit tests of the pymavlink plumbing (no ROS, no sockets): URLs, vehicle clock, telemetry assembly."""
+"""Unit tests of the pymavlink plumbing (no ROS; sockets only to test opening): URLs, vehicle clock, telemetry assembly."""
 
 import math
 
@@ -26,10 +26,26 @@ def test_invalid_urls_say_why(url, reason):
 
 
 def test_unopenable_urls_raise_one_error_type():
+    import socket
     with pytest.raises(MavlinkUrlError, match="does not exist"):
         open_mavlink("/dev/affine_nh_no_such_port", 255, 190)
+    with socket.socket() as s:          # a TCP port nobody listens on: refused (the vehicle is not there yet)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     with pytest.raises(MavlinkUrlError, match="cannot open"):
-        open_mavlink("udpin:192.0.2.1:14651", 255, 190)      # not an address of this machine
+        open_mavlink(f"tcp:127.0.0.1:{port}", 255, 190)
+    with pytest.raises(MavlinkUrlError, match="host 'nonexistent.invalid' does not resolve now"):
+        open_mavlink("udpout:nonexistent.invalid:14550", 255, 190)   # DNS may come later: the bridge retries
+
+
+@pytest.mark.parametrize("url,reason", [("udpin:192.0.2.1:14651", "'192.0.2.1' is not an address of this machine"),
+                                        ("udp:nonexistent.invalid:14550", "'nonexistent.invalid' does not resolve"),
+                                        ("tcpin:192.0.2.1:5760", "is not an address of this machine")])
+def test_a_listening_url_needs_an_address_of_this_machine(url, reason):
+    with pytest.raises(MavlinkUrlError, match=reason):
+        check_mavlink_url(url)
+    assert check_mavlink_url("udpin:localhost:14650") == "udpin:localhost:14650"
+    assert check_mavlink_url("udpout:nonexistent.invalid:14550")     # outgoing: left to the retries
 
 
 def test_vehicle_clock_filters_jitter_and_detects_jumps():
