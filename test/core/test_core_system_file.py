@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affine_nh_core import cli, system_file
+from affine_nh_core import system_file
+from affine_nh_offline import cli
 from affine_nh_core.boat import BoatOnRiver
 from affine_nh_core.closed_loop import run_closed_loop, summarize
 from affine_nh_core.config import build_model, build_nominal_model, load_config
@@ -333,7 +334,7 @@ def test_pose_coordinates_of_a_system_file(tmp_path):
     ts = run_closed_loop(cfg)
     assert ts.meta["pose_coordinates"] == ["px", "py", "theta"]
     assert plot_trajectory(ts, tmp_path / "trajectory.png").is_file()
-    conversions = pytest.importorskip("affine_nh_controller.conversions")
+    conversions = pytest.importorskip("affine_nh_ros.conversions")
     assert conversions.planar_pose_indices(model) == (0, 1, 2)
     no_pose = tmp_path / "disk_no_pose.yaml"
     no_pose.write_text(text)

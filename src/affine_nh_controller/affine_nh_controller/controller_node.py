@@ -35,12 +35,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from .conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg, state_from_msg,
-                          to_msg_array)
-from .node_support import (CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DEFAULT_NAMESPACE, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, apply_scheduling, input_qos, output_qos, run_node,
-                           sleep_until_phase)
-from .parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg,
+                                       state_from_msg, to_msg_array)
+from affine_nh_ros.executor import run_node
+from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.scheduling import apply_scheduling, sleep_until_phase
+from affine_nh_ros.topics import (CONTROLLER_STATUS_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE, MODES,
+                                  REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
 
 #: the parameters that may change while running (everything else is read-only after start-up)
 GAIN_KEYS = ("controller.alpha1", "controller.alpha2", "controller.ks", "controller.k_lambda",
@@ -60,23 +61,14 @@ class ControllerNode(Node):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
         self.params = ConfigParameters(self, writable=GAIN_KEYS + OPTION_KEYS)
         config = self.params.config
-        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        # default, meaning, range or choices of each: affine_nh_core/parameters.yaml
+        self.mode = declare_node_parameter(self, "mode", choices=MODES)
         apply_scheduling(self)
-        self.state_timeout = declare_node_parameter(
-            self, "state_timeout", 0.05, "s, realtime: a state older than this gives tau = 0, status stale", low=0.0)
-        self.reference_timeout = declare_node_parameter(
-            self, "reference_timeout", 0.05, "s, realtime: a reference older than this gives tau = 0, status stale",
-            low=0.0)
-        self.trigger = declare_node_parameter(
-            self, "trigger", "timer", "realtime: 'timer' computes at the tick of the fixed-rate timer; 'arrival' "
-            "once per timer period, on the first new state in it or at the tick when none came; 'state' once "
-            "per new state (telemetry-paced vehicles)", choices=("timer", "arrival", "state"))
-        self.timer_phase = declare_node_parameter(
-            self, "timer_phase", 0.5, "realtime: timer offset from the wall-clock grid of the period, "
-            "as a fraction of it (the plant samples at phase 0); with trigger 'arrival' the deadline "
-            "of a period's state", low=0.0, high=1.0)
-        self.log_period = declare_node_parameter(
-            self, "log_period", 1.0, "s of controller time between progress lines (0 = off)", low=0.0)
+        self.state_timeout = declare_node_parameter(self, "state_timeout")
+        self.reference_timeout = declare_node_parameter(self, "reference_timeout")
+        self.trigger = declare_node_parameter(self, "trigger")
+        self.timer_phase = declare_node_parameter(self, "timer_phase")
+        self.log_period = declare_node_parameter(self, "log_period")
 
         self.model = build_nominal_model(config)
         self.controller = build_controller(config, self.model)

@@ -12,7 +12,7 @@ mode:=realtime  a timer at publish_rate_hz publishes the sample t_k = k Ts neare
     (stamped t0 + t_k), where t0 is the stamp of the first state received (so the reference starts
     with the plant; start_on_first_state:=false starts it when the node starts).
 run_nodes (scripts/run_sim.sh sets it): the node names of the run; an endpoint of any other node on
-    the suite's topics ends this node with exit 1 (node_support.GraphGuard: two runs never mix).
+    the suite's topics ends this node with exit 1 (affine_nh_ros.graph_guard.GraphGuard: two runs never mix).
 """
 from __future__ import annotations
 
@@ -26,11 +26,14 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from .conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
-                          step_index, step_time_ns, yaw_to_quaternion)
-from .node_support import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
-                           REFERENCE_TOPIC, STATE_TOPIC, GraphGuard, apply_scheduling, output_qos, run_node)
-from .parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.conversions import (fill_reference_msg, ns_to_stamp, planar_pose_indices, stamp_to_ns,
+                                       step_index, step_time_ns, yaw_to_quaternion)
+from affine_nh_ros.executor import run_node
+from affine_nh_ros.graph_guard import GraphGuard
+from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
+from affine_nh_ros.scheduling import apply_scheduling
+from affine_nh_ros.topics import (CLOCK_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, DESIRED_PATH_TOPIC, LATCHED_QOS, MODES,
+                                  REFERENCE_TOPIC, STATE_TOPIC, output_qos)
 
 
 class TrajectoryNode(Node):
@@ -45,16 +48,14 @@ class TrajectoryNode(Node):
         super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
         self.params = ConfigParameters(self)
         config = self.params.config
-        self.mode = declare_node_parameter(self, "mode", "lockstep", "lockstep | realtime", choices=MODES)
+        # default, meaning, range or choices of each: affine_nh_core/parameters.yaml
+        self.mode = declare_node_parameter(self, "mode", choices=MODES)
         apply_scheduling(self)
         self.rate_hz = float(config.run.control_rate_hz)
-        self.publish_rate_hz = declare_node_parameter(
-            self, "publish_rate_hz", self.rate_hz, "Hz, realtime: Reference publication rate", low=1e-3)
-        self.path_rate_hz = declare_node_parameter(
-            self, "path_rate_hz", 20.0, "Hz of trajectory time, pose density of the desired_path", low=1e-3)
-        self.start_on_first_state = declare_node_parameter(
-            self, "start_on_first_state", True, "realtime: t = 0 of the reference is the stamp of the first state")
-        self.frame_id = declare_node_parameter(self, "frame_id", "world", "frame of desired_path and references")
+        self.publish_rate_hz = declare_node_parameter(self, "publish_rate_hz", self.rate_hz)
+        self.path_rate_hz = declare_node_parameter(self, "path_rate_hz")
+        self.start_on_first_state = declare_node_parameter(self, "start_on_first_state")
+        self.frame_id = declare_node_parameter(self, "frame_id")
 
         self.model = build_model(config)
         self.reference = build_reference(config)
@@ -79,9 +80,7 @@ class TrajectoryNode(Node):
                 self.t0_ns = self.get_clock().now().nanoseconds
             self.timer = self.create_timer(1.0 / self.publish_rate_hz, self.on_timer)
         self.publish_path()
-        run_nodes = declare_node_parameter(
-            self, "run_nodes", "", "node names of this run, comma-separated ('' = not watched): an endpoint "
-            "of any other node on the suite's topics stops the run (exit 1)")
+        run_nodes = declare_node_parameter(self, "run_nodes")
         self.exit_code = 0
         self.done = Future()
         if run_nodes:

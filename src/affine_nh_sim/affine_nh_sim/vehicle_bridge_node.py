@@ -25,10 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from affine_nh_controller.conversions import NS_PER_S, ns_to_stamp, tau_from_msg
-from affine_nh_controller.node_support import (CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE, ODOM_TOPIC,
-                                               POSE_TOPIC, STATE_TOPIC, run_node)
-from affine_nh_controller.parameters import ConfigParameters, StartupError, declare_node_parameter
+from affine_nh_ros.conversions import NS_PER_S, StateMessages, ns_to_stamp, tau_from_msg
+from affine_nh_ros.executor import run_node
+from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
+from affine_nh_ros.topics import (BRIDGE_STATUS_TOPIC, COMMAND_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
+                                  ODOM_TOPIC, POSE_TOPIC, RAW_TELEMETRY_TOPIC, STATE_TOPIC)
 from affine_nh_core.config import build_model
 from affine_nh_core.errors import AffineNHError, ConfigError, InvalidInputError
 from affine_nh_core.plant import PlantState
@@ -41,11 +42,6 @@ from rclpy.task import Future
 from sensor_msgs.msg import Joy
 
 from .mavlink_bridge import COMMAND_MESSAGES, BridgeSettings, CommandReport, MavlinkVehicleBridge
-from .state_conversions import StateMessages
-
-BRIDGE_STATUS_TOPIC = "bridge_status"
-RAW_TELEMETRY_TOPIC = "vehicle/local_ned"
-COMMAND_TOPIC = "vehicle/command"
 
 
 def default_vehicle_config_path() -> str | None:
@@ -77,13 +73,11 @@ class VehicleBridgeNode(Node):
         self.model = build_model(config)
         self.settings = self._declare_settings()
         self.vessel = self._declare_vessel()
-        frame_id = declare_node_parameter(self, "frame_id", "world", "world frame of state, pose and odom")
-        child_frame_id = declare_node_parameter(self, "child_frame_id", "base_link", "body frame of odom")
-        self.status_rate_hz = declare_node_parameter(self, "status_rate_hz", 10.0,
-                                                     "Hz, bridge_status while no command is sent", low=0.1)
-        self.stop_at_duration = declare_node_parameter(
-            self, "stop_at_duration", False, "exit 0 when run.duration s have passed since the first state "
-            "(scripts/run_sim.sh --plant mavlink); the vehicle's failsafe then takes over")
+        # default, meaning and range of each: affine_nh_core/parameters.yaml
+        frame_id = declare_node_parameter(self, "frame_id")
+        child_frame_id = declare_node_parameter(self, "child_frame_id")
+        self.status_rate_hz = declare_node_parameter(self, "status_rate_hz")
+        self.stop_at_duration = declare_node_parameter(self, "stop_at_duration")
         self.duration = float(config.run.duration)
         self.first_state_wall = None
         self.exit_code = 0
@@ -161,8 +155,7 @@ class VehicleBridgeNode(Node):
             raise StartupError(str(exc)) from exc
 
     def _declare_vessel(self) -> VesselConfig:
-        path = declare_node_parameter(self, "vehicle_config", "",
-                                      "YAML with a `vehicle:` section ('' = the repository's config/vehicle.yaml)")
+        path = declare_node_parameter(self, "vehicle_config")
         try:
             base = load_vessel_config(path or default_vehicle_config_path())
         except ConfigError as exc:

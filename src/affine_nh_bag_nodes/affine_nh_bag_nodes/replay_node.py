@@ -7,7 +7,7 @@ subscribers to match before the first message).
 
 Messages go out as the recorded CDR bytes (publish_raw), so what a subscriber receives is
 bit-for-bit what was recorded. Message i is published at wall time start + (log_time_i -
-log_time_0) / rate. ``python -m affine_nh_bag.replay_node --controller BAG`` is the lock-step
+log_time_0) / rate. ``python -m affine_nh_bag_nodes.replay_node --controller BAG`` is the lock-step
 controller regression check of ``scripts/replay.sh --controller`` (see replay_controller()).
 """
 
@@ -27,9 +27,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from affine_nh_bag.bagfile import BagError, BagReader, require_intact
-from affine_nh_bag.recorder_node import _import_type
-from affine_nh_bag.ros_qos import dict_to_profile
+from affine_nh_bag.bagfile import BagError, BagReader
+from affine_nh_bag_nodes.recorder_node import _import_type
+from affine_nh_bag.repair import require_intact
+from affine_nh_bag_nodes.ros_qos import dict_to_profile
 
 def _declare(node: Node, name: str, default):
     """A parameter that accepts 2 as well as 2.0 (dynamic typing), so `-p rate:=2` works."""
@@ -186,12 +187,12 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     controller's control_input with state_stamp t_k before the next pair: the controller sees
     every pair once, in order, whatever the machine's speed.
     """
-    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, _pick_topic
+    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, pick_topic
     from mcap_ros2._dynamic import generate_dynamic
 
     reader = BagReader(bag)
     require_intact(reader, bag)
-    names = {kind: _pick_topic(reader, t) for kind, t in
+    names = {kind: pick_topic(reader, t) for kind, t in
              (('state', STATE), ('reference', REFERENCE), ('control', CONTROL))}
     missing = [k for k, v in names.items() if v is None]
     if missing:
@@ -305,7 +306,7 @@ def replay_controller_main(argv: list[str]) -> int:
                    help='controller parameter override, e.g. --set controller.ks=2 (repeatable)')
     p.add_argument('--timeout', type=float, default=10.0, help='s to wait for each control_input')
     a = p.parse_args(argv)
-    from affine_nh_controller.parameters import check_parameter_key  # the node parameters' one list
+    from affine_nh_ros.parameters import check_parameter_key  # the node parameters' one list
     controller_args = []
     if a.config:
         controller_args += ['-p', f'config_file:={Path(a.config).resolve()}']
