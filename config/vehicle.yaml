@@ -6,13 +6,13 @@
 # given. config/vessel.yaml is the paper's scenario with the robust options of the controller, chosen
 # from scripts/study.sh robustness (why: in that file and in docs/vehicle-bridge.md).
 run_config: vessel.yaml
-vehicle:
-  origin_north: 0.0            # m, river origin (y = x = 0) in the autopilot's local NED frame
+vehicle:   # meaning, unit and range of each key: docs/interfaces.md (from affine_nh_core/parameters.yaml)
+  origin_north: 0.0            # m
   origin_east: 0.0             # m
-  downstream_bearing_deg: 0.0  # deg clockwise from north of the downstream (+y) axis
-  across: starboard            # +x points to the starboard (right) or port (left) side looking downstream
-  half_beam: 0.3               # m, lateral offset of each thruster from the centre line
-  thrust_curve: linear         # linear | quadratic  (normalized command -> thrust)
+  downstream_bearing_deg: 0.0  # deg clockwise from north
+  across: starboard            # starboard | port
+  half_beam: 0.3               # m
+  thrust_curve: linear         # linear | quadratic
   max_forward_thrust: 10.0     # N per thruster
   max_reverse_thrust: 10.0     # N per thruster (magnitude)
   thrust_rate_limit: 200.0     # N/s per thruster

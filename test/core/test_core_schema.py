@@ -12,6 +12,7 @@ from affine_nh_core import schema
 from affine_nh_core.config import RunConfig, load_config
 from affine_nh_core.controller import DEFAULT_SINGULARITY_CONDITION_MAX, ControllerGains
 from affine_nh_core.errors import ConfigError
+from affine_nh_core.vessel import VesselConfig, load_vessel_config
 
 REPO = Path(__file__).resolve().parents[2]
 PYTHON_TYPES = {"float": float, "int": int, "bool": bool, "string": str, "float_list": list}
@@ -30,20 +31,28 @@ def test_schema_covers_exactly_the_runconfig_keys():
 
 def test_every_entry_has_every_field():
     raw = yaml.safe_load(schema.SCHEMA_PATH.read_text())
-    for section in ("config", "node"):
+    assert set(raw) == {"config", "node", *schema.NODE_SECTIONS}
+    for section in ("config", "node") + schema.NODE_SECTIONS:
         for name, body in raw[section].items():
             assert set(schema.FIELDS) <= set(body), (name, set(schema.FIELDS) - set(body))
             assert set(body) <= set(schema.FIELDS + schema.OPTIONAL_FIELDS), name
             assert body["type"] in schema.TYPES and isinstance(body["read_only"], bool), name
             assert body["description"], name
-            assert (section == "node") == bool(body.get("nodes")), name
+            assert (section != "config") == bool(body.get("nodes")), name
+            if section in schema.NODE_SECTIONS:
+                assert name.startswith(section + ".") and "vehicle_bridge" in body["nodes"], name
+                assert body["range"] is None or body["reason"], f"{name}: a bound needs its reason"
 
 
-def test_a_broken_entry_is_refused(tmp_path):
-    text = schema.SCHEMA_PATH.read_text().replace("    unit: kg\n", "", 1)
+@pytest.mark.parametrize("old, new, error", [
+    ("    unit: kg\n", "", r"plant.m: missing \['unit'\]"),
+    ("  vehicle.half_beam:\n", "  half_beam:\n", r"vehicle: half_beam: expected vehicle.NAME"),  # not its section's
+])
+def test_a_broken_entry_is_refused(tmp_path, old, new, error):
+    text = schema.SCHEMA_PATH.read_text().replace(old, new, 1)
     path = tmp_path / "parameters.yaml"
     path.write_text(text)
-    with pytest.raises(ValueError, match=r"plant.m: missing \['unit'\]"):
+    with pytest.raises(ValueError, match=error):
         schema.load(str(path))
 
 
@@ -132,3 +141,72 @@ def test_the_generator_is_a_command(capsys):
     assert schema.main(["--markdown"]) == 0
     assert capsys.readouterr().out == schema.markdown()
     assert schema.main([]) == 2
+
+
+# ---- vehicle.*: VesselConfig (the vessel calibration of the bridge and the emulator) -------------
+VEHICLE = schema.section_entries("vehicle")
+
+
+def test_the_vehicle_section_is_vessel_configs_fields_and_defaults():
+    fields = [f.name for f in dataclasses.fields(VesselConfig)]
+    assert [key.split(".", 1)[1] for key in VEHICLE] == fields == list(VesselConfig.FIELDS)
+    repo = load_vessel_config(str(REPO / "config" / "vehicle.yaml")).to_flat_dict()
+    built_in = VesselConfig().to_flat_dict()
+    for key, entry in VEHICLE.items():
+        assert entry.default == built_in[key] == repo[key], key
+        assert type(entry.default) is PYTHON_TYPES[entry.type] is type(built_in[key]), key
+    assert set(yaml.safe_load((REPO / "config" / "vehicle.yaml").read_text())["vehicle"]) == set(fields)
+
+
+def _int_aware_outside_inside(entry):
+    r = entry.range
+    if entry.type == "int":
+        return [(r.low - 1, r.low)] + ([(r.high + 1, r.high)] if r.high is not None else [])
+    return [_outside_inside(entry)]
+
+
+@pytest.mark.parametrize("key", [k for k, e in VEHICLE.items() if e.range is not None])
+def test_vehicle_just_outside_the_range_is_refused_with_the_schemas_message(key):
+    entry = VEHICLE[key]
+    for outside, inside in _int_aware_outside_inside(entry):
+        with pytest.raises(ConfigError) as err:
+            VesselConfig.from_flat_dict({key: outside})
+        assert str(err.value) == f"{key}: {entry.error_text()}, got {outside!r}"
+        assert VesselConfig.from_flat_dict({key: inside}).to_flat_dict()[key] == inside
+    for bad in (math.inf, math.nan):   # a bound is a finite number's
+        with pytest.raises(ConfigError) as err:
+            VesselConfig.from_flat_dict({key: bad})
+        assert str(err.value) == f"{key}: {entry.error_text()}, got {bad}"
+
+
+@pytest.mark.parametrize("key", [k for k, e in VEHICLE.items() if e.choices is not None])
+def test_vehicle_choices_are_the_schemas(key):
+    for choice in VEHICLE[key].choices:
+        assert VesselConfig.from_flat_dict({key: choice}).to_flat_dict()[key] == choice
+    with pytest.raises(ConfigError, match=r"must be .*, got 'no_such_choice'$"):
+        VesselConfig.from_flat_dict({key: "no_such_choice"})
+
+
+@pytest.mark.parametrize("key, value, message", [
+    # the messages of VesselConfig's checks before they came from parameters.yaml, word for word
+    ("vehicle.half_beam", 0.0, "vehicle.half_beam: must be > 0 m, got 0.0"),
+    ("vehicle.max_forward_thrust", -1.0, "vehicle.max_forward_thrust: must be > 0 N, got -1.0"),
+    ("vehicle.max_reverse_thrust", math.inf, "vehicle.max_reverse_thrust: must be > 0 N, got inf"),
+    ("vehicle.thrust_rate_limit", 0.0, "vehicle.thrust_rate_limit: must be > 0 N/s, got 0.0"),
+    ("vehicle.thrust_curve", "cubic", "vehicle.thrust_curve: must be one of ('linear', 'quadratic'), got 'cubic'"),
+    ("vehicle.across", "left", "vehicle.river.across: must be 'starboard' or 'port', got 'left'"),
+    ("vehicle.origin_north", math.nan, "vehicle.river.origin_north: must be finite, got nan"),
+    ("vehicle.downstream_bearing_deg", -math.inf, "vehicle.river.downstream_bearing_deg: must be finite, got -inf"),
+])
+def test_vehicle_messages_are_unchanged(key, value, message):
+    with pytest.raises(ConfigError) as err:
+        VesselConfig.from_flat_dict({key: value})
+    assert str(err.value) == message
+
+
+def test_the_doc_table_has_every_mavlink_and_vehicle_key():
+    table = schema.markdown()
+    for section in schema.NODE_SECTIONS:
+        assert schema.section_entries(section), section
+        for key, entry in schema.section_entries(section).items():
+            assert f"| `{key}` | {', '.join(entry.nodes)} | {entry.type} | {entry.unit} |" in table, key

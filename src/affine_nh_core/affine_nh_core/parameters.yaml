@@ -1,24 +1,30 @@
 # The one parameter schema of affine_nh (in the style of generate_parameter_library): every
 # configuration key of RunConfig (`config`, the dotted names plant.*, controller.*, reference.*,
-# run.*) and every undotted node parameter (`node`) is declared here once. Read by
-# affine_nh_core.schema; RunConfig's defaults, its simple checks (type, range, choices) and their
-# messages, the ROS parameter descriptors and the table in docs/interfaces.md come from it.
+# run.*), every undotted node parameter (`node`) and the vehicle bridge's dotted parameters
+# (`mavlink`: BridgeSettings; `vehicle`: VesselConfig, the vessel calibration the vehicle emulator
+# uses too) is declared here once. Read by affine_nh_core.schema; RunConfig's, BridgeSettings' and
+# VesselConfig's defaults, their simple checks (type, range, choices) and their messages, the ROS
+# parameter descriptors and the table in docs/interfaces.md come from it.
 #
 # Fields of every entry:
 #   type         float | int | bool | string | float_list
 #   unit         SI unit ('' = none)
 #   description  what it means (one line)
 #   default      the value of config/paper.yaml (the paper's Section 4); node parameters may give
-#                {from: KEY} (the value of that key) or {NODE: value, ...} (per node)
+#                {from: KEY} (the value of that key) or {NODE: value, ...} (per node); vehicle.*:
+#                config/vehicle.yaml's (a vehicle_config file given to the bridge replaces it)
 #   range        '> 0.5', '>= 0' or '[0, 1]' (closed); for a float_list each element; null = none
 #   choices      allowed strings, or {plant.system value: [...]} (choices depending on it); null = none
 #   read_only    false: the controller applies a change at run time; true: fixed for a run
 #   reason       why the bound is what it is (shown in the error message); null = none given
 # Optional fields:
-#   message      the error text before ', got VALUE' when it is not 'must be RANGE (REASON)'
-#   check        code: the range is checked in config.py with the key's length or other keys
+#   message      the error text before ', got VALUE' when it is not 'must be RANGE (REASON)' (or,
+#                for choices, 'must be one of (CHOICES)')
+#   check        code: the range is checked in code (config.py with the key's length or other keys;
+#                mavlink.url by mavlink_link.check_mavlink_url)
 #   also         a further accepted form besides the choices (shown in the message)
-#   nodes        node parameters: the nodes that declare it
+#   nodes        node, mavlink and vehicle parameters: the nodes (and programs) that declare it
+# mavlink.* and vehicle.* numbers must also be finite (an inf or nan gets the range's message).
 config:
   plant.system:
     type: string
@@ -731,3 +737,261 @@ node:
     read_only: true
     reason: null
     nodes: [vehicle_bridge]
+mavlink:
+  mavlink.url:
+    type: string
+    unit: ''
+    description: 'MAVLink endpoint: udpin:HOST:PORT | udpout:HOST:PORT | tcp:HOST:PORT | /dev/tty...[,BAUD]'
+    default: udpin:127.0.0.1:14650
+    range: null
+    choices: null
+    check: code
+    read_only: true
+    reason: 'a URL that can never work exits 2 at start-up (malformed, unknown scheme, port outside 1..65535, a listening host not of this machine); one that may work later is retried every reconnect_period'
+    nodes: [vehicle_bridge]
+  mavlink.command_rate_hz:
+    type: float
+    unit: Hz
+    description: Hz, minimum command rate (one command per new state besides)
+    default: 50.0
+    range: '>= 0.1'
+    choices: null
+    read_only: true
+    reason: a timer period
+    nodes: [vehicle_bridge]
+  mavlink.command_message:
+    type: string
+    unit: ''
+    description: 'MAVLink command: manual_control (MANUAL_CONTROL x, r; the autopilot mixes) | rc_override (RC_CHANNELS_OVERRIDE, throttle channel 3, steering 1)'
+    default: manual_control
+    range: null
+    choices: [manual_control, rc_override]
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge]
+  mavlink.arm:
+    type: bool
+    unit: ''
+    description: send MAV_CMD_COMPONENT_ARM_DISARM(arm) while the vehicle is disarmed (default never)
+    default: false
+    range: null
+    choices: null
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge]
+  mavlink.target_system:
+    type: int
+    unit: ''
+    description: MAVLink system id of the vehicle (messages of other systems are ignored)
+    default: 1
+    range: '[1, 255]'
+    choices: null
+    message: must be in 1..255
+    read_only: true
+    reason: a MAVLink system id is one byte, 0 is broadcast
+    nodes: [vehicle_bridge]
+  mavlink.target_component:
+    type: int
+    unit: ''
+    description: MAVLink component id of the autopilot
+    default: 1
+    range: '[0, 255]'
+    choices: null
+    message: must be in 0..255
+    read_only: true
+    reason: a MAVLink component id is one byte
+    nodes: [vehicle_bridge]
+  mavlink.source_system:
+    type: int
+    unit: ''
+    description: MAVLink system id of this bridge (a GCS)
+    default: 255
+    range: '[1, 255]'
+    choices: null
+    message: must be in 1..255
+    read_only: true
+    reason: a MAVLink system id is one byte, 0 is broadcast
+    nodes: [vehicle_bridge]
+  mavlink.source_component:
+    type: int
+    unit: ''
+    description: MAVLink component id of this bridge (190 = MAV_COMP_ID_MISSIONPLANNER, a GCS)
+    default: 190
+    range: '[0, 255]'
+    choices: null
+    message: must be in 0..255
+    read_only: true
+    reason: a MAVLink component id is one byte
+    nodes: [vehicle_bridge]
+  mavlink.heartbeat_timeout:
+    type: float
+    unit: s
+    description: s without a vehicle HEARTBEAT -> link lost
+    default: 3.0
+    range: '> 0'
+    choices: null
+    message: must be > 0
+    read_only: true
+    reason: 0 would call the link lost at every heartbeat
+    nodes: [vehicle_bridge]
+  mavlink.telemetry_timeout:
+    type: float
+    unit: s
+    description: s without telemetry -> link lost (a longer gap in vehicle time restarts the z integral)
+    default: 0.5
+    range: '> 0'
+    choices: null
+    message: must be > 0
+    read_only: true
+    reason: 0 would call the link lost at every sample
+    nodes: [vehicle_bridge]
+  mavlink.command_timeout:
+    type: float
+    unit: s
+    description: s without a fresh ControlInput -> neutral thrust
+    default: 0.25
+    range: '> 0'
+    choices: null
+    message: must be > 0
+    read_only: true
+    reason: 0 would make every ControlInput stale
+    nodes: [vehicle_bridge]
+  mavlink.telemetry_source:
+    type: string
+    unit: ''
+    description: 'auto (ODOMETRY once the vehicle sends it, else LOCAL_POSITION_NED + ATTITUDE) | local_position | odometry'
+    default: auto
+    range: null
+    choices: [auto, local_position, odometry]
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge]
+  mavlink.max_time_skew:
+    type: float
+    unit: s
+    description: s, max time between the LOCAL_POSITION_NED and the ATTITUDE of a pair
+    default: 0.01
+    range: '> 0'
+    choices: null
+    message: must be > 0
+    read_only: true
+    reason: 0 would pair only messages of the same millisecond
+    nodes: [vehicle_bridge]
+  mavlink.max_time_jump:
+    type: float
+    unit: s
+    description: s, vehicle time jumps beyond this re-anchor the clock (a reboot); smaller steps back are out of order
+    default: 1.0
+    range: '> 0'
+    choices: null
+    message: must be > 0
+    read_only: true
+    reason: 0 would re-anchor the clock at every sample
+    nodes: [vehicle_bridge]
+  mavlink.reconnect_period:
+    type: float
+    unit: s
+    description: s between attempts to open the URL
+    default: 2.0
+    range: '> 0'
+    choices: null
+    message: must be > 0
+    read_only: true
+    reason: 0 would retry without pause
+    nodes: [vehicle_bridge]
+vehicle:
+  vehicle.origin_north:
+    type: float
+    unit: m
+    description: river origin (y = x = 0) in the autopilot's local NED frame, north
+    default: 0.0
+    range: null
+    choices: null
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.origin_east:
+    type: float
+    unit: m
+    description: river origin (y = x = 0) in the autopilot's local NED frame, east
+    default: 0.0
+    range: null
+    choices: null
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.downstream_bearing_deg:
+    type: float
+    unit: deg
+    description: bearing b of the downstream (+y) axis, degrees clockwise from north
+    default: 0.0
+    range: null
+    choices: null
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.across:
+    type: string
+    unit: ''
+    description: '+x points to the starboard (right, b + 90 deg) or port (left, b - 90 deg) side of an observer looking downstream'
+    default: starboard
+    range: null
+    choices: [starboard, port]
+    message: must be 'starboard' or 'port'
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.half_beam:
+    type: float
+    unit: m
+    description: lateral offset of each thruster from the centre line (N = half_beam (T_port - T_starboard))
+    default: 0.3
+    range: '> 0'
+    choices: null
+    message: must be > 0 m
+    read_only: true
+    reason: the allocation divides the yaw moment by it
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.thrust_curve:
+    type: string
+    unit: ''
+    description: 'normalized command u -> thrust: linear (T = u F) | quadratic (T = u |u| F, a fixed-pitch propeller)'
+    default: linear
+    range: null
+    choices: [linear, quadratic]
+    read_only: true
+    reason: null
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.max_forward_thrust:
+    type: float
+    unit: N
+    description: thrust of one thruster at full forward command
+    default: 10.0
+    range: '> 0'
+    choices: null
+    message: must be > 0 N
+    read_only: true
+    reason: the thrust curve divides by it
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.max_reverse_thrust:
+    type: float
+    unit: N
+    description: thrust of one thruster at full reverse command (magnitude)
+    default: 10.0
+    range: '> 0'
+    choices: null
+    message: must be > 0 N
+    read_only: true
+    reason: the thrust curve divides by it
+    nodes: [vehicle_bridge, vehicle_emulator]
+  vehicle.thrust_rate_limit:
+    type: float
+    unit: N/s
+    description: rate limit of each thruster's commanded thrust
+    default: 200.0
+    range: '> 0'
+    choices: null
+    message: must be > 0 N/s
+    read_only: true
+    reason: 0 would hold the thrust at 0
+    nodes: [vehicle_bridge, vehicle_emulator]

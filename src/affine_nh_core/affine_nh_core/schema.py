@@ -1,7 +1,7 @@
 """The parameter schema (parameters.yaml): every configuration key and node parameter declared once.
 
-RunConfig's defaults and simple checks, the ROS descriptors and docs/interfaces.md's table come from
-here. `python -m affine_nh_core.schema --markdown` prints that table, `--write docs/interfaces.md`
+RunConfig's, BridgeSettings' (mavlink.*) and VesselConfig's (vehicle.*) defaults and simple checks, the
+ROS descriptors and docs/interfaces.md's table come from here. `python -m affine_nh_core.schema --markdown` prints that table, `--write docs/interfaces.md`
 regenerates it in place.
 """
 from __future__ import annotations
@@ -22,6 +22,8 @@ SCHEMA_PATH = Path(__file__).with_name("parameters.yaml")
 FIELDS = ("type", "unit", "description", "default", "range", "choices", "read_only", "reason")
 OPTIONAL_FIELDS = ("message", "check", "also", "nodes")
 TYPES = ("float", "int", "bool", "string", "float_list")
+#: dotted parameters of a node that are not RunConfig keys: the vehicle bridge's (and the emulator's vehicle.*)
+NODE_SECTIONS = ("mavlink", "vehicle")
 TABLE_BEGIN = "<!-- BEGIN generated parameter table (python -m affine_nh_core.schema --markdown) -->"
 TABLE_END = "<!-- END generated parameter table -->"
 
@@ -79,15 +81,23 @@ class Entry:
             return self.message
         return f"must be {self.range.text}" + (f" ({self.reason})" if self.reason else "")
 
-    def check_value(self, value: Any) -> None:
-        """Raise ConfigError (the schema's message) if a scalar value is outside the range or choices."""
+    def check_value(self, value: Any, finite: bool = False, key: str | None = None) -> None:
+        """Raise ConfigError (the schema's message, naming `key`, default the entry's name) if a scalar
+        value is outside the range or choices; with `finite` an inf or nan number is refused too (with
+        the range's message, or 'must be finite' without a range)."""
         if self.check == "code" or self.type == "float_list":
             return
+        key = key or self.name
         number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if self.range is not None and number and not self.range.contains(value):
-            raise ConfigError(self.name, f"{self.error_text()}, got {value!r}")
+        shown = value if number else repr(value)
+        if finite and number and not math.isfinite(value) and self.range is None:
+            raise ConfigError(key, f"must be finite, got {shown}")
+        if self.range is not None and number and not (self.range.contains(value) and
+                                                      (math.isfinite(value) or not finite)):
+            raise ConfigError(key, f"{self.error_text()}, got {shown}")
         if isinstance(self.choices, list) and self.also is None and value not in self.choices:
-            raise ConfigError(self.name, f"must be one of {tuple(self.choices)}, got {value!r}")
+            text = self.message or f"must be one of {tuple(self.choices)}"
+            raise ConfigError(key, f"{text}, got {shown}")
 
     def describe(self, node: str | None = None) -> str:
         """The description (of `node`'s declaration for a per-node one)."""
@@ -106,32 +116,57 @@ def _entry(name: str, body: dict) -> Entry:
 
 
 @lru_cache(maxsize=None)
-def load(path: str | None = None) -> tuple[dict[str, Entry], dict[str, Entry]]:
-    """({config key: Entry}, {node parameter: Entry}) from parameters.yaml."""
+def load(path: str | None = None) -> dict[str, dict[str, Entry]]:
+    """{section: {name: Entry}} from parameters.yaml: config, node and the NODE_SECTIONS."""
     data = yaml.safe_load(Path(path or SCHEMA_PATH).read_text())
-    return ({k: _entry(k, v) for k, v in data["config"].items()},
-            {k: _entry(k, v) for k, v in data["node"].items()})
+    sections = {section: {k: _entry(k, v) for k, v in data[section].items()}
+                for section in ("config", "node") + NODE_SECTIONS}
+    for section in NODE_SECTIONS:
+        for name, entry in sections[section].items():
+            if not name.startswith(section + ".") or not entry.nodes:
+                raise ValueError(f"parameters.yaml: {section}: {name}: expected {section}.NAME with nodes")
+    return sections
 
 
 def config_entries() -> dict[str, Entry]:
     """Every RunConfig key (dotted) -> Entry."""
-    return load()[0]
+    return load()["config"]
 
 
 def node_entries() -> dict[str, Entry]:
     """Every undotted node parameter -> Entry."""
-    return load()[1]
+    return load()["node"]
+
+
+def section_entries(section: str) -> dict[str, Entry]:
+    """The dotted node parameters of one of NODE_SECTIONS (mavlink.url, ...) -> Entry."""
+    return load()[section]
+
+
+def node_section_entry(key: str) -> Entry | None:
+    """The Entry of a dotted node parameter (mavlink.*, vehicle.*), None for any other name."""
+    return load().get(key.split(".", 1)[0], {}).get(key) if key.split(".", 1)[0] in NODE_SECTIONS else None
+
+
+def check(key: str, value: Any, name: str | None = None) -> None:
+    """The schema's check of a mavlink.* or vehicle.* value (finite numbers only); the error names `name`."""
+    section_entries(key.split(".", 1)[0])[key].check_value(value, finite=True, key=name)
+
+
+def _any_entry(key: str) -> Entry:
+    return node_section_entry(key) or config_entries()[key]
 
 
 def default(key: str) -> Any:
-    """The schema's default of a configuration key (a fresh list for a list)."""
-    value = config_entries()[key].default
+    """The schema's default of a configuration key or a mavlink.*/vehicle.* one (a fresh list for a list)."""
+    value = _any_entry(key).default
     return list(value) if isinstance(value, list) else value
 
 
 def choices(key: str) -> tuple:
-    """The choices of a configuration key as a tuple (a dict of tuples for per-system choices)."""
-    c = config_entries()[key].choices
+    """The choices of a configuration key (or a mavlink.*/vehicle.* one) as a tuple (a dict of tuples
+    for per-system choices)."""
+    c = _any_entry(key).choices
     return {k: tuple(v) for k, v in c.items()} if isinstance(c, dict) else tuple(c)
 
 
@@ -182,7 +217,8 @@ def markdown() -> str:
     """The generated parameter table (between TABLE_BEGIN and TABLE_END in docs/interfaces.md)."""
     rows = [TABLE_BEGIN, "", "| parameter | nodes | type | unit | default | range / choices; reason | run time | meaning |",
             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for entries, every in ((config_entries(), "all"), (node_entries(), None)):
+    sections = [(config_entries(), "all"), (node_entries(), None)] + [(section_entries(s), None) for s in NODE_SECTIONS]
+    for entries, every in sections:
         for name, e in entries.items():
             nodes = every or ", ".join(e.nodes)
             description = (_cell(e.description) if isinstance(e.description, dict) else _cell(e.description))

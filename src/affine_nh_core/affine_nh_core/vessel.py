@@ -10,11 +10,12 @@ link-loss state machine. Plain numpy; no ROS and no pymavlink import (see docs/v
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
 
+from affine_nh_core import schema
 from affine_nh_core._validate import as_scalar
 from affine_nh_core.errors import ConfigError, InvalidInputError
 
@@ -85,14 +86,13 @@ class RiverFrame:
     downstream, half across), and theta = pi/2 (straight downstream) -> psi = 90 deg (east).
     """
 
-    def __init__(self, origin_north: float = 0.0, origin_east: float = 0.0,
-                 downstream_bearing_deg: float = 0.0, across: str = "starboard") -> None:
+    def __init__(self, origin_north: float = schema.default("vehicle.origin_north"),
+                 origin_east: float = schema.default("vehicle.origin_east"),
+                 downstream_bearing_deg: float = schema.default("vehicle.downstream_bearing_deg"),
+                 across: str = schema.default("vehicle.across")) -> None:
         for key, value in (("origin_north", origin_north), ("origin_east", origin_east),
-                           ("downstream_bearing_deg", downstream_bearing_deg)):
-            if not math.isfinite(float(value)):
-                raise ConfigError(f"vehicle.river.{key}", f"must be finite, got {value}")
-        if across not in ("starboard", "port"):
-            raise ConfigError(f"vehicle.river.across", f"must be 'starboard' or 'port', got {across!r}")
+                           ("downstream_bearing_deg", downstream_bearing_deg), ("across", across)):
+            schema.check(f"vehicle.{key}", value, name=f"vehicle.river.{key}")
         self.origin = np.array([float(origin_north), float(origin_east)])
         self.bearing = math.radians(float(downstream_bearing_deg))
         self.across = across
@@ -233,15 +233,14 @@ class ThrustCurve:
     kind "quadratic": T = u^2 F_fwd (u >= 0), T = -u^2 F_rev (u < 0)   (fixed-pitch propeller)
     """
 
-    KINDS = ("linear", "quadratic")
+    KINDS = schema.choices("vehicle.thrust_curve")
 
-    def __init__(self, kind: str = "linear", max_forward_thrust: float = 50.0,
-                 max_reverse_thrust: float = 50.0) -> None:
-        if kind not in self.KINDS:
-            raise ConfigError(f"vehicle.thrust_curve", f"must be one of {self.KINDS}, got {kind!r}")
-        for key, value in (("max_forward_thrust", max_forward_thrust), ("max_reverse_thrust", max_reverse_thrust)):
-            if not (math.isfinite(float(value)) and float(value) > 0.0):
-                raise ConfigError(f"vehicle.{key}", f"must be > 0 N, got {value}")
+    def __init__(self, kind: str = schema.default("vehicle.thrust_curve"),
+                 max_forward_thrust: float = schema.default("vehicle.max_forward_thrust"),
+                 max_reverse_thrust: float = schema.default("vehicle.max_reverse_thrust")) -> None:
+        for key, value in (("thrust_curve", kind), ("max_forward_thrust", max_forward_thrust),
+                           ("max_reverse_thrust", max_reverse_thrust)):
+            schema.check(f"vehicle.{key}", value)
         self.kind = kind
         self.max_forward = float(max_forward_thrust)
         self.max_reverse = float(max_reverse_thrust)
@@ -266,9 +265,8 @@ class TwinThrusterAllocation:
         X = T_p + T_s,   N = half_beam (T_p - T_s)    (port pushing turns the bow to starboard)
     """
 
-    def __init__(self, half_beam: float = 0.5) -> None:
-        if not (math.isfinite(float(half_beam)) and float(half_beam) > 0.0):
-            raise ConfigError(f"vehicle.half_beam", f"must be > 0 m, got {half_beam}")
+    def __init__(self, half_beam: float = schema.default("vehicle.half_beam")) -> None:
+        schema.check("vehicle.half_beam", half_beam)
         self.half_beam = float(half_beam)
 
     def thrusts(self, wrench: Sequence[float]) -> np.ndarray:
@@ -292,8 +290,7 @@ class ThrusterLimiter:
 
     def __init__(self, max_forward_thrust: float, max_reverse_thrust: float, rate_limit: float,
                  count: int = 2) -> None:
-        if not (math.isfinite(float(rate_limit)) and float(rate_limit) > 0.0):
-            raise ConfigError(f"vehicle.thrust_rate_limit", f"must be > 0 N/s, got {rate_limit}")
+        schema.check("vehicle.thrust_rate_limit", rate_limit)
         self.upper = float(max_forward_thrust)
         self.lower = -float(max_reverse_thrust)
         self.rate_limit = float(rate_limit)
@@ -361,10 +358,10 @@ class LinkMonitor:
     `telemetry_timeout`. update() returns a sentence when the state changes (for the log).
     """
 
-    def __init__(self, heartbeat_timeout: float = 3.0, telemetry_timeout: float = 0.5) -> None:
-        for key, value in (("heartbeat_timeout", heartbeat_timeout), ("telemetry_timeout", telemetry_timeout)):
-            if not (math.isfinite(float(value)) and float(value) > 0.0):
-                raise ConfigError(f"mavlink.{key}", f"must be > 0 s, got {value}")
+    def __init__(self, heartbeat_timeout: float = schema.default("mavlink.heartbeat_timeout"),
+                 telemetry_timeout: float = schema.default("mavlink.telemetry_timeout")) -> None:
+        schema.check("mavlink.heartbeat_timeout", heartbeat_timeout)
+        schema.check("mavlink.telemetry_timeout", telemetry_timeout)
         self.heartbeat_timeout = float(heartbeat_timeout)
         self.telemetry_timeout = float(telemetry_timeout)
         self.last_heartbeat: Optional[float] = None
@@ -411,22 +408,27 @@ class LinkMonitor:
 # Configuration shared by the bridge and the emulator (config/vehicle.yaml, section `vehicle:`)
 # --------------------------------------------------------------------------------------------
 
+def _vessel_field(name: str):
+    """A VesselConfig field whose default is parameters.yaml's vehicle.NAME (its one home)."""
+    return field(default=schema.default(f"vehicle.{name}"))
+
+
 @dataclass
 class VesselConfig:
-    """Calibration of the real (or emulated) vessel: river frame placement and thrusters."""
+    """Calibration of the real (or emulated) vessel: river frame placement and thrusters (meaning,
+    unit, default and range of each: affine_nh_core/parameters.yaml, section vehicle)."""
 
-    origin_north: float = 0.0            # m, river origin in the local NED frame
-    origin_east: float = 0.0             # m
-    downstream_bearing_deg: float = 0.0  # deg clockwise from north of the downstream (+y) axis
-    across: str = "starboard"            # +x to the "starboard" (right) or "port" side looking downstream
-    half_beam: float = 0.3               # m, lateral distance of each thruster from the centre line
-    thrust_curve: str = "linear"         # "linear" | "quadratic" (normalized command -> N)
-    max_forward_thrust: float = 10.0     # N per thruster
-    max_reverse_thrust: float = 10.0     # N per thruster (magnitude)
-    thrust_rate_limit: float = 200.0     # N/s per thruster
+    origin_north: float = _vessel_field("origin_north")
+    origin_east: float = _vessel_field("origin_east")
+    downstream_bearing_deg: float = _vessel_field("downstream_bearing_deg")
+    across: str = _vessel_field("across")
+    half_beam: float = _vessel_field("half_beam")
+    thrust_curve: str = _vessel_field("thrust_curve")
+    max_forward_thrust: float = _vessel_field("max_forward_thrust")
+    max_reverse_thrust: float = _vessel_field("max_reverse_thrust")
+    thrust_rate_limit: float = _vessel_field("thrust_rate_limit")
 
-    FIELDS = ("origin_north", "origin_east", "downstream_bearing_deg", "across", "half_beam",
-              "thrust_curve", "max_forward_thrust", "max_reverse_thrust", "thrust_rate_limit")
+    FIELDS = tuple(key.split(".", 1)[1] for key in schema.section_entries("vehicle"))
 
     def validate(self) -> "VesselConfig":
         """Raise ConfigError naming the key of the first invalid field; returns self."""

@@ -55,14 +55,23 @@ _EVERY_NODE = (_PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE)
 #: `replay.sh --controller --set` are checked against; declare_node_parameter refuses a name (or a
 #: node) missing here, so it cannot fall behind the nodes.
 NODE_PARAMETERS: dict[str, tuple[str, ...]] = {name: entry.nodes for name, entry in schema.node_entries().items()}
-#: dotted node parameters (the vehicle bridge's), checked by that node at start-up
-NODE_PARAMETER_SECTIONS = ("mavlink", "vehicle")
+#: dotted node parameters (the vehicle bridge's mavlink.* and vehicle.*, parameters.yaml's sections of
+#: those names), checked by that node at start-up
+NODE_PARAMETER_SECTIONS = schema.NODE_SECTIONS
 
 
 def require_registered(node: Node, name: str) -> None:
-    """A suite node's undotted parameter must be listed for it in NODE_PARAMETERS (a programming error otherwise)."""
-    if "." in name or node.get_name() not in _EVERY_NODE:
-        return      # configuration / mavlink.* / vehicle.* keys, or a node outside the suite
+    """A suite node's undotted (or mavlink.*, vehicle.*) parameter must be listed for it in parameters.yaml
+    (a programming error otherwise)."""
+    if node.get_name() not in _EVERY_NODE:
+        return      # a node outside the suite
+    section_entry = schema.node_section_entry(name)
+    if section_entry is not None:
+        if node.get_name() not in section_entry.nodes:
+            raise StartupError(f"parameter {name}: not listed for {node.get_name()} in affine_nh_core/parameters.yaml")
+        return
+    if "." in name:
+        return      # a configuration key
     if node.get_name() not in NODE_PARAMETERS.get(name, ()):
         raise StartupError(f"parameter {name}: not listed for {node.get_name()} in "
                            "affine_nh_ros.parameters.NODE_PARAMETERS (add it there)")
@@ -159,13 +168,21 @@ def _ros_value(value: Any) -> Any:
     return value
 
 
+def _schema_entry(name: str) -> schema.Entry | None:
+    """The parameters.yaml entry of a node parameter (undotted, or mavlink.*, vehicle.*), else None."""
+    return schema.node_entries().get(name) or schema.node_section_entry(name)
+
+
 def _from_schema(node: Node, name: str, given: dict[str, Any]) -> dict[str, Any]:
     """default, description, low, high, choices of a node parameter from parameters.yaml. What the caller
     gives as well must agree with it (a programming error otherwise, like a name missing there); a
-    default that is another value's ({from: KEY}) is the caller's."""
-    entry, node_name = schema.node_entries()[name], node.get_name()
+    default that is another value's ({from: KEY}), or a vehicle.* one (the vehicle_config file's), is the
+    caller's."""
+    entry, node_name = _schema_entry(name), node.get_name()
     rng, default = entry.range, entry.default
-    if isinstance(default, dict) and "from" in default:
+    if "." in name and given["default"] is not None:
+        default = given["default"]
+    elif isinstance(default, dict) and "from" in default:
         if given["default"] is None:
             raise StartupError(f"parameter {name}: its default is {default['from']}'s value: pass it")
         default = given["default"]
@@ -187,9 +204,9 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     """Declare a node-specific parameter with a descriptor, check its range or choices, return its value.
 
     A parameter of parameters.yaml's `node` section takes its default (unless it is another value's),
-    description, range and choices from there; the others (mavlink.*, vehicle.*) give them here."""
+    description, range and choices from there (mavlink.* and vehicle.* too); others give them here."""
     require_registered(node, name)
-    if name in schema.node_entries():
+    if _schema_entry(name) is not None:
         spec = _from_schema(node, name, {"default": default, "description": description, "low": low, "high": high,
                                          "choices": None if choices is None else tuple(choices)})
         default, description, low, high, choices = (spec[k] for k in ("default", "description", "low", "high",
@@ -205,7 +222,7 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     try:
         value = node.declare_parameter(name, default, descriptor).value
     except (InvalidParameterTypeException, InvalidParameterValueException, TypeError) as exc:
-        raise StartupError(f"parameter {name}: {exc}") from exc
+        raise StartupError(_rejected(node, name, exc)) from exc
     value = coerce_like(default, value, name)
     if isinstance(default, float):
         if not isinstance(value, float) or not math.isfinite(value):
@@ -216,6 +233,19 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     if choices is not None and value not in tuple(choices):
         raise StartupError(f"parameter {name}: must be one of {', '.join(choices)}, got {value!r}")
     return value
+
+
+def _rejected(node: Node, name: str, exc: Exception) -> str:
+    """Why a mavlink.*/vehicle.* override was refused, in the schema's words (rclpy's range check only
+    says 'out of range'); rclpy's message for any other parameter."""
+    entry = schema.node_section_entry(name)
+    override = getattr(node, "_parameter_overrides", {}).get(name)
+    if entry is not None and override is not None:
+        try:
+            entry.check_value(override.value, finite=True)
+        except ConfigError as reason:
+            return f"parameter {reason}"
+    return f"parameter {name}: {exc}"
 
 
 class ConfigParameters:

@@ -15,6 +15,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from affine_nh_core import schema
 from affine_nh_core.errors import AffineNHError
 from affine_nh_core.vessel import (LinkMonitor, VesselConfig, ZRecovery, constraint_residual,
                                    manual_control_from_commands, multiplier_estimate, unwrap_near)
@@ -23,49 +24,45 @@ from affine_nh_sim.mavlink_link import (MavlinkUrlError, check_mavlink_url, Tele
                                         TimeJump, VehicleClock, VehicleSample, mavlink, open_mavlink,
                                         rc_override_channels, rc_override_pwm)
 
-COMMAND_MESSAGES = ("manual_control", "rc_override")
 KNOWN_TYPES = {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "ODOMETRY", "COMMAND_ACK",
                "SYS_STATUS", "STATUSTEXT", "SYSTEM_TIME", "GLOBAL_POSITION_INT", "RC_CHANNELS",
                "SERVO_OUTPUT_RAW", "VFR_HUD", "TIMESYNC", "PARAM_VALUE", "AUTOPILOT_VERSION"}
 
 
+def _setting(name: str):
+    """A BridgeSettings field whose default is parameters.yaml's mavlink.NAME (its one home)."""
+    return field(default=schema.default(f"mavlink.{name}"))
+
+
 @dataclass
 class BridgeSettings:
-    """Node-specific parameters of the bridge (ROS parameters `mavlink.*`)."""
-    url: str = "udpin:127.0.0.1:14650"
-    command_rate_hz: float = 50.0
-    command_message: str = "manual_control"      # or "rc_override"
-    arm: bool = False                            # send MAV_CMD_COMPONENT_ARM_DISARM when disarmed
-    target_system: int = 1
-    target_component: int = 1
-    source_system: int = 255
-    source_component: int = 190                  # MAV_COMP_ID_MISSIONPLANNER, a GCS
-    heartbeat_timeout: float = 3.0               # s without vehicle HEARTBEAT -> link lost
-    telemetry_timeout: float = 0.5               # s without telemetry -> link lost
-    command_timeout: float = 0.25                # s without a fresh ControlInput -> neutral thrust
-    telemetry_source: str = "auto"               # auto | local_position | odometry
-    max_time_skew: float = 0.01                  # s between LOCAL_POSITION_NED and ATTITUDE of a pair
-    max_time_jump: float = 1.0                   # s: larger vehicle time jumps re-anchor the clock
-    reconnect_period: float = 2.0                # s between attempts to open the URL
+    """Node-specific parameters of the bridge (ROS parameters `mavlink.*`; meaning, unit, default and
+    range of each: affine_nh_core/parameters.yaml)."""
+    url: str = _setting("url")
+    command_rate_hz: float = _setting("command_rate_hz")
+    command_message: str = _setting("command_message")
+    arm: bool = _setting("arm")
+    target_system: int = _setting("target_system")
+    target_component: int = _setting("target_component")
+    source_system: int = _setting("source_system")
+    source_component: int = _setting("source_component")
+    heartbeat_timeout: float = _setting("heartbeat_timeout")
+    telemetry_timeout: float = _setting("telemetry_timeout")
+    command_timeout: float = _setting("command_timeout")
+    telemetry_source: str = _setting("telemetry_source")
+    max_time_skew: float = _setting("max_time_skew")
+    max_time_jump: float = _setting("max_time_jump")
+    reconnect_period: float = _setting("reconnect_period")
 
     def validate(self) -> "BridgeSettings":
-        """Reject settings that can never work (ValueError naming the parameter); also the check of
-        run_sim.sh --plant mavlink before any node starts."""
+        """Reject settings that can never work (ValueError naming the parameter; ranges and choices are
+        the schema's); also the check of run_sim.sh --plant mavlink before any node starts."""
         try:
             check_mavlink_url(self.url)   # an impossible URL is not retried
         except MavlinkUrlError as exc:
             raise ValueError(f"mavlink.url: {exc}") from None
-        if self.command_message not in COMMAND_MESSAGES:
-            raise ValueError(f"mavlink.command_message: must be one of {COMMAND_MESSAGES}, got {self.command_message!r}")
-        for name in ("command_rate_hz", "heartbeat_timeout", "telemetry_timeout", "command_timeout",
-                     "max_time_skew", "max_time_jump", "reconnect_period"):
-            value = getattr(self, name)
-            if not (math.isfinite(float(value)) and float(value) > 0.0):
-                raise ValueError(f"mavlink.{name}: must be > 0, got {value}")
-        for name in ("target_system", "source_system"):
-            if not 1 <= int(getattr(self, name)) <= 255:
-                raise ValueError(f"mavlink.{name}: must be in 1..255, got {getattr(self, name)}")
-        TelemetryAssembler(self.telemetry_source)
+        for key in schema.section_entries("mavlink"):
+            schema.check(key, getattr(self, key.split(".", 1)[1]))
         return self
 
 

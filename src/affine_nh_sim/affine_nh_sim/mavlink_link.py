@@ -15,6 +15,8 @@ import socket
 from dataclasses import dataclass
 from typing import Optional
 
+from affine_nh_core import schema
+
 os.environ.setdefault("MAVLINK20", "1")   # ODOMETRY and MANUAL_CONTROL extensions need MAVLink 2
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
@@ -258,11 +260,10 @@ class TelemetryAssembler:
     """
 
     TELEMETRY_TYPES = ("LOCAL_POSITION_NED", "ATTITUDE", "ODOMETRY")
-    SOURCES = ("auto", "local_position", "odometry")
+    SOURCES = schema.choices("mavlink.telemetry_source")
 
     def __init__(self, source: str = "auto", max_skew: float = 0.03) -> None:
-        if source not in self.SOURCES:
-            raise ValueError(f"mavlink.telemetry_source: must be one of {self.SOURCES}, got {source!r}")
+        schema.check("mavlink.telemetry_source", source)
         self.source = source
         self.max_skew = float(max_skew)
         self.reset()

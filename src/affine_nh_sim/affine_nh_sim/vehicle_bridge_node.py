@@ -30,6 +30,7 @@ from affine_nh_ros.executor import run_node
 from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_ros.topics import (BRIDGE_STATUS_TOPIC, COMMAND_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
                                   ODOM_TOPIC, POSE_TOPIC, RAW_TELEMETRY_TOPIC, STATE_TOPIC)
+from affine_nh_core import schema
 from affine_nh_core.config import build_model
 from affine_nh_core.errors import AffineNHError, ConfigError, InvalidInputError
 from affine_nh_core.plant import PlantState
@@ -41,7 +42,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import Joy
 
-from .mavlink_bridge import COMMAND_MESSAGES, BridgeSettings, CommandReport, MavlinkVehicleBridge
+from .mavlink_bridge import BridgeSettings, CommandReport, MavlinkVehicleBridge
 
 
 def default_vehicle_config_path() -> str | None:
@@ -129,28 +130,10 @@ class VehicleBridgeNode(Node):
 
     # ---- parameters -------------------------------------------------------------------------
     def _declare_settings(self) -> BridgeSettings:
-        d = BridgeSettings()
-        p = lambda name, desc, **kw: declare_node_parameter(self, "mavlink." + name, getattr(d, name), desc, **kw)  # noqa: E731
-        settings = BridgeSettings(
-            url=p("url", "MAVLink endpoint: udpin:HOST:PORT | udpout:HOST:PORT | tcp:HOST:PORT | /dev/tty...[,BAUD]"),
-            command_rate_hz=p("command_rate_hz", "Hz, minimum command rate (one command per new state besides)", low=0.1),
-            command_message=p("command_message", "manual_control | rc_override", choices=COMMAND_MESSAGES),
-            arm=p("arm", "send MAV_CMD_COMPONENT_ARM_DISARM(arm) while the vehicle is disarmed (default never)"),
-            target_system=p("target_system", "MAVLink system id of the vehicle", low=1, high=255),
-            target_component=p("target_component", "MAVLink component id of the autopilot", low=0, high=255),
-            source_system=p("source_system", "MAVLink system id of this bridge (a GCS)", low=1, high=255),
-            source_component=p("source_component", "MAVLink component id of this bridge", low=0, high=255),
-            heartbeat_timeout=p("heartbeat_timeout", "s without vehicle HEARTBEAT -> link lost", low=1e-3),
-            telemetry_timeout=p("telemetry_timeout", "s without telemetry -> link lost", low=1e-3),
-            command_timeout=p("command_timeout", "s without ControlInput -> neutral thrust", low=1e-3),
-            telemetry_source=p("telemetry_source", "auto | local_position | odometry",
-                               choices=("auto", "local_position", "odometry")),
-            max_time_skew=p("max_time_skew", "s, max time between LOCAL_POSITION_NED and ATTITUDE of a pair", low=1e-4),
-            max_time_jump=p("max_time_jump", "s, vehicle time jumps beyond this re-anchor the clock", low=1e-3),
-            reconnect_period=p("reconnect_period", "s between attempts to open the URL", low=1e-2),
-        )
+        # default, meaning, range and choices of each mavlink.* parameter: affine_nh_core/parameters.yaml
+        values = {key.split(".", 1)[1]: declare_node_parameter(self, key) for key in schema.section_entries("mavlink")}
         try:
-            return settings.validate()
+            return BridgeSettings(**values).validate()
         except ValueError as exc:
             raise StartupError(str(exc)) from exc
 
@@ -160,9 +143,8 @@ class VehicleBridgeNode(Node):
             base = load_vessel_config(path or default_vehicle_config_path())
         except ConfigError as exc:
             raise StartupError(f"parameter vehicle_config: {exc}") from exc
-        values = {}
-        for key, default in base.to_flat_dict().items():
-            values[key] = declare_node_parameter(self, key, default, "vessel calibration, see docs/vehicle-bridge.md")
+        # the defaults are the vehicle_config file's; meaning and range: affine_nh_core/parameters.yaml
+        values = {key: declare_node_parameter(self, key, default) for key, default in base.to_flat_dict().items()}
         try:
             return VesselConfig.from_flat_dict(values)
         except ConfigError as exc:
