@@ -133,8 +133,8 @@ if ! env_ok; then
 fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
 # parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,
-# undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS; mavlink.* and
-# vehicle.* are the vehicle bridge's, checked by it at start-up.
+# undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS, mavlink.* and vehicle.*
+# against parameters.yaml's sections (the vehicle bridge's; it checks their values at start-up).
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \

@@ -15,7 +15,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "test" / "nodes"))
-from test_run_sim import RUN_SIM, assert_no_orphans, wait_until  # noqa: E402
+from test_run_sim import RUN_SIM, assert_no_orphans, run_sim_as_user, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -33,15 +33,8 @@ IMPOSSIBLE = [("udpin:127.0.0.1:99999", "port 99999 out of range 1..65535"),
 
 @pytest.mark.parametrize("url, reason", IMPOSSIBLE[:3] + IMPOSSIBLE[-2:])
 def test_run_sim_refuses_an_impossible_url_before_any_node(tmp_path, url, reason):
-    out, marker = tmp_path / "run", uuid.uuid4().hex
-    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    env["AFFINE_NH_TEST_MARKER"] = marker
-    (tmp_path / "none").touch()      # assert_no_orphans shows this "log" if anything is left
-    try:  # (before the fix, it ran: whatever it started is killed by assert_no_orphans)
-        res = subprocess.run([str(RUN_SIM), "--plant", "mavlink", "--mavlink-url", url, "--out", str(out)],
-                             capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
-    finally:
-        assert_no_orphans(marker, tmp_path / "none")
+    out = tmp_path / "run"
+    res = run_sim_as_user(tmp_path, "--plant", "mavlink", "--mavlink-url", url)   # (before the fix, it ran)
     assert res.returncode == 2, res.stdout + res.stderr
     assert f"MAVLink URL {url!r}: {reason}" in res.stderr, res.stderr
     assert "Traceback" not in res.stderr and "started" not in res.stdout, res.stdout + res.stderr

@@ -31,6 +31,20 @@ def start_run_sim(tmp_path: Path, ros_domain: int, *args: str) -> tuple[subproce
     return proc, marker, log
 
 
+def run_sim_as_user(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    """run_sim.sh --out tmp_path/run ARGS to its end in the user's environment (no ROS_DOMAIN_ID); fails
+    the test if it leaves a process behind."""
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    (tmp_path / "none").touch()      # assert_no_orphans shows this "log" if anything is left
+    try:  # whatever it started is killed by assert_no_orphans
+        return subprocess.run([str(RUN_SIM), "--out", str(tmp_path / "run"), *args], capture_output=True,
+                              text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    finally:
+        assert_no_orphans(marker, tmp_path / "none")
+
+
 def wait_run_sim(proc: subprocess.Popen, log: Path, timeout: float = 240) -> tuple[int, str]:
     """Wait for run_sim.sh to exit (killing its process group if it does not); (exit code, its output)."""
     try:

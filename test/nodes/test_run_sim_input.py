@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from test_run_sim import RUN_SIM, assert_no_orphans, start_run_sim, wait_run_sim, wait_until
+from test_run_sim import RUN_SIM, assert_no_orphans, run_sim_as_user, start_run_sim, wait_run_sim, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -34,6 +34,25 @@ def test_bad_set_is_rejected_before_any_node(tmp_path, ros_domain, args, named):
     assert named in res.stderr, res.stderr
     assert "started" not in res.stdout, res.stdout           # no node was started
     assert not out.exists()                                   # and no empty run directory is left
+
+
+@pytest.mark.parametrize("args, said", [
+    (["--plant", "mavlink", "--set", "mavlink.urll=udpin:127.0.0.1:14650"],
+     "--set mavlink.urll=udpin:127.0.0.1:14650: no node has a parameter 'mavlink.urll'; did you mean mavlink.url?"),
+    (["--plant", "mavlink", "--set", "vehicle.half_bem=0.4"],
+     "--set vehicle.half_bem=0.4: no node has a parameter 'vehicle.half_bem'; did you mean vehicle.half_beam?"),
+    (["--set", "mavlink.url=udpin:127.0.0.1:14650"],       # no vehicle bridge in a simulated run
+     "--set mavlink.url=udpin:127.0.0.1:14650: no node of the run (plant_node, controller_node, trajectory_node) "
+     "has a parameter 'mavlink.url'; it is a parameter of vehicle_bridge"),
+])
+def test_a_misspelt_bridge_key_gets_the_nearest_name(tmp_path, args, said):
+    """mavlink.*/vehicle.* keys are checked against parameters.yaml like the others (before, a misspelt one
+    was passed to the bridge, which ignored it); the user's environment: no ROS_DOMAIN_ID."""
+    res = run_sim_as_user(tmp_path, *args)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert f"run_sim.sh: {said}" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and "started" not in res.stdout, res.stdout + res.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_config_with_unknown_key_is_rejected(tmp_path, ros_domain):

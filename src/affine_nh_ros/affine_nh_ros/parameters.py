@@ -56,7 +56,7 @@ _EVERY_NODE = (_PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE)
 #: node) missing here, so it cannot fall behind the nodes.
 NODE_PARAMETERS: dict[str, tuple[str, ...]] = {name: entry.nodes for name, entry in schema.node_entries().items()}
 #: dotted node parameters (the vehicle bridge's mavlink.* and vehicle.*, parameters.yaml's sections of
-#: those names), checked by that node at start-up
+#: those names): their keys are checked like the undotted ones, their values by that node at start-up
 NODE_PARAMETER_SECTIONS = schema.NODE_SECTIONS
 
 
@@ -87,6 +87,8 @@ def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | N
     nodes = tuple(nodes)
     own = sorted(name for name, declared in NODE_PARAMETERS.items() if set(declared) & set(nodes))
     head, _, leaf = key.rpartition(".")
+    if head.split(".", 1)[0] in NODE_PARAMETER_SECTIONS:
+        return _check_section_key(key, nodes)
     if head:
         if head.split(".", 1)[0] in SECTIONS and leaf in own and key not in schema.config_entries():
             return (f"{key} is not a configuration key; {leaf} is a parameter of "
@@ -105,6 +107,22 @@ def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | N
     hint = (f"did you mean {' or '.join(nearest)}?" if nearest else f"node parameters: {', '.join(own)}")
     return (f"no node of the run ({', '.join(nodes)}) has a parameter '{key}'; {hint} "
             "(configuration keys are section.key, e.g. controller.ks)")
+
+
+def _check_section_key(key: str, nodes: tuple[str, ...]) -> str | None:
+    """check_parameter_key for a mavlink.* or vehicle.* key: declared in parameters.yaml for a node of the run."""
+    section = key.split(".", 1)[0]
+    entry = schema.node_section_entry(key)
+    if entry is None:
+        leaves = [name.split(".", 1)[1] for name in schema.section_entries(section)]
+        close = difflib.get_close_matches(key.split(".", 1)[1], leaves, n=3, cutoff=0.6)
+        hint = (f"did you mean {' or '.join(f'{section}.{leaf}' for leaf in close)}?" if close
+                else f"{section} parameters: {', '.join(leaves)}")
+        return f"no node has a parameter '{key}'; {hint}"
+    if not set(entry.nodes) & set(nodes):
+        return (f"no node of the run ({', '.join(nodes)}) has a parameter '{key}'; it is a parameter of "
+                f"{', '.join(entry.nodes)}")
+    return None
 
 
 def default_config_path() -> str | None:
