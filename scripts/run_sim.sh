@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The paper's scenario through three ROS 2 processes: plant_node, trajectory_node, controller_node.
+# The paper's scenario through ROS 2 nodes: plant_node, trajectory_node, controller_node (three processes,
+# or one with --processes one).
 #
 #   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
 #                      [--set KEY=VALUE ...] [--no-record] [--plant sim|mavlink] [--mavlink-url URL]
-#                      [--scheduling auto|off]
+#                      [--scheduling auto|off] [--processes three|one]
 #
 #   --mode      lockstep (default): simulated time, every control period completes
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
@@ -26,6 +27,11 @@
 #               SCHED_FIFO (controller and plant priority 80, trajectory 70) with the controller
 #               pinned to the last CPU and the others to the rest, when permitted (root or
 #               CAP_SYS_NICE; otherwise it says so and runs normally); off: normal scheduling
+#   --processes three (default): plant, controller and trajectory each in its own process (logs
+#               DIR/logs/<node>.log); one: the three in one process on one executor (affine_nh_bringup
+#               `suite`, log DIR/logs/suite.log), same parameters, same recorder (its own process), same
+#               bag, summary and figures, same exit status (a failing node is named); simulated plant
+#               only. Real-time scheduling then gives the process priority 80 and pins nothing.
 #   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
 #               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
@@ -56,6 +62,7 @@ PLANT=sim
 MAVLINK_URL=""
 MODE_SET=0
 SCHEDULING=auto
+PROCESSES=three
 while [ $# -gt 0 ]; do
     case "$1" in
         --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; MODE_SET=1; shift 2 ;;
@@ -75,6 +82,8 @@ while [ $# -gt 0 ]; do
         --no-record) RECORD=0; shift ;;
         --scheduling) [ $# -ge 2 ] || die_usage "--scheduling needs auto or off"; SCHEDULING="$2"; shift 2 ;;
         --scheduling=*) SCHEDULING="${1#*=}"; shift ;;
+        --processes) [ $# -ge 2 ] || die_usage "--processes needs three or one"; PROCESSES="$2"; shift 2 ;;
+        --processes=*) PROCESSES="${1#*=}"; shift ;;
         -h|--help) usage; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
     esac
@@ -83,6 +92,8 @@ case "$MODE" in lockstep|realtime) ;; *) die_usage "--mode must be lockstep or r
 case "$PLANT" in sim|mavlink) ;; *) die_usage "--plant must be sim or mavlink, got '$PLANT'" ;; esac
 case "$SCHEDULING" in auto|off) ;; *) die_usage "--scheduling must be auto or off, got '$SCHEDULING'" ;; esac
 [ -n "$MAVLINK_URL" ] && [ "$PLANT" != mavlink ] && die_usage "--mavlink-url needs --plant mavlink"
+case "$PROCESSES" in three|one) ;; *) die_usage "--processes must be three or one, got '$PROCESSES'" ;; esac
+[ "$PROCESSES" = one ] && [ "$PLANT" = mavlink ] && die_usage "--processes one composes the simulated plant; --plant mavlink runs three processes"
 if [ "$PLANT" = mavlink ]; then  # a real vehicle has no simulated time
     [ "$MODE_SET" = 1 ] && [ "$MODE" = lockstep ] && die_usage "--plant mavlink runs in realtime (a vehicle cannot be stepped)"
     MODE=realtime
@@ -298,7 +309,12 @@ status_text() {  # status_text RC: "status 1", "status 137 (killed by SIGKILL)"
     echo "$text"
 }
 report_exit() {  # report_exit LABEL PID RC: which node ended, with what status, and its last log lines
-    echo "run_sim.sh: $1 (pid ${2:-?}) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    local who="$1" where=""
+    if [ "$1" = suite ]; then  # the composed process names the node that ended it (affine_nh_ros.executor.run_nodes)
+        who="$(grep -oE '^[a-z_]+: (ended the run|failed:|cannot start:)' "$LOG_DIR/suite.log" 2>/dev/null | tail -n 1 | cut -d: -f1)"
+        who="${who:-a node}"; where=", suite process"
+    fi
+    echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
 report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
@@ -371,6 +387,18 @@ sched_args() {  # sched_args NODE: the scheduling parameters of that node (none 
     [ "$CPUS" = "$LAST_CPU" ] && cpus=""     # one CPU: no pinning
     echo "-p realtime_priority:=$priority${cpus:+ -p cpu_affinity:=$cpus}"
 }
+start_suite() {  # --processes one: plant, controller and trajectory in one process (the plant waits for the recorder itself)
+    local sched=""
+    [ "$SCHED" = 1 ] && sched="-p realtime_priority:=80"
+    PLANT_LABEL=suite
+    # shellcheck disable=SC2086  # $sched: words without spaces inside them
+    start_node suite affine_nh_bringup suite --ros-args "${PARAMS[@]}" $sched \
+        -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" $([ "$RECORD" = 1 ] && echo "-p wait_for_recorder:=true") || return 1
+    PLANT_PID="${NODE_PIDS[-1]}"
+}
+if [ "$PROCESSES" = one ]; then
+    start_suite || exit 1
+else
 # shellcheck disable=SC2046  # sched_args prints words without spaces inside them
 start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
 # shellcheck disable=SC2046
@@ -429,6 +457,7 @@ else
     start_plant || exit 1
     PLANT_PID="${NODE_PIDS[-1]}"
 fi
+fi   # --processes three
 
 # Wait for the plant to finish the run (it exits 0 at run.duration); any other exit is a failure.
 shown=0
@@ -436,8 +465,13 @@ show_progress() {  # the plant's new progress lines
     local n
     n=$(wc -l <"$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null || echo 0)
     if [ "$n" -gt "$shown" ]; then
+        if [ "$PLANT_LABEL" = suite ]; then  # the plant's progress, every node's warnings, each named
+            sed -n "$((shown + 1)),${n}p" "$LOG_DIR/suite.log" | grep -E '\[([^]]*\.)?plant_node\]: .*(t = |run complete)|WARN|ERROR' \
+                | sed -E 's/^\[[A-Z]*\] \[[0-9.]*\] \[([^]]*\.)?([^].]*)\]: /  \2: /; s/^  ([a-z]+)_node: /  \1: /'
+        else
         sed -n "$((shown + 1)),${n}p" "$LOG_DIR/$PLANT_LABEL.log" | grep -E 't = |run complete|WARN|ERROR' \
             | sed "s/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  ${PLANT_LABEL%_node}: /"
+        fi
         shown=$n
     fi
 }

@@ -29,6 +29,9 @@ LAYERS: dict[str, frozenset[str]] = {
     "affine_nh_bag": frozenset({"affine_nh_core"}),                   # the bag library: no rclpy, no ROS
     "affine_nh_bag_nodes": frozenset({"affine_nh_bag", "affine_nh_ros", "affine_nh_core", "affine_nh_msgs", ROS}),
     "affine_nh_offline": frozenset({"affine_nh_bag", "affine_nh_core"}),   # the offline CLI, ROS-free
+    # the composed suite (one process): above sim and controller, which it puts on one executor
+    "affine_nh_bringup": frozenset({"affine_nh_sim", "affine_nh_controller", "affine_nh_ros", "affine_nh_core",
+                                    "affine_nh_msgs", ROS}),
     "affine_nh_msgs": frozenset({ROS}),                               # rosidl only, no Python of its own
 }
 #: package.xml dependencies allowed without an import: a package whose executables it starts, or

@@ -68,8 +68,8 @@ def header_stamp_ns(data: bytes) -> int | None:
 class RecorderNode(Node):
     """Subscribes, enqueues, and owns the writer thread that fills the bag."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, node_name: str = 'recorder', **kwargs: object) -> None:
+        super().__init__(node_name, **kwargs)   # kwargs: rclpy Node's (namespace, parameter_overrides, ...)
         default_name = 'rosbag2_' + datetime.now(timezone.utc).strftime('%Y_%m_%d-%H_%M_%S')
         self.output = _declare(self, 'output', default_name).value
         self.topic_list = list(_declare(self, 'topics', ['']).value or [])

@@ -42,8 +42,8 @@ def _declare(node: Node, name: str, default):
 class ReplayNode(Node):
     """Timed playback of a bag's topics."""
 
-    def __init__(self) -> None:
-        super().__init__('replay')
+    def __init__(self, node_name: str = 'replay', **kwargs: object) -> None:
+        super().__init__(node_name, **kwargs)   # kwargs: rclpy Node's (namespace, parameter_overrides, ...)
         self.bag_path = _declare(self, 'bag', '').value
         self.rate = float(_declare(self, 'rate', 1.0).value)
         topics = [t for t in (_declare(self, 'topics', ['']).value or []) if t]

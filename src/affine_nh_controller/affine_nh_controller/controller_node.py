@@ -57,8 +57,8 @@ class ControllerNode(Node):
     NODE_NAME = "controller_node"
     MAX_REFERENCES = 256      # lockstep: references held by stamp (trajectory_node sends 64 ahead)
 
-    def __init__(self):
-        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+    def __init__(self, node_name: str = NODE_NAME, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: object):
+        super().__init__(node_name, namespace=namespace, **kwargs)   # kwargs: rclpy Node's (parameter_overrides, ...)
         self.params = ConfigParameters(self, writable=GAIN_KEYS + OPTION_KEYS)
         config = self.params.config
         # default, meaning, range or choices of each: affine_nh_core/parameters.yaml

@@ -44,8 +44,8 @@ class TrajectoryNode(Node):
     PATH_MAX_POSES = 5000
     PATH_MAX_SAMPLES = 20 * GRID_BLOCK
 
-    def __init__(self):
-        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+    def __init__(self, node_name: str = NODE_NAME, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: object):
+        super().__init__(node_name, namespace=namespace, **kwargs)   # kwargs: rclpy Node's (parameter_overrides, ...)
         self.params = ConfigParameters(self)
         config = self.params.config
         # default, meaning, range or choices of each: affine_nh_core/parameters.yaml

@@ -4,7 +4,8 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import Callable
+import traceback
+from typing import Callable, Sequence
 
 import rclpy
 from affine_nh_core.errors import AffineNHError
@@ -18,14 +19,16 @@ from .parameters import StartupError
 
 
 class LeanExecutor(Executor):
-    """A single-threaded executor for one node with a fixed set of entities, doing per wait only what it must.
+    """A single-threaded executor for a fixed set of nodes and entities, doing per wait only what it must.
 
     rclpy's SingleThreadedExecutor rebuilds its entity lists, a context stack and a new wait set and
     runs each callback as a Task through a generator on every wait: measured here as about half of a
-    node's CPU per lock-step period. This one keeps the node's subscriptions, timers and services
-    in lists (rebuilt only when the node wakes the executor, i.e. an entity was created or
+    node's CPU per lock-step period. This one keeps the nodes' subscriptions, timers and services
+    in lists (rebuilt only when a node wakes the executor, i.e. an entity was created or
     destroyed), reuses one wait set, and calls the callbacks directly. Callbacks never overlap, as
-    with the SingleThreadedExecutor. Clients complete the future of call_async. Not handled:
+    with the SingleThreadedExecutor; several nodes (a composed process) share the one wait set. An
+    exception from a callback leaves with `failed_node` set to the node whose callback raised.
+    Clients complete the future of call_async. Not handled:
     coroutine callbacks, tasks and waitables (the QoS event handlers of publishers and
     subscriptions: an incompatible-QoS notice is not logged); the nodes of this suite use none.
     """
@@ -33,6 +36,7 @@ class LeanExecutor(Executor):
     def __init__(self, *, context=None):
         super().__init__(context=context)
         self._stale = True
+        self.failed_node: Node | None = None
 
     def wake(self) -> None:
         self._stale = True            # an entity was added or removed: rebuild before the next wait
@@ -40,18 +44,19 @@ class LeanExecutor(Executor):
 
     def _rebuild(self) -> None:
         self._stale = False
-        node = next(iter(self._nodes))
-        self._subs = list(node.subscriptions)
-        self._timers = list(node.timers)
-        self._services = list(node.services)
-        self._clients = list(node.clients)
+        nodes = list(self._nodes)
+        self._subs = [e for n in nodes for e in n.subscriptions]
+        self._timers = [e for n in nodes for e in n.timers]
+        self._services = [e for n in nodes for e in n.services]
+        self._clients = [e for n in nodes for e in n.clients]
+        self._owner = {id(e): n for n in nodes for e in (*n.subscriptions, *n.timers, *n.services, *n.clients)}
         self._guards = [self._guard, self._sigint_gc]
         self._wait_set = _rclpy.WaitSet(len(self._subs), len(self._guards), len(self._timers),
                                         len(self._clients), len(self._services), 0, self._context.handle)
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
-        if len(self._nodes) != 1:
-            raise RuntimeError("LeanExecutor runs exactly one node")
+        if not self._nodes:
+            raise RuntimeError("LeanExecutor has no node")
         if self._stale:
             self._rebuild()
         ws = self._wait_set
@@ -69,36 +74,44 @@ class LeanExecutor(Executor):
         ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
         if not self._context.ok():
             raise ExternalShutdownException()
-        for i, tmr in enumerate(self._timers):
-            if ws.is_ready("timer", i) and tmr.handle.is_timer_ready():
-                tmr.handle.call_timer()
-                tmr.callback()
-                if self._stale:
-                    return            # the callback created or destroyed an entity: the rest waits
-        for i, sub in enumerate(self._subs):
-            if ws.is_ready("subscription", i):
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                if taken is not None:
-                    sub.callback(taken[0])
-                if self._stale:
-                    return
-        for i, srv in enumerate(self._services):
-            if ws.is_ready("service", i):
-                request, header = srv.handle.service_take_request(srv.srv_type.Request)
-                if header is not None:
-                    srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-                if self._stale:
-                    return
-        for i, cli in enumerate(self._clients):
-            if ws.is_ready("client", i):
-                header, response = cli.handle.take_response(cli.srv_type.Response)
-                if header is not None:
-                    try:
-                        future = cli.get_pending_request(header.request_id.sequence_number)
-                    except KeyError:      # the request was cancelled
-                        continue
-                    future._set_executor(self)
-                    future.set_result(response)
+        current = None               # the entity whose callback runs (to name its node if it raises)
+        try:
+            for i, tmr in enumerate(self._timers):
+                if ws.is_ready("timer", i) and tmr.handle.is_timer_ready():
+                    tmr.handle.call_timer()
+                    current = tmr
+                    tmr.callback()
+                    if self._stale:
+                        return            # the callback created or destroyed an entity: the rest waits
+            for i, sub in enumerate(self._subs):
+                if ws.is_ready("subscription", i):
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is not None:
+                        current = sub
+                        sub.callback(taken[0])
+                    if self._stale:
+                        return
+            for i, srv in enumerate(self._services):
+                if ws.is_ready("service", i):
+                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                    if header is not None:
+                        current = srv
+                        srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+                    if self._stale:
+                        return
+            for i, cli in enumerate(self._clients):
+                if ws.is_ready("client", i):
+                    header, response = cli.handle.take_response(cli.srv_type.Response)
+                    if header is not None:
+                        try:
+                            future = cli.get_pending_request(header.request_id.sequence_number)
+                        except KeyError:      # the request was cancelled
+                            continue
+                        future._set_executor(self)
+                        future.set_result(response)
+        except BaseException:
+            self.failed_node = self._owner.get(id(current))
+            raise
 
     def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
         self.spin_once(timeout_sec if isinstance(timeout_sec, (int, float)) else None)
@@ -145,35 +158,62 @@ def run_node(node_class: Callable[[], Node], args=None) -> int:
     its readers to acknowledge what it published (flush_publishers) and its `exit_code` attribute
     is returned. SIGINT/SIGTERM end the spin and return 0.
     """
+    return run_nodes([node_class], args)
+
+
+def _name_of(factory: Callable[[], Node]) -> str:
+    factory = getattr(factory, "func", factory)          # a functools.partial(NodeClass, ...)
+    return getattr(factory, "NODE_NAME", getattr(factory, "__name__", "node"))
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
+    """run_node for several nodes in one process on one executor (composition, as ros2/examples' composed).
+
+    The nodes are built in order; the first whose `done` completes ends the run with its
+    `exit_code` (the plant: 0 at run.duration; the trajectory node's graph guard: 1), after every
+    node's publishers are flushed. With more than one node, an ending other than 0 and a callback
+    that raises are reported on stderr naming the node (`trajectory_node: ended the run with status 1`,
+    `plant_node: failed: ...`, exit 1); a node that cannot start says so as run_node does (exit 2).
+    """
     rclpy.init(args=args)
-    node = None
+    nodes: list[Node] = []
     exit_code = 0
+    composed = len(factories) > 1
+    factory = factories[0]
+    executor = None
     try:
-        node = node_class()
+        for factory in factories:
+            nodes.append(factory())
         executor = make_executor()
-        executor.add_node(node)
-        done = getattr(node, "done", None)
-        if done is not None:
-            executor.spin_until_future_complete(done)
-            if rclpy.ok():               # finished on its own, not stopped by a signal
+        for node in nodes:
+            executor.add_node(node)
+        finished = _spin_until_one_is_done(executor, nodes)
+        if finished is not None and rclpy.ok():   # finished on its own, not stopped by a signal
+            for node in nodes:
                 flush_publishers(node)
-        else:
-            executor.spin()
-        exit_code = int(getattr(node, "exit_code", 0))
+        exit_code = int(getattr(finished, "exit_code", 0))
+        if composed and exit_code != 0:
+            print(f"{finished.get_name()}: ended the run with status {exit_code}", file=sys.stderr, flush=True)
     except (StartupError, AffineNHError) as exc:
-        name = getattr(node_class, "NODE_NAME", getattr(node_class, "__name__", "node"))
-        message = f"{name}: cannot start: {exc}"
-        print(message, file=sys.stderr, flush=True)
+        print(f"{_name_of(factory)}: cannot start: {exc}", file=sys.stderr, flush=True)
         exit_code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        exit_code = int(getattr(node, "exit_code", 0)) if node is not None else 0
+        exit_code = _exit_code_of(nodes)
     except RCLError:
         if rclpy.ok():
             raise
         # SIGINT/SIGTERM shut the context down while the executor was building its wait set
-        exit_code = int(getattr(node, "exit_code", 0)) if node is not None else 0
+        exit_code = _exit_code_of(nodes)
+    except Exception as exc:   # noqa: BLE001 - a callback raised: one process, so name the node
+        if not composed:
+            raise
+        failed = getattr(executor, "failed_node", None)
+        traceback.print_exc()
+        print(f"{failed.get_name() if failed is not None else 'a node of the process'}: failed: "
+              f"{type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+        exit_code = 1
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - shutting down anyway
@@ -181,3 +221,25 @@ def run_node(node_class: Callable[[], Node], args=None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return exit_code
+
+
+def _spin_until_one_is_done(executor, nodes: Sequence[Node]) -> Node | None:
+    """Spin until a node's `done` future completes and return that node; spin forever if none has one."""
+    waiting = [(node, node.done) for node in nodes if getattr(node, "done", None) is not None]
+    if len(waiting) == 1 and len(nodes) == 1:
+        executor.spin_until_future_complete(waiting[0][1])
+        return waiting[0][0] if waiting[0][1].done() else None
+    if not waiting:
+        executor.spin()
+        return None
+    while rclpy.ok():
+        executor.spin_once()
+        for node, done in waiting:
+            if done.done():
+                return node
+    return None
+
+
+def _exit_code_of(nodes: Sequence[Node]) -> int:
+    """After a signal: a node that already set a non-zero exit code keeps it, else 0."""
+    return next((int(getattr(n, "exit_code", 0)) for n in nodes if getattr(n, "exit_code", 0)), 0)

@@ -59,12 +59,18 @@ NODE_PARAMETERS: dict[str, tuple[str, ...]] = {name: entry.nodes for name, entry
 NODE_PARAMETER_SECTIONS = ("mavlink", "vehicle")
 
 
+def node_role(node: Node) -> str:
+    """Which node of the suite this is (its class's NODE_NAME), whatever name it was constructed with."""
+    return getattr(node, "NODE_NAME", None) or node.get_name()
+
+
 def require_registered(node: Node, name: str) -> None:
     """A suite node's undotted parameter must be listed for it in NODE_PARAMETERS (a programming error otherwise)."""
-    if "." in name or node.get_name() not in _EVERY_NODE:
+    role = node_role(node)
+    if "." in name or role not in _EVERY_NODE:
         return      # configuration / mavlink.* / vehicle.* keys, or a node outside the suite
-    if node.get_name() not in NODE_PARAMETERS.get(name, ()):
-        raise StartupError(f"parameter {name}: not listed for {node.get_name()} in "
+    if role not in NODE_PARAMETERS.get(name, ()):
+        raise StartupError(f"parameter {name}: not listed for {role} in "
                            "affine_nh_ros.parameters.NODE_PARAMETERS (add it there)")
 
 
@@ -163,7 +169,7 @@ def _from_schema(node: Node, name: str, given: dict[str, Any]) -> dict[str, Any]
     """default, description, low, high, choices of a node parameter from parameters.yaml. What the caller
     gives as well must agree with it (a programming error otherwise, like a name missing there); a
     default that is another value's ({from: KEY}) is the caller's."""
-    entry, node_name = schema.node_entries()[name], node.get_name()
+    entry, node_name = schema.node_entries()[name], node_role(node)
     rng, default = entry.range, entry.default
     if isinstance(default, dict) and "from" in default:
         if given["default"] is None:

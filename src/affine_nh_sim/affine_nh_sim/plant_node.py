@@ -40,8 +40,8 @@ class PlantNode(Node):
     LATENCY_SAMPLES = 100_000
     MAX_CATCH_UP = 20        # realtime: at most this many plant periods integrated in one late tick
 
-    def __init__(self):
-        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+    def __init__(self, node_name: str = NODE_NAME, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: object):
+        super().__init__(node_name, namespace=namespace, **kwargs)   # kwargs: rclpy Node's (parameter_overrides, ...)
         self.params = ConfigParameters(self)
         config = self.params.config
         flat = config.to_flat_dict()

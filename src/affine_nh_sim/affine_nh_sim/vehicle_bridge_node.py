@@ -66,8 +66,8 @@ def _quaternion_from_euler(roll: float, pitch: float, yaw: float, out) -> None:
 class VehicleBridgeNode(Node):
     NODE_NAME = "vehicle_bridge"
 
-    def __init__(self):
-        super().__init__(self.NODE_NAME, namespace=DEFAULT_NAMESPACE)
+    def __init__(self, node_name: str = NODE_NAME, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: object):
+        super().__init__(node_name, namespace=namespace, **kwargs)   # kwargs: rclpy Node's (parameter_overrides, ...)
         self.params = ConfigParameters(self)
         config = self.params.config
         self.model = build_model(config)

@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>affine_nh_bringup</name>
+  <version>0.1.0</version>
+  <description>The suite composed: plant, controller and trajectory nodes in one process on one executor.</description>
+  <maintainer email="maintainers@example.com">affine_nh maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>affine_nh_ros</exec_depend>
+  <exec_depend>affine_nh_sim</exec_depend>
+  <exec_depend>affine_nh_controller</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
