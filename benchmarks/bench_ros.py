@@ -11,6 +11,8 @@
 2. lock-step at 1 kHz for --lockstep-duration s: simulated seconds per wall second, against the
    offline closed loop of affine_nh_core on the same configuration and the one-round-trip-per-period
    bound of the ping-pong baseline.
+Both runs are made twice, as three processes and as one (affine_nh_bringup `suite`: the same nodes
+on one executor, run_sim.sh --processes one), and the two are compared (one/three).
 The floor of the suite's own loop is measured too: the same ping-pong with both processes on the
 nodes' LeanExecutor doing no work, back to back (what a lock-step loop with no computation would
 reach) and one per period at 1 kHz (what a realtime loop with no computation would see).
@@ -270,6 +272,14 @@ def scheduling_permitted() -> str:
     return "" if probe.returncode == 0 else (probe.stderr.strip().splitlines() or ["failed"])[-1]
 
 
+def start_composed(mode: str, duration: float, log_dir: Path, realtime_scheduling: bool = False,
+                   controller_extra: list[str] = ()) -> Proc:
+    """The three nodes in one process (affine_nh_bringup suite); real-time: priority 80, nothing pinned."""
+    return Proc([executable("affine_nh_bringup", "suite"), "--ros-args", "-p", f"mode:={mode}",
+                 "-p", f"run.duration:={duration}", *controller_extra,
+                 *(["-p", "realtime_priority:=80"] if realtime_scheduling else [])], log_dir, f"{mode}_one_process")
+
+
 def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], realtime_scheduling: bool = False,
                 controller_extra: list[str] = ()):
     args = ["--ros-args", "-p", f"mode:={mode}", "-p", f"run.duration:={duration}", *extra]
@@ -280,20 +290,25 @@ def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], rea
 
 
 def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False,
-                 trigger: str | None = None):
+                 trigger: str | None = None, processes: str = "three"):
     from affine_nh_msgs.msg import ControllerStatus
     statuses: list[bytes] = []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     subs = [node.create_subscription(ControllerStatus, f"{NS}/controller_status", statuses.append, qos, raw=True)]
-    procs = start_suite("realtime", duration, log_dir, [], realtime_scheduling,
-                        ["-p", f"trigger:={trigger}"] if trigger else [])
+    trigger_args = ["-p", f"trigger:={trigger}"] if trigger else []
+    procs = [] if processes == "one" else start_suite("realtime", duration, log_dir, [], realtime_scheduling,
+                                                      trigger_args)
     try:
         deadline = time.monotonic() + 60
-        while node.count_publishers(f"{NS}/controller_status") < 1 and time.monotonic() < deadline:
+        while processes == "three" and node.count_publishers(f"{NS}/controller_status") < 1 \
+                and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
-                      "-p", f"run.duration:={duration}", *scheduling_args("plant_node", realtime_scheduling)],
-                     log_dir, "realtime_plant")
+        if processes == "one":   # plant, controller and trajectory: the plant's figures are in this log
+            plant = start_composed("realtime", duration, log_dir, realtime_scheduling, trigger_args)
+        else:
+            plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
+                          "-p", f"run.duration:={duration}", *scheduling_args("plant_node", realtime_scheduling)],
+                         log_dir, "realtime_plant")
         procs.append(plant)
         while plant.popen.poll() is None:
             require_alive(procs[:-1], "real-time run")
@@ -330,11 +345,14 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
     return periods, latency, len(ok), state_age, compute, scheduling
 
 
-def lockstep_run(duration: float, log_dir: Path) -> tuple[float, float]:
-    procs = start_suite("lockstep", duration, log_dir, [])
+def lockstep_run(duration: float, log_dir: Path, processes: str = "three") -> tuple[float, float]:
+    procs = [] if processes == "one" else start_suite("lockstep", duration, log_dir, [])
     try:
-        plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
-                      "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")
+        if processes == "one":
+            plant = start_composed("lockstep", duration, log_dir)
+        else:
+            plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
+                          "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")
         procs.append(plant)
         deadline = time.monotonic() + max(600.0, 60 * duration)
         while plant.popen.poll() is None and time.monotonic() < deadline:
@@ -357,6 +375,51 @@ def offline_speed(duration: float) -> float:
     start = time.perf_counter()
     run_closed_loop(config)
     return duration / (time.perf_counter() - start)
+
+
+def report_realtime(node: Node, executor, args, log_dir: Path, refused: str, base_periods: np.ndarray,
+                    rtt: np.ndarray, paced_rtt: np.ndarray, processes: str) -> tuple[float, float]:
+    """The real-time run as three processes or one, printed; (share of periods > 1.5 ms, latency p99 in s)."""
+    tag = "[realtime]" if processes == "three" else "[realtime, one process]"
+    periods, latency, ok, state_age, compute, scheduling = realtime_run(node, executor, args.duration, log_dir,
+                                                                        not refused, args.trigger, processes)
+    print(f"{tag} scheduling: {'; '.join(scheduling) if scheduling else 'normal'}"
+          + (f" (real-time scheduling not used: {refused})" if refused else ""), flush=True)
+    late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
+    base_late = float(np.mean(base_periods > 1.5e-3))
+    print(f"{tag} 1 kHz for {args.duration:g} s (trigger {args.trigger or 'timer'}): {len(periods)} control "
+          f"periods ({ok} OK), "
+          f"{100 * late:.3f}% longer than 1.5 ms (target < 0.1%; baseline timer {100 * base_late:.3f}%); "
+          f"period {stats_ms(periods)}", flush=True)
+    if latency is None:
+        print(f"{tag} state-to-command latency: not reported by plant_node (see its log)", flush=True)
+    else:
+        p50, p99, worst, n = latency
+        print(f"{tag} state-to-command latency at the plant ({n} commands): p50 {p50 * 1e3:.3f} ms, "
+              f"p99 {p99 * 1e3:.3f} ms, max {worst * 1e3:.3f} ms (target p99 < 1 ms); "
+              f"p50 = {p50 / np.percentile(rtt, 50):.2f}x, p99 = {p99 / np.percentile(rtt, 99):.2f}x the bare "
+              f"round trip's; the LeanExecutor round trip at 1 kHz with no work alone has p99 "
+              f"{np.percentile(paced_rtt, 99) * 1e3:.3f} ms", flush=True)
+    print(f"{tag} at the controller: state age {stats_ms(state_age)}; compute time "
+          f"p50 {np.percentile(compute, 50) * 1e6:.0f} us, p99 {np.percentile(compute, 99) * 1e6:.0f} us",
+          flush=True)
+    return late, (float("nan") if latency is None else latency[1])
+
+
+def report_lockstep(args, log_dir: Path, rtt: np.ndarray, lean_rtt: np.ndarray, processes: str) -> float:
+    """The lock-step run as three processes or one, printed; its simulated s per wall s."""
+    tag = "[lockstep]" if processes == "three" else "[lockstep, one process]"
+    simulated, wall = lockstep_run(args.lockstep_duration, log_dir, processes)
+    offline = offline_speed(args.lockstep_duration)
+    speed = simulated / wall
+    bound = 1e-3 / float(np.percentile(rtt, 50))
+    floor = 1e-3 / float(np.mean(lean_rtt))
+    print(f"{tag} 1 kHz, {simulated:g} s simulated in {wall:.2f} s wall: {speed:.2f} simulated s per "
+          f"wall s (target >= 2); offline closed loop {offline:.1f} simulated s per wall s "
+          f"(ROS/offline = {speed / offline:.3f}); one bare round trip per period would give {bound:.2f} "
+          f"(ROS/bound = {speed / bound:.2f}); one LeanExecutor round trip per period with no work (mean) "
+          f"{floor:.2f} (ROS/floor = {speed / floor:.2f})", flush=True)
+    return speed
 
 
 def main(argv=None) -> int:
@@ -405,39 +468,15 @@ def main(argv=None) -> int:
               flush=True)
 
         refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
-        periods, latency, ok, state_age, compute, scheduling = realtime_run(node, executor, args.duration, log_dir,
-                                                                            not refused, args.trigger)
-        print(f"[realtime] scheduling: {'; '.join(scheduling) if scheduling else 'normal'}"
-              + (f" (real-time scheduling not used: {refused})" if refused else ""), flush=True)
-        late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
-        base_late = float(np.mean(base_periods > 1.5e-3))
-        print(f"[realtime] 1 kHz for {args.duration:g} s (trigger {args.trigger or 'timer'}): {len(periods)} control "
-              f"periods ({ok} OK), "
-              f"{100 * late:.3f}% longer than 1.5 ms (target < 0.1%; baseline timer {100 * base_late:.3f}%); "
-              f"period {stats_ms(periods)}", flush=True)
-        if latency is None:
-            print("[realtime] state-to-command latency: not reported by plant_node (see its log)", flush=True)
-        else:
-            p50, p99, worst, n = latency
-            print(f"[realtime] state-to-command latency at the plant ({n} commands): p50 {p50 * 1e3:.3f} ms, "
-                  f"p99 {p99 * 1e3:.3f} ms, max {worst * 1e3:.3f} ms (target p99 < 1 ms); "
-                  f"p50 = {p50 / np.percentile(rtt, 50):.2f}x, p99 = {p99 / np.percentile(rtt, 99):.2f}x the bare "
-                  f"round trip's; the LeanExecutor round trip at 1 kHz with no work alone has p99 "
-                  f"{np.percentile(paced_rtt, 99) * 1e3:.3f} ms", flush=True)
-        print(f"[realtime] at the controller: state age {stats_ms(state_age)}; compute time "
-              f"p50 {np.percentile(compute, 50) * 1e6:.0f} us, p99 {np.percentile(compute, 99) * 1e6:.0f} us",
-              flush=True)
-
-        simulated, wall = lockstep_run(args.lockstep_duration, log_dir)
-        offline = offline_speed(args.lockstep_duration)
-        speed = simulated / wall
-        bound = 1e-3 / float(np.percentile(rtt, 50))
-        floor = 1e-3 / float(np.mean(lean_rtt))
-        print(f"[lockstep] 1 kHz, {simulated:g} s simulated in {wall:.2f} s wall: {speed:.2f} simulated s per "
-              f"wall s (target >= 2); offline closed loop {offline:.1f} simulated s per wall s "
-              f"(ROS/offline = {speed / offline:.3f}); one bare round trip per period would give {bound:.2f} "
-              f"(ROS/bound = {speed / bound:.2f}); one LeanExecutor round trip per period with no work (mean) "
-              f"{floor:.2f} (ROS/floor = {speed / floor:.2f})", flush=True)
+        realtime = {processes: report_realtime(node, executor, args, log_dir, refused, base_periods, rtt, paced_rtt,
+                                               processes) for processes in ("three", "one")}
+        lockstep = {processes: report_lockstep(args, log_dir, rtt, lean_rtt, processes)
+                    for processes in ("three", "one")}
+        (late3, p99_3), (late1, p99_1) = realtime["three"], realtime["one"]
+        print(f"[one vs three] lock-step: {lockstep['one']:.2f} against {lockstep['three']:.2f} simulated s per "
+              f"wall s (one/three = {lockstep['one'] / lockstep['three']:.2f}); realtime: periods > 1.5 ms "
+              f"{100 * late1:.3f}% against {100 * late3:.3f}%, latency p99 {p99_1 * 1e3:.3f} against "
+              f"{p99_3 * 1e3:.3f} ms (load average {os.getloadavg()[0]:.2f})", flush=True)
     finally:
         executor.shutdown()
         node.destroy_node()

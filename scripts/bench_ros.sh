@@ -6,7 +6,8 @@
 # Real time at 1 kHz for S s (default 60): share of control periods > 1.5 ms (target < 0.1%) and
 # p50/p99/max of the state-to-command latency (target p99 < 1 ms), against an empty rclpy timer and
 # a bare two-process round trip. Lock-step at 1 kHz (default 20 s): simulated s per wall s (target
-# >= 2), against the offline closed loop. A short smoke run: --duration 3 --lockstep-duration 2.
+# >= 2), against the offline closed loop. Both runs as three processes and as one (affine_nh_bringup
+# suite, run_sim.sh --processes one), compared in the same run. A short smoke run: --duration 3 --lockstep-duration 2.
 # --scheduling auto (default): the real-time run's nodes under SCHED_FIFO and pinned to CPUs when
 # permitted (it prints which); off: normal scheduling.
 # Holds ROS_DOMAIN_ID if set, else a free one in 1-49, like run_sim.sh (a domain another run holds: exit 2).

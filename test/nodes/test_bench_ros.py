@@ -30,3 +30,9 @@ def test_bench_ros_short_mode_prints_its_figures(ros_domain, tmp_path):
     assert re.search(r"\[baseline\] the same on the nodes. LeanExecutor, no work \(\d+ back to back\): p50 [0-9.]+ ms, "
                      r"p99 [0-9.]+ ms.*; one per period at 1 kHz \(\d+\): p50 [0-9.]+ ms, p99 [0-9.]+ ms", out), out
     assert "ROS/offline" in out and "ROS/bound" in out and "ROS/floor" in out
+    # the same runs as one process (affine_nh_bringup suite), compared in the same run
+    assert re.search(r"\[realtime, one process\] 1 kHz for 2 s \(trigger timer\): \d+ control periods", out), out
+    assert re.search(r"\[realtime, one process\] state-to-command latency at the plant \(\d+ commands\)", out), out
+    assert re.search(r"\[lockstep, one process\] 1 kHz, 1 s simulated in [0-9.]+ s wall", out), out
+    assert re.search(r"\[one vs three\] lock-step: [0-9.]+ against [0-9.]+ simulated s per wall s "
+                     r"\(one/three = [0-9.]+\)", out), out
