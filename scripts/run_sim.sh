@@ -4,7 +4,7 @@
 #
 #   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
 #                      [--set KEY=VALUE ...] [--no-record] [--plant sim|mavlink] [--mavlink-url URL]
-#                      [--scheduling auto|off] [--processes three|one]
+#                      [--scheduling auto|off] [--processes one|three]
 #
 #   --mode      lockstep (default): simulated time, every control period completes
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
@@ -27,11 +27,13 @@
 #               SCHED_FIFO (controller and plant priority 80, trajectory 70) with the controller
 #               pinned to the last CPU and the others to the rest, when permitted (root or
 #               CAP_SYS_NICE; otherwise it says so and runs normally); off: normal scheduling
-#   --processes three (default): plant, controller and trajectory each in its own process (logs
-#               DIR/logs/<node>.log); one: the three in one process on one executor (affine_nh_bringup
+#   --processes one: plant, controller and trajectory in one process on one executor (affine_nh_bringup
 #               `suite`, log DIR/logs/suite.log), same parameters, same recorder (its own process), same
 #               bag, summary and figures, same exit status (a failing node is named); simulated plant
-#               only. Real-time scheduling then gives the process priority 80 and pins nothing.
+#               only; real-time scheduling then gives the process priority 80 and pins nothing. three:
+#               each in its own process (logs DIR/logs/<node>.log). Default: one in lock-step (the same
+#               tau sequence, several times faster: docs/interfaces.md), three in realtime, with
+#               --plant mavlink and when AFFINE_NH_NODE_HOSTS places nodes (scripts/run_hosts.sh).
 #   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
 #               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
@@ -62,7 +64,7 @@ PLANT=sim
 MAVLINK_URL=""
 MODE_SET=0
 SCHEDULING=auto
-PROCESSES=three
+PROCESSES=
 while [ $# -gt 0 ]; do
     case "$1" in
         --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; MODE_SET=1; shift 2 ;;
@@ -92,11 +94,15 @@ case "$MODE" in lockstep|realtime) ;; *) die_usage "--mode must be lockstep or r
 case "$PLANT" in sim|mavlink) ;; *) die_usage "--plant must be sim or mavlink, got '$PLANT'" ;; esac
 case "$SCHEDULING" in auto|off) ;; *) die_usage "--scheduling must be auto or off, got '$SCHEDULING'" ;; esac
 [ -n "$MAVLINK_URL" ] && [ "$PLANT" != mavlink ] && die_usage "--mavlink-url needs --plant mavlink"
-case "$PROCESSES" in three|one) ;; *) die_usage "--processes must be three or one, got '$PROCESSES'" ;; esac
+case "$PROCESSES" in three|one|"") ;; *) die_usage "--processes must be one or three, got '$PROCESSES'" ;; esac
 [ "$PROCESSES" = one ] && [ "$PLANT" = mavlink ] && die_usage "--processes one composes the simulated plant; --plant mavlink runs three processes"
 if [ "$PLANT" = mavlink ]; then  # a real vehicle has no simulated time
     [ "$MODE_SET" = 1 ] && [ "$MODE" = lockstep ] && die_usage "--plant mavlink runs in realtime (a vehicle cannot be stepped)"
     MODE=realtime
+fi
+if [ -z "$PROCESSES" ]; then  # one process where it is faster and the same run (lock-step), else three
+    PROCESSES=three
+    [ "$MODE" = lockstep ] && [ "$PLANT" = sim ] && [ -z "${AFFINE_NH_NODE_HOSTS:-}" ] && PROCESSES=one
 fi
 if [ -n "$DURATION" ] && ! [[ "$DURATION" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]]; then
     die_usage "--duration must be a positive number of seconds, got '$DURATION'"
@@ -354,7 +360,7 @@ if [ "$PLANT" = mavlink ]; then  # defaults for a 50 Hz telemetry link (before -
 fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
-say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
+say "mode $MODE, processes $PROCESSES, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag_nodes recorder_node || exit 1
     place_on_host recorder_node || exit 1

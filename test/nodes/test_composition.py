@@ -154,8 +154,22 @@ def test_a_foreign_publisher_stops_the_composed_run_exit_1(tmp_path, monkeypatch
 
 def test_processes_is_checked_before_any_node_starts(tmp_path, monkeypatch):
     _default_environment(monkeypatch)
-    for args, text in ((("--processes", "two"), "--processes must be three or one, got 'two'"),
+    for args, text in ((("--processes", "two"), "--processes must be one or three, got 'two'"),
                        (("--processes", "one", "--plant", "mavlink"), "--processes one composes the simulated plant")):
         run = Run(tmp_path, *args, out=f"bad{len(args)}")
         assert run.wait(60) == 2, run.stdout + run.stderr
         assert text in run.stderr and "started" not in run.stdout, run.stderr
+
+
+def test_the_default_is_one_process_in_lockstep_and_three_in_realtime(tmp_path, monkeypatch):
+    """One process only where it is the same run and faster (lock-step, docs/interfaces.md)."""
+    import subprocess
+    from test_run_sim import RUN_SIM
+    _default_environment(monkeypatch)
+    res = subprocess.run([str(RUN_SIM), "--out", str(tmp_path / "lock"), "--duration", "0.5", "--no-record"],
+                         capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "processes one" in res.stdout and "started suite" in res.stdout and "started plant_node" not in res.stdout
+    assert "plant: run complete: 0.500 s simulated" in res.stdout, res.stdout
+    help_text = subprocess.run([str(RUN_SIM), "--help"], capture_output=True, text=True, timeout=30).stdout
+    assert "--processes one" in help_text and "three in realtime" in help_text, help_text

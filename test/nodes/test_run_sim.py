@@ -26,6 +26,7 @@ def start_run_sim(tmp_path: Path, ros_domain: int, *args: str) -> tuple[subproce
     marker = uuid.uuid4().hex
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), AFFINE_NH_TEST_MARKER=marker)
     log = tmp_path / "run_sim.out"
+    args = args if "--processes" in args else ("--processes", "three", *args)   # these tests: one node a process
     proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), *args], stdout=open(log, "wb"),
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
     return proc, marker, log

@@ -39,6 +39,7 @@ class Run:
             env["ROS_DOMAIN_ID"] = str(domain)
         self.out = tmp_path / out
         self.stdout_path, self.stderr_path = tmp_path / f"{out}.stdout", tmp_path / f"{out}.stderr"
+        args = args if "--processes" in args else ("--processes", "three", *args)   # one node a process
         self.proc = subprocess.Popen([str(RUN_SIM), "--out", str(self.out), *args], stdout=open(self.stdout_path, "wb"),
                                      stderr=open(self.stderr_path, "wb"), stdin=subprocess.DEVNULL, env=env,
                                      start_new_session=True)
@@ -226,7 +227,7 @@ def test_a_closed_stdout_stops_every_node(tmp_path, monkeypatch):
     so the script itself meets the closed pipe at its next own line (here: at the end of the run)."""
     _default_environment(monkeypatch)
     marker = uuid.uuid4().hex
-    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "2"],
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--processes", "three", "--duration", "2"],
                             stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"), stdin=subprocess.DEVNULL,
                             env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
     try:
@@ -252,7 +253,7 @@ def _run_sim_signalled(tmp_path, monkeypatch, wait_for: bytes, signals: list) ->
     line holds `wait_for`; return (exit code, stdout), with no node left (asserted)."""
     _default_environment(monkeypatch)
     marker = uuid.uuid4().hex
-    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "8"],
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--processes", "three", "--duration", "8"],
                             stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"), stdin=subprocess.DEVNULL,
                             env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
     out = []
