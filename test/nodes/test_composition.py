@@ -173,3 +173,38 @@ def test_the_default_is_one_process_in_lockstep_and_three_in_realtime(tmp_path, 
     assert "plant: run complete: 0.500 s simulated" in res.stdout, res.stdout
     help_text = subprocess.run([str(RUN_SIM), "--help"], capture_output=True, text=True, timeout=30).stdout
     assert "--processes one" in help_text and "three in realtime" in help_text, help_text
+
+
+def test_a_managed_node_composed_on_the_lean_executor_answers_its_lifecycle_services(context):
+    """What run_sim.sh needs to drive configure/activate in one process: a LifecycleNode's services are
+    served by the LeanExecutor that spins it with other nodes, under the node's own name."""
+    import time
+    from affine_nh_ros.executor import LeanExecutor
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from rclpy.lifecycle import LifecycleNode
+    from rclpy.node import Node
+    managed = LifecycleNode("managed_b", namespace="/affine_nh", context=context)
+    other = Node("other_b", namespace="/affine_nh", context=context)
+    executor = LeanExecutor(context=context)
+    try:
+        for node in (managed, other):
+            executor.add_node(node)
+        get_state = other.create_client(GetState, "/affine_nh/managed_b/get_state")
+        change = other.create_client(ChangeState, "/affine_nh/managed_b/change_state")
+
+        def call(client, request):
+            future = client.call_async(request)
+            deadline = time.monotonic() + 20
+            while not future.done() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.1)
+            assert future.done(), f"no answer from {client.srv_name}"
+            return future.result()
+
+        assert call(get_state, GetState.Request()).current_state.label == "unconfigured"
+        assert call(change, ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))).success
+        assert call(get_state, GetState.Request()).current_state.label == "inactive"
+    finally:
+        executor.shutdown()
+        other.destroy_node()
+        managed.destroy_node()
