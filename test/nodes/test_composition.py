@@ -208,3 +208,34 @@ def test_a_managed_node_composed_on_the_lean_executor_answers_its_lifecycle_serv
         executor.shutdown()
         other.destroy_node()
         managed.destroy_node()
+
+
+RAISING = '''
+import sys
+from rclpy.node import Node
+from affine_nh_ros.executor import run_nodes
+
+class Quiet(Node):
+    def __init__(self):
+        super().__init__("quiet_b")
+
+class Raising(Node):
+    def __init__(self):
+        super().__init__("raising_b")
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        raise RuntimeError("boom in a callback")
+
+sys.exit(run_nodes([Quiet, Raising]))
+'''
+
+
+def test_a_callback_that_raises_in_one_process_names_its_node_exit_1(tmp_path, ros_domain):
+    import subprocess
+    script = tmp_path / "raising.py"
+    script.write_text(RAISING)
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60,
+                         stdin=subprocess.DEVNULL)
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert res.stderr.strip().splitlines()[-1] == "raising_b: failed: RuntimeError: boom in a callback", res.stderr
