@@ -16,7 +16,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from test_run_sim_failures import PUBLISHER, Run, _default_environment, _kill_leftovers  # noqa: E402,F401
+from test_run_sim_failures import (PUBLISHER, Run, _assert_marked_mixed, _default_environment,  # noqa: E402,F401
+                                  _kill_leftovers)
 
 pytestmark = pytest.mark.ros
 
@@ -149,6 +150,7 @@ def test_a_foreign_publisher_stops_the_composed_run_exit_1(tmp_path, monkeypatch
     assert "foreign publisher on /affine_nh/state" in run.stderr and "is not part of this run" in run.stderr, run.stderr
     assert "trajectory_node: ended the run with status 1" in run.stderr, run.stderr
     assert not (run.out / "summary.json").exists()
+    _assert_marked_mixed(run, tmp_path, "foreign publisher on /affine_nh/state: node /")
     run.assert_nothing_left()
 
 
