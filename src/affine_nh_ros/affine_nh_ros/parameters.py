@@ -60,20 +60,26 @@ NODE_PARAMETERS: dict[str, tuple[str, ...]] = {name: entry.nodes for name, entry
 NODE_PARAMETER_SECTIONS = schema.NODE_SECTIONS
 
 
+def node_role(node: Node) -> str:
+    """Which node of the suite this is (its class's NODE_NAME), whatever name it was constructed with."""
+    return getattr(node, "NODE_NAME", None) or node.get_name()
+
+
 def require_registered(node: Node, name: str) -> None:
     """A suite node's undotted (or mavlink.*, vehicle.*) parameter must be listed for it in parameters.yaml
     (a programming error otherwise)."""
-    if node.get_name() not in _EVERY_NODE:
+    role = node_role(node)
+    if role not in _EVERY_NODE:
         return      # a node outside the suite
     section_entry = schema.node_section_entry(name)
     if section_entry is not None:
-        if node.get_name() not in section_entry.nodes:
-            raise StartupError(f"parameter {name}: not listed for {node.get_name()} in affine_nh_core/parameters.yaml")
+        if role not in section_entry.nodes:
+            raise StartupError(f"parameter {name}: not listed for {role} in affine_nh_core/parameters.yaml")
         return
     if "." in name:
         return      # a configuration key
-    if node.get_name() not in NODE_PARAMETERS.get(name, ()):
-        raise StartupError(f"parameter {name}: not listed for {node.get_name()} in "
+    if role not in NODE_PARAMETERS.get(name, ()):
+        raise StartupError(f"parameter {name}: not listed for {role} in "
                            "affine_nh_ros.parameters.NODE_PARAMETERS (add it there)")
 
 
@@ -196,7 +202,7 @@ def _from_schema(node: Node, name: str, given: dict[str, Any]) -> dict[str, Any]
     gives as well must agree with it (a programming error otherwise, like a name missing there); a
     default that is another value's ({from: KEY}), or a vehicle.* one (the vehicle_config file's), is the
     caller's."""
-    entry, node_name = _schema_entry(name), node.get_name()
+    entry, node_name = _schema_entry(name), node_role(node)
     rng, default = entry.range, entry.default
     if "." in name and given["default"] is not None:
         default = given["default"]
