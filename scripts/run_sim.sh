@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The paper's scenario through three ROS 2 processes: plant_node, trajectory_node, controller_node.
+# The paper's scenario through ROS 2 nodes: plant_node, trajectory_node, controller_node (three processes,
+# or one with --processes one).
 #
 #   scripts/run_sim.sh [--mode realtime|lockstep] [--duration S] [--config FILE] [--out DIR]
 #                      [--set KEY=VALUE ...] [--no-record] [--plant sim|mavlink] [--mavlink-url URL]
-#                      [--scheduling auto|off]
+#                      [--scheduling auto|off] [--processes one|three]
 #
 #   --mode      lockstep (default): simulated time, every control period completes
 #               plant -> controller -> plant before time advances (deterministic, as fast as the
@@ -26,6 +27,13 @@
 #               SCHED_FIFO (controller and plant priority 80, trajectory 70) with the controller
 #               pinned to the last CPU and the others to the rest, when permitted (root or
 #               CAP_SYS_NICE; otherwise it says so and runs normally); off: normal scheduling
+#   --processes one: plant, controller and trajectory in one process on one executor (affine_nh_bringup
+#               `suite`, log DIR/logs/suite.log), same parameters, same recorder (its own process), same
+#               bag, summary and figures, same exit status (a failing node is named); simulated plant
+#               only; real-time scheduling then gives the process priority 80 and pins nothing. three:
+#               each in its own process (logs DIR/logs/<node>.log). Default: one in lock-step (the same
+#               tau sequence, several times faster: docs/interfaces.md), three in realtime, with
+#               --plant mavlink and when AFFINE_NH_NODE_HOSTS places nodes (scripts/run_hosts.sh).
 #   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
 #               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
@@ -34,8 +42,8 @@
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
 # 1-49 (flock under /tmp/affine_nh_domains), and refuses a domain another run holds (exit 2); a node of
 # another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
-# node it started is stopped on exit, Ctrl-C or SIGTERM; if a node or the recorder dies the script
-# stops the others and exits 1 naming it.
+# node it started is stopped on exit, Ctrl-C or SIGTERM, and gets SIGTERM if the script itself is killed
+# (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it.
 # Exit status: 0 run complete, 1 a node failed, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
 # Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
@@ -56,6 +64,7 @@ PLANT=sim
 MAVLINK_URL=""
 MODE_SET=0
 SCHEDULING=auto
+PROCESSES=
 while [ $# -gt 0 ]; do
     case "$1" in
         --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; MODE_SET=1; shift 2 ;;
@@ -75,6 +84,8 @@ while [ $# -gt 0 ]; do
         --no-record) RECORD=0; shift ;;
         --scheduling) [ $# -ge 2 ] || die_usage "--scheduling needs auto or off"; SCHEDULING="$2"; shift 2 ;;
         --scheduling=*) SCHEDULING="${1#*=}"; shift ;;
+        --processes) [ $# -ge 2 ] || die_usage "--processes needs three or one"; PROCESSES="$2"; shift 2 ;;
+        --processes=*) PROCESSES="${1#*=}"; shift ;;
         -h|--help) usage; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
     esac
@@ -83,9 +94,15 @@ case "$MODE" in lockstep|realtime) ;; *) die_usage "--mode must be lockstep or r
 case "$PLANT" in sim|mavlink) ;; *) die_usage "--plant must be sim or mavlink, got '$PLANT'" ;; esac
 case "$SCHEDULING" in auto|off) ;; *) die_usage "--scheduling must be auto or off, got '$SCHEDULING'" ;; esac
 [ -n "$MAVLINK_URL" ] && [ "$PLANT" != mavlink ] && die_usage "--mavlink-url needs --plant mavlink"
+case "$PROCESSES" in three|one|"") ;; *) die_usage "--processes must be one or three, got '$PROCESSES'" ;; esac
+[ "$PROCESSES" = one ] && [ "$PLANT" = mavlink ] && die_usage "--processes one composes the simulated plant; --plant mavlink runs three processes"
 if [ "$PLANT" = mavlink ]; then  # a real vehicle has no simulated time
     [ "$MODE_SET" = 1 ] && [ "$MODE" = lockstep ] && die_usage "--plant mavlink runs in realtime (a vehicle cannot be stepped)"
     MODE=realtime
+fi
+if [ -z "$PROCESSES" ]; then  # one process where it is faster and the same run (lock-step), else three
+    PROCESSES=three
+    [ "$MODE" = lockstep ] && [ "$PLANT" = sim ] && [ -z "${AFFINE_NH_NODE_HOSTS:-}" ] && PROCESSES=one
 fi
 if [ -n "$DURATION" ] && ! [[ "$DURATION" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]]; then
     die_usage "--duration must be a positive number of seconds, got '$DURATION'"
@@ -133,8 +150,8 @@ if ! env_ok; then
 fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
 # parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,
-# undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS; mavlink.* and
-# vehicle.* are the vehicle bridge's, checked by it at start-up.
+# undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS, mavlink.* and vehicle.*
+# against parameters.yaml's sections (the vehicle bridge's; it checks their values at start-up).
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
@@ -185,6 +202,9 @@ export ROS_LOG_DIR="$LOG_DIR/ros"   # rcl's own per-process log files
 exec {ERR}>&2 2>/dev/null
 # ---- starting and stopping nodes --------------------------------------------------------------
 NODE_PIDS=()      # one process group per node (setsid), group id = pid
+# Each node gets SIGTERM when this script dies, even by SIGKILL (PR_SET_PDEATHSIG, util-linux setpriv): the
+# nodes stop cleanly, the recorder finalises the bag, and the domain lock goes with the last of them.
+DIE_WITH_RUN=(); setpriv --pdeathsig TERM true 2>/dev/null && DIE_WITH_RUN=(setpriv --pdeathsig TERM)
 NODE_LABELS=()
 STOPPING=0
 TICKER=""
@@ -216,7 +236,7 @@ start_node() {  # start_node LABEL PACKAGE EXECUTABLE [ARG ...]: own process gro
     shift 3
     node_command "$pkg" "$exe" || return 1
     place_on_host "$exe" || return 1
-    setsid "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" "$@" >"$LOG_DIR/$label.log" 2>&1 </dev/null &
     NODE_PIDS+=("$!")
     NODE_LABELS+=("$label")
     say "started $label (pid $!): ${CMD[*]} $*"
@@ -298,7 +318,12 @@ status_text() {  # status_text RC: "status 1", "status 137 (killed by SIGKILL)"
     echo "$text"
 }
 report_exit() {  # report_exit LABEL PID RC: which node ended, with what status, and its last log lines
-    echo "run_sim.sh: $1 (pid ${2:-?}) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    local who="$1" where=""
+    if [ "$1" = suite ]; then  # the composed process names the node that ended it (affine_nh_ros.executor.run_nodes)
+        who="$(grep -oE '^[a-z_]+: (ended the run|failed:|cannot start:)' "$LOG_DIR/suite.log" 2>/dev/null | tail -n 1 | cut -d: -f1)"
+        who="${who:-a node}"; where=", suite process"
+    fi
+    echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
 report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
@@ -307,6 +332,15 @@ report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before t
          "scripts/bag.sh repair $OUT/bag   (log: $LOG_DIR/recorder_node.log)" >&"$ERR"
     tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"
     RECORDER_PID=""
+}
+mark_mixed_bag() {  # the graph guard stopped the run: say so in the bag (bag.sh info shows it, analyze.sh refuses it)
+    local reason
+    [ "$RECORD" = 1 ] && [ -f "$OUT/bag/metadata.yaml" ] || return 0
+    reason="$(grep -m1 -hoE 'foreign (publisher|subscription) on .*' "$LOG_DIR/trajectory_node.log" "$LOG_DIR/suite.log" 2>/dev/null)"
+    [ -n "$reason" ] || return 0
+    python -c 'import sys; from affine_nh_bag.bagfile import mark_mixed; mark_mixed(sys.argv[1], sys.argv[2])' \
+        "$OUT/bag" "${reason%%. Another run*}" 2>&"$ERR" \
+        && say "the bag $OUT/bag is marked as mixed data (scripts/bag.sh info shows why; scripts/analyze.sh refuses it)"
 }
 fail_if_a_node_died() {  # while waiting before the run: a node that already ended fails the run at once
     local i rc
@@ -323,6 +357,7 @@ fail_if_a_node_died() {  # while waiting before the run: a node that already end
         report_exit "${NODE_LABELS[$i]}" "${NODE_PIDS[$i]}" "$rc"
         stop_nodes
         stop_recorder
+        mark_mixed_bag
         say "failed before the run started; the other nodes were stopped; logs in $LOG_DIR"
         [ "$rc" = 2 ] && exit 2     # the node refused a parameter (run_node: "cannot start"): bad input
         exit 1
@@ -338,11 +373,11 @@ if [ "$PLANT" = mavlink ]; then  # defaults for a 50 Hz telemetry link (before -
 fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
-say "mode $MODE, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
+say "mode $MODE, processes $PROCESSES, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT"
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag_nodes recorder_node || exit 1
     place_on_host recorder_node || exit 1
-    setsid "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
     for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break
@@ -371,6 +406,18 @@ sched_args() {  # sched_args NODE: the scheduling parameters of that node (none 
     [ "$CPUS" = "$LAST_CPU" ] && cpus=""     # one CPU: no pinning
     echo "-p realtime_priority:=$priority${cpus:+ -p cpu_affinity:=$cpus}"
 }
+start_suite() {  # --processes one: plant, controller and trajectory in one process (the plant waits for the recorder itself)
+    local sched=""
+    [ "$SCHED" = 1 ] && sched="-p realtime_priority:=80"
+    PLANT_LABEL=suite
+    # shellcheck disable=SC2086  # $sched: words without spaces inside them
+    start_node suite affine_nh_bringup suite --ros-args "${PARAMS[@]}" $sched \
+        -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" $([ "$RECORD" = 1 ] && echo "-p wait_for_recorder:=true") || return 1
+    PLANT_PID="${NODE_PIDS[-1]}"
+}
+if [ "$PROCESSES" = one ]; then
+    start_suite || exit 1
+else
 # shellcheck disable=SC2046  # sched_args prints words without spaces inside them
 start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
 # shellcheck disable=SC2046
@@ -409,12 +456,14 @@ for p in ports:
     start_node vehicle_bridge affine_nh_sim vehicle_bridge --ros-args "${PARAMS[@]}" \
         -p "mavlink.url:=$url" -p stop_at_duration:=true || return 1
     PLANT_PID="${NODE_PIDS[-1]}"
-    for i in $(seq 1 300); do grep -q "MAVLink connection opened" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
+    # until the URL is open, or cannot be opened now (the bridge retries; the wait loop shows its warnings)
+    for i in $(seq 1 300); do grep -qE "MAVLink connection opened|retrying every" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
         group_alive "$PLANT_PID" || break; sleep 0.1; done
+    group_alive "$PLANT_PID" || return 0   # it refused its parameters: the wait below reports it (exit 2)
     if [ -n "$emulator_url" ]; then
         sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
         # the controller computes once per new state (trigger:=state), whatever the telemetry phase
-        setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
+        setsid "${DIE_WITH_RUN[@]}" bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
             --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
         NODE_PIDS+=("$!")
         NODE_LABELS+=(vehicle_emulator)
@@ -429,6 +478,7 @@ else
     start_plant || exit 1
     PLANT_PID="${NODE_PIDS[-1]}"
 fi
+fi   # --processes three
 
 # Wait for the plant to finish the run (it exits 0 at run.duration); any other exit is a failure.
 shown=0
@@ -436,8 +486,13 @@ show_progress() {  # the plant's new progress lines
     local n
     n=$(wc -l <"$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null || echo 0)
     if [ "$n" -gt "$shown" ]; then
+        if [ "$PLANT_LABEL" = suite ]; then  # the plant's progress, every node's warnings, each named
+            sed -n "$((shown + 1)),${n}p" "$LOG_DIR/suite.log" | grep -E '\[([^]]*\.)?plant_node\]: .*(t = |run complete)|WARN|ERROR' \
+                | sed -E 's/^\[[A-Z]*\] \[[0-9.]*\] \[([^]]*\.)?([^].]*)\]: /  \2: /; s/^  ([a-z]+)_node: /  \1: /'
+        else
         sed -n "$((shown + 1)),${n}p" "$LOG_DIR/$PLANT_LABEL.log" | grep -E 't = |run complete|WARN|ERROR' \
             | sed "s/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  ${PLANT_LABEL%_node}: /"
+        fi
         shown=$n
     fi
 }
@@ -472,6 +527,7 @@ if [ "$RESULT" = recorder ]; then
     exit 1
 fi
 if [ "$RESULT" != ok ]; then
+    mark_mixed_bag
     say "failed; the other nodes were stopped; logs in $LOG_DIR"
     [ "$RECORD" = 1 ] && say "bag of the run so far: $OUT/bag"
     [ "$RESULT" = refused ] && exit 2

@@ -39,6 +39,7 @@ class Run:
             env["ROS_DOMAIN_ID"] = str(domain)
         self.out = tmp_path / out
         self.stdout_path, self.stderr_path = tmp_path / f"{out}.stdout", tmp_path / f"{out}.stderr"
+        args = args if "--processes" in args else ("--processes", "three", *args)   # one node a process
         self.proc = subprocess.Popen([str(RUN_SIM), "--out", str(self.out), *args], stdout=open(self.stdout_path, "wb"),
                                      stderr=open(self.stderr_path, "wb"), stdin=subprocess.DEVNULL, env=env,
                                      start_new_session=True)
@@ -160,6 +161,44 @@ def test_a_foreign_publisher_stops_the_run(tmp_path, ros_domain):
     assert "run complete" not in run.stdout.replace("plant: run complete", ""), run.stdout
     assert not (run.out / "summary.json").exists()
     run.assert_nothing_left()
+    _assert_marked_mixed(run, tmp_path, "foreign publisher on /affine_nh/state: node /")
+
+
+def _assert_marked_mixed(run: Run, tmp_path: Path, reason: str) -> None:
+    """The bag left behind says why the run was stopped (bag.sh info), and analyze.sh refuses it (exit 2)."""
+    bag = run.out / "bag"
+    assert f"the bag {bag} is marked as mixed data" in run.stdout, run.stdout
+    info = subprocess.run([str(REPO / "scripts" / "bag.sh"), "info", str(bag)], capture_output=True, text=True,
+                          timeout=120)
+    assert info.returncode == 0, info.stderr
+    assert f"MIXED:        the run was stopped for mixed data ({reason}" in info.stdout, info.stdout
+    analysis = tmp_path / "analysis"
+    res = subprocess.run([str(REPO / "scripts" / "analyze.sh"), str(bag), "--out", str(analysis)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert f"analyze.sh: error: {bag}: the run was stopped for mixed data ({reason}" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and not (analysis / "summary.json").exists(), res.stderr
+
+
+def test_a_stray_suite_node_started_by_hand_stops_the_run(tmp_path, ros_domain):
+    """issue 10 G: a controller_node started by hand holds no domain lock; a run on its domain is stopped by
+    the graph guard (exit 1), which names the node and says what to do; the bag is marked as mixed."""
+    stray = RosProcess.ros_run("affine_nh_controller", "controller_node", domain_id=ros_domain,
+                               log_path=tmp_path / "stray.log")
+    try:
+        stray.wait_for_output("adaptive controller on", timeout=60)
+        run = Run(tmp_path, "--duration", "3", domain=ros_domain)
+        rc = run.wait(180)
+        assert stray.running, stray.output()         # the run stopped only its own nodes
+    finally:
+        stray.stop()
+    assert rc == 1, run.stdout + run.stderr
+    named = "a second node named /affine_nh/controller_node (another run's, one started by hand"
+    assert "trajectory_node (pid" in run.stderr and named in run.stderr, run.stderr
+    assert "pgrep -af controller_node" in run.stderr and "run on a free domain (unset ROS_DOMAIN_ID)" in run.stderr
+    assert "run complete" not in run.stdout and not (run.out / "summary.json").exists(), run.stdout
+    run.assert_nothing_left()
+    _assert_marked_mixed(run, tmp_path, "foreign ")
 
 
 # ---- item 3: a dead recorder --------------------------------------------------------------------
@@ -176,6 +215,32 @@ def test_a_dead_recorder_stops_the_run(tmp_path, monkeypatch):
     assert f"scripts/bag.sh repair {bag}" in run.stderr, run.stderr
     assert "run complete" not in run.stdout and "plant: t = 50" not in run.stdout, run.stdout   # stopped at once
     run.assert_nothing_left()
+
+
+# ---- the kill trial: run_sim.sh itself hung up on or killed ------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL])
+def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, sig):
+    """SIGHUP (a closed terminal) stops the run (exit 129); SIGKILL cannot be trapped, so each node gets SIGTERM
+    when the script dies (PR_SET_PDEATHSIG): nothing is left, the bag is finalised and the domain is free."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--mode", "realtime", "--duration", "60")
+    run.wait_for("plant: t = 1.000 s")
+    domain = run.stdout.split("ROS_DOMAIN_ID=", 1)[1].split(",", 1)[0]
+    os.kill(run.proc.pid, sig)
+    rc = run.proc.wait(timeout=120)
+    assert rc == (129 if sig == signal.SIGHUP else -signal.SIGKILL), run.stdout + run.stderr
+    wait_until(lambda: not marked_processes(run.marker), 60, "the nodes to stop", run.stdout_path)
+    run.assert_nothing_left()
+    recorder_log = (run.out / "logs" / "recorder_node.log").read_text()
+    assert "bag finalised" in recorder_log, recorder_log
+    info = subprocess.run([str(REPO / "scripts" / "bag.sh"), "info", str(run.out / "bag")], capture_output=True,
+                          text=True, timeout=120)
+    assert info.returncode == 0, info.stderr
+    if sig == signal.SIGKILL:   # the lock went with the nodes: a run on that domain starts
+        monkeypatch.setenv("ROS_DOMAIN_ID", domain)
+        after = Run(tmp_path, "--duration", "1", "--no-record", domain=int(domain), out="after")
+        assert after.wait(180) == 0, after.stdout + after.stderr
+        after.assert_nothing_left()
 
 
 # ---- item 5: --set keys no node declares ----------------------------------------------------------
@@ -226,7 +291,7 @@ def test_a_closed_stdout_stops_every_node(tmp_path, monkeypatch):
     so the script itself meets the closed pipe at its next own line (here: at the end of the run)."""
     _default_environment(monkeypatch)
     marker = uuid.uuid4().hex
-    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "2"],
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--processes", "three", "--duration", "2"],
                             stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"), stdin=subprocess.DEVNULL,
                             env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
     try:
@@ -252,7 +317,7 @@ def _run_sim_signalled(tmp_path, monkeypatch, wait_for: bytes, signals: list) ->
     line holds `wait_for`; return (exit code, stdout), with no node left (asserted)."""
     _default_environment(monkeypatch)
     marker = uuid.uuid4().hex
-    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "8"],
+    proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--processes", "three", "--duration", "8"],
                             stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"), stdin=subprocess.DEVNULL,
                             env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
     out = []

@@ -55,16 +55,31 @@ _EVERY_NODE = (_PLANT, _CONTROLLER, _TRAJECTORY, _BRIDGE)
 #: `replay.sh --controller --set` are checked against; declare_node_parameter refuses a name (or a
 #: node) missing here, so it cannot fall behind the nodes.
 NODE_PARAMETERS: dict[str, tuple[str, ...]] = {name: entry.nodes for name, entry in schema.node_entries().items()}
-#: dotted node parameters (the vehicle bridge's), checked by that node at start-up
-NODE_PARAMETER_SECTIONS = ("mavlink", "vehicle")
+#: dotted node parameters (the vehicle bridge's mavlink.* and vehicle.*, parameters.yaml's sections of
+#: those names): their keys are checked like the undotted ones, their values by that node at start-up
+NODE_PARAMETER_SECTIONS = schema.NODE_SECTIONS
+
+
+def node_role(node: Node) -> str:
+    """Which node of the suite this is (its class's NODE_NAME), whatever name it was constructed with."""
+    return getattr(node, "NODE_NAME", None) or node.get_name()
 
 
 def require_registered(node: Node, name: str) -> None:
-    """A suite node's undotted parameter must be listed for it in NODE_PARAMETERS (a programming error otherwise)."""
-    if "." in name or node.get_name() not in _EVERY_NODE:
-        return      # configuration / mavlink.* / vehicle.* keys, or a node outside the suite
-    if node.get_name() not in NODE_PARAMETERS.get(name, ()):
-        raise StartupError(f"parameter {name}: not listed for {node.get_name()} in "
+    """A suite node's undotted (or mavlink.*, vehicle.*) parameter must be listed for it in parameters.yaml
+    (a programming error otherwise)."""
+    role = node_role(node)
+    if role not in _EVERY_NODE:
+        return      # a node outside the suite
+    section_entry = schema.node_section_entry(name)
+    if section_entry is not None:
+        if role not in section_entry.nodes:
+            raise StartupError(f"parameter {name}: not listed for {role} in affine_nh_core/parameters.yaml")
+        return
+    if "." in name:
+        return      # a configuration key
+    if role not in NODE_PARAMETERS.get(name, ()):
+        raise StartupError(f"parameter {name}: not listed for {role} in "
                            "affine_nh_ros.parameters.NODE_PARAMETERS (add it there)")
 
 
@@ -78,6 +93,8 @@ def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | N
     nodes = tuple(nodes)
     own = sorted(name for name, declared in NODE_PARAMETERS.items() if set(declared) & set(nodes))
     head, _, leaf = key.rpartition(".")
+    if head.split(".", 1)[0] in NODE_PARAMETER_SECTIONS:
+        return _check_section_key(key, nodes)
     if head:
         if head.split(".", 1)[0] in SECTIONS and leaf in own and key not in schema.config_entries():
             return (f"{key} is not a configuration key; {leaf} is a parameter of "
@@ -96,6 +113,22 @@ def check_parameter_key(key: str, nodes: Iterable[str] = _EVERY_NODE) -> str | N
     hint = (f"did you mean {' or '.join(nearest)}?" if nearest else f"node parameters: {', '.join(own)}")
     return (f"no node of the run ({', '.join(nodes)}) has a parameter '{key}'; {hint} "
             "(configuration keys are section.key, e.g. controller.ks)")
+
+
+def _check_section_key(key: str, nodes: tuple[str, ...]) -> str | None:
+    """check_parameter_key for a mavlink.* or vehicle.* key: declared in parameters.yaml for a node of the run."""
+    section = key.split(".", 1)[0]
+    entry = schema.node_section_entry(key)
+    if entry is None:
+        leaves = [name.split(".", 1)[1] for name in schema.section_entries(section)]
+        close = difflib.get_close_matches(key.split(".", 1)[1], leaves, n=3, cutoff=0.6)
+        hint = (f"did you mean {' or '.join(f'{section}.{leaf}' for leaf in close)}?" if close
+                else f"{section} parameters: {', '.join(leaves)}")
+        return f"no node has a parameter '{key}'; {hint}"
+    if not set(entry.nodes) & set(nodes):
+        return (f"no node of the run ({', '.join(nodes)}) has a parameter '{key}'; it is a parameter of "
+                f"{', '.join(entry.nodes)}")
+    return None
 
 
 def default_config_path() -> str | None:
@@ -159,13 +192,21 @@ def _ros_value(value: Any) -> Any:
     return value
 
 
+def _schema_entry(name: str) -> schema.Entry | None:
+    """The parameters.yaml entry of a node parameter (undotted, or mavlink.*, vehicle.*), else None."""
+    return schema.node_entries().get(name) or schema.node_section_entry(name)
+
+
 def _from_schema(node: Node, name: str, given: dict[str, Any]) -> dict[str, Any]:
     """default, description, low, high, choices of a node parameter from parameters.yaml. What the caller
     gives as well must agree with it (a programming error otherwise, like a name missing there); a
-    default that is another value's ({from: KEY}) is the caller's."""
-    entry, node_name = schema.node_entries()[name], node.get_name()
+    default that is another value's ({from: KEY}), or a vehicle.* one (the vehicle_config file's), is the
+    caller's."""
+    entry, node_name = _schema_entry(name), node_role(node)
     rng, default = entry.range, entry.default
-    if isinstance(default, dict) and "from" in default:
+    if "." in name and given["default"] is not None:
+        default = given["default"]
+    elif isinstance(default, dict) and "from" in default:
         if given["default"] is None:
             raise StartupError(f"parameter {name}: its default is {default['from']}'s value: pass it")
         default = given["default"]
@@ -187,9 +228,9 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     """Declare a node-specific parameter with a descriptor, check its range or choices, return its value.
 
     A parameter of parameters.yaml's `node` section takes its default (unless it is another value's),
-    description, range and choices from there; the others (mavlink.*, vehicle.*) give them here."""
+    description, range and choices from there (mavlink.* and vehicle.* too); others give them here."""
     require_registered(node, name)
-    if name in schema.node_entries():
+    if _schema_entry(name) is not None:
         spec = _from_schema(node, name, {"default": default, "description": description, "low": low, "high": high,
                                          "choices": None if choices is None else tuple(choices)})
         default, description, low, high, choices = (spec[k] for k in ("default", "description", "low", "high",
@@ -205,7 +246,7 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     try:
         value = node.declare_parameter(name, default, descriptor).value
     except (InvalidParameterTypeException, InvalidParameterValueException, TypeError) as exc:
-        raise StartupError(f"parameter {name}: {exc}") from exc
+        raise StartupError(_rejected(node, name, exc)) from exc
     value = coerce_like(default, value, name)
     if isinstance(default, float):
         if not isinstance(value, float) or not math.isfinite(value):
@@ -216,6 +257,19 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     if choices is not None and value not in tuple(choices):
         raise StartupError(f"parameter {name}: must be one of {', '.join(choices)}, got {value!r}")
     return value
+
+
+def _rejected(node: Node, name: str, exc: Exception) -> str:
+    """Why a mavlink.*/vehicle.* override was refused, in the schema's words (rclpy's range check only
+    says 'out of range'); rclpy's message for any other parameter."""
+    entry = schema.node_section_entry(name)
+    override = getattr(node, "_parameter_overrides", {}).get(name)
+    if entry is not None and override is not None:
+        try:
+            entry.check_value(override.value, finite=True)
+        except ConfigError as reason:
+            return f"parameter {reason}"
+    return f"parameter {name}: {exc}"
 
 
 class ConfigParameters:
