@@ -31,7 +31,7 @@ for _package in ("affine_nh_core", "affine_nh_offline"):
     except ImportError:
         sys.path.insert(0, str(REPO_ROOT / "src" / _package))
 
-from helpers import RosProcess, acquire_domain  # noqa: E402
+from helpers import MANAGED_EXECUTABLES, RosProcess, acquire_domain, lifecycle_process, lifecycle_target  # noqa: E402
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_PYTHON_CHECK_FIELDS", "1")  # as scripts/env.sh: message setters check types
@@ -64,6 +64,8 @@ def pytest_runtest_makereport(item: pytest.Item, call):
 def ros_process(request: pytest.FixtureRequest, ros_domain: int, tmp_path: Path):
     """Factory: `ros_process("pkg", "exe", *args)` or `ros_process.python(script, *args)`.
 
+    A managed node (controller_node, vehicle_bridge) is driven to active by a lifecycle process
+    started beside it (as scripts/run_sim.sh does), unless `activate=False`.
     Every process runs in the test's `ros_domain`, logs to tmp_path/<name>.log, and is stopped
     (SIGINT, SIGTERM, SIGKILL) at teardown; on failure their output is printed with the report.
     """
@@ -77,10 +79,14 @@ def ros_process(request: pytest.FixtureRequest, ros_domain: int, tmp_path: Path)
             path = tmp_path / f"{name}.{i}.log"
         return path
 
-    def run(package: str, executable: str, *args: str, env=None) -> RosProcess:
+    def run(package: str, executable: str, *args: str, env=None, activate: bool = True) -> RosProcess:
         proc = RosProcess.ros_run(package, executable, *args, domain_id=ros_domain, env=env,
                                   log_path=_log_path(executable))
         started.append(proc)
+        if activate and executable in MANAGED_EXECUTABLES:   # a managed node: configure, then activate it
+            target = lifecycle_target(executable, args)
+            started.append(lifecycle_process(target, "configure", "activate", domain_id=ros_domain, env=env,
+                                             log_path=_log_path(f"lifecycle_{executable}")))
         return proc
 
     def python(script, *args: str, env=None) -> RosProcess:

@@ -230,6 +230,31 @@ class RosProcess:
         self.stop()
 
 
+#: the suite's managed (lifecycle) nodes: started by hand, a test drives them (configure, activate)
+MANAGED_EXECUTABLES = ("controller_node", "vehicle_bridge")
+
+
+def lifecycle_target(executable: str, args: Sequence[str]) -> str:
+    """/NS/NAME of a managed node started with `args` (the remappings __ns:= and __node:= honoured)."""
+    namespace, name = "/affine_nh", executable
+    for arg in args:
+        if arg.startswith("__ns:="):
+            namespace = arg.split(":=", 1)[1]
+        elif arg.startswith(("__node:=", "__name:=")):
+            name = arg.split(":=", 1)[1]
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+def lifecycle_process(target: str, *commands: str, domain_id: int | None, timeout: float = 60.0,
+                      **kwargs) -> RosProcess:
+    """`python -m affine_nh_ros.lifecycle TARGET COMMAND...` as a process (what run_sim.sh runs): it waits
+    for the node, prints one line (`controller_node: configure -> inactive, activate -> active`), exits
+    0, or 1 naming the refused transition."""
+    kwargs.setdefault("name", f"lifecycle_{target.rsplit('/', 1)[-1]}")
+    return RosProcess([sys.executable, "-m", "affine_nh_ros.lifecycle", "--timeout", f"{timeout:g}", target,
+                       *commands], domain_id=domain_id, **kwargs)
+
+
 def stop_all(processes: Iterable[RosProcess]) -> None:
     """Stop processes in reverse start order, ignoring any that have already exited."""
     for proc in reversed(list(processes)):

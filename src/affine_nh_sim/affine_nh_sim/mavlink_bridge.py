@@ -107,6 +107,7 @@ class BridgeCounters:
     telemetry_samples: int = 0
     commands_sent: int = 0
     arm_requests: int = 0
+    disarm_requests: int = 0
     last_problem: str = ""
 
 
@@ -293,14 +294,15 @@ class MavlinkVehicleBridge:
                 self.tau_applied[:] = 0.0
         return self.monitor.up
 
-    def send_heartbeat(self, now: float) -> None:
-        """1 Hz GCS heartbeat; and, only when mavlink.arm is true, an arm request while disarmed."""
+    def send_heartbeat(self, now: float, may_arm: bool = True) -> None:
+        """1 Hz GCS heartbeat; and, only when mavlink.arm is true (and `may_arm`), an arm request while disarmed."""
         if self.connection is None:
             return
         try:
             self.connection.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                mavlink.MAV_STATE_ACTIVE)
-            if self.settings.arm and self.monitor.up and not self.armed and now - self.last_arm_request >= 2.0:
+            if may_arm and self.settings.arm and self.monitor.up and not self.armed \
+                    and now - self.last_arm_request >= 2.0:
                 self.last_arm_request = now
                 self.counters.arm_requests += 1
                 self.log("warn", "mavlink.arm is true: requesting ARM (MAV_CMD_COMPONENT_ARM_DISARM)")
@@ -309,6 +311,20 @@ class MavlinkVehicleBridge:
                                                       1, 0, 0, 0, 0, 0, 0)
         except OSError as exc:
             self._reject(f"cannot send heartbeat ({exc})")
+
+    def disarm(self) -> bool:
+        """Send MAV_CMD_COMPONENT_ARM_DISARM(0) (whatever mavlink.arm says); False when there is no link to send on."""
+        if self.connection is None:
+            return False
+        try:
+            self.connection.mav.command_long_send(self.settings.target_system, self.settings.target_component,
+                                                  mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+        except OSError as exc:
+            self._reject(f"cannot send disarm ({exc})")
+            return False
+        self.counters.disarm_requests += 1
+        self.last_arm_request = -math.inf
+        return True
 
     # commands ---------------------------------------------------------------------------------
     def command(self, now: float, tau: Optional[np.ndarray], reason_if_none: str = "no ControlInput") -> CommandReport:

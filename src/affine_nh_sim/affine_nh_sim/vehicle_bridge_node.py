@@ -13,6 +13,9 @@ neutral thrust. Also publishes `bridge_status` (BridgeStatus), `vehicle/local_ne
 (sensor_msgs/Joy, each MAVLink command sent) so that a recording holds the MAVLink streams.
 On link loss it stops publishing `state` (the controller's staleness logic acts) and stops
 commanding (the vehicle's own failsafe acts). It never arms unless `mavlink.arm` is true.
+A managed (lifecycle) node: configure opens the link (GCS heartbeat, telemetry read); only while
+active does it publish state/pose/odom/vehicle/*, command and arm; deactivate sends neutral thrust
+and disarms; bridge_status is published from configure on (docs/interfaces.md, "Lifecycle").
 All mathematics lives in affine_nh_core.vessel; the MAVLink logic in mavlink_bridge.py.
 See docs/vehicle-bridge.md.
 """
@@ -37,7 +40,7 @@ from affine_nh_core.vessel import VesselConfig, load_vessel_config
 from affine_nh_msgs.msg import BridgeStatus, ConstrainedState, ControlInput
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
 from sensor_msgs.msg import Joy
 
@@ -63,7 +66,7 @@ def _quaternion_from_euler(roll: float, pitch: float, yaw: float, out) -> None:
     out.z = cr * cp * sy - sr * sp * cy
 
 
-class VehicleBridgeNode(Node):
+class VehicleBridgeNode(LifecycleNode):
     NODE_NAME = "vehicle_bridge"
 
     def __init__(self):
@@ -80,6 +83,7 @@ class VehicleBridgeNode(Node):
         self.stop_at_duration = declare_node_parameter(self, "stop_at_duration")
         self.duration = float(config.run.duration)
         self.first_state_wall = None
+        self.state_msg_count = 0
         self.exit_code = 0
         self.done = Future()
         try:
@@ -87,15 +91,64 @@ class VehicleBridgeNode(Node):
         except (AffineNHError, ValueError) as exc:
             raise StartupError(str(exc)) from exc
         self.messages = StateMessages(self.model, frame_id, child_frame_id)
-        self.state_pub = self.create_publisher(ConstrainedState, STATE_TOPIC, DATA_QOS)
-        self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, DATA_QOS)
-        self.odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, DATA_QOS)
-        self.status_pub = self.create_publisher(BridgeStatus, BRIDGE_STATUS_TOPIC, DATA_QOS)
-        self.raw_pub = self.create_publisher(Odometry, RAW_TELEMETRY_TOPIC, DATA_QOS)
-        self.command_pub = self.create_publisher(Joy, COMMAND_TOPIC, DATA_QOS)
-        self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, DATA_QOS)
-
         self.lock = threading.Lock()          # the bridge object is shared with the reader thread
+        self.active = False                   # lifecycle state active: publish, command, arm
+        self.running = False                  # the reader thread runs (configured)
+        self.reader = None
+        self.entities = []                    # created by on_configure, destroyed by on_cleanup
+        self._reset_commands()
+        self.raw_msg = Odometry()
+        self.raw_msg.header.frame_id = "local_ned"
+        self.raw_msg.child_frame_id = "local_ned"   # the twist is expressed in local NED too
+        self.command_msg = Joy()
+        self.command_msg.header.frame_id = self.settings.command_message
+        self.status_msg = BridgeStatus()
+        self.get_logger().info("unconfigured: waiting for configure, then activate (scripts/lifecycle.sh "
+                               "vehicle_bridge configure; scripts/run_sim.sh drives both)")
+
+    # ---- lifecycle --------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publishers, the control_input subscription, timers; the reader thread opens the link."""
+        lifecycle = self.create_lifecycle_publisher
+        self.state_pub = lifecycle(ConstrainedState, STATE_TOPIC, DATA_QOS)
+        self.pose_pub = lifecycle(PoseStamped, POSE_TOPIC, DATA_QOS)
+        self.odom_pub = lifecycle(Odometry, ODOM_TOPIC, DATA_QOS)
+        self.raw_pub = lifecycle(Odometry, RAW_TELEMETRY_TOPIC, DATA_QOS)
+        self.command_pub = lifecycle(Joy, COMMAND_TOPIC, DATA_QOS)
+        self.status_pub = self.create_publisher(BridgeStatus, BRIDGE_STATUS_TOPIC, DATA_QOS)
+        self.entities = [self.state_pub, self.pose_pub, self.odom_pub, self.raw_pub, self.command_pub,
+                         self.status_pub,
+                         self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, DATA_QOS),
+                         self.create_timer(1.0 / self.settings.command_rate_hz, self.on_command_timer),
+                         self.create_timer(1.0, self.on_heartbeat_timer)]
+        self.running = True
+        self.reader = threading.Thread(target=self.read_loop, name="mavlink_reader", daemon=True)
+        self.reader.start()
+        self._log_configuration()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Neutral until the first ControlInput after activation (no tau from before it is used)."""
+        self._reset_commands()
+        self.active = True
+        self.get_logger().info("active: publishing state, commanding the vehicle")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_vehicle("deactivated")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.active:
+            self._stop_vehicle("shutting down")
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _reset_commands(self) -> None:
         self.tau = None                       # last valid tau, None after an invalid one
         self.tau_received = -math.inf         # time.monotonic() of the last ControlInput
         self.tau_state_stamp = -1             # state_stamp (ns) of the last ControlInput
@@ -105,19 +158,37 @@ class VehicleBridgeNode(Node):
         self.last_event_sent = -math.inf      # time.monotonic() of the last command sent for a new state
         self.last_report: CommandReport | None = None
         self.last_status = -math.inf
-        self.state_msg_count = 0
-        self.raw_msg = Odometry()
-        self.raw_msg.header.frame_id = "local_ned"
-        self.raw_msg.child_frame_id = "local_ned"   # the twist is expressed in local NED too
-        self.command_msg = Joy()
-        self.command_msg.header.frame_id = self.settings.command_message
-        self.status_msg = BridgeStatus()
 
-        self.running = True
-        self.reader = threading.Thread(target=self.read_loop, name="mavlink_reader", daemon=True)
-        self.reader.start()
-        self.create_timer(1.0 / self.settings.command_rate_hz, self.on_command_timer)
-        self.create_timer(1.0, self.on_heartbeat_timer)
+    def _stop_vehicle(self, why: str) -> None:
+        """One neutral command (published on vehicle/command), then disarm; no command after it."""
+        self.tau, self.invalid_detail = None, why
+        self.command_period()
+        self.active = False
+        with self.lock:
+            sent = self.bridge.disarm()
+        self.get_logger().info(f"{why}: neutral thrust sent, {'disarm sent' if sent else 'no link to disarm on'}; "
+                               "no state published, no commands sent until activated")
+
+    def _release(self) -> None:
+        """Stop the reader, close the link, destroy what on_configure created."""
+        self.running = False
+        if self.reader is not None and self.reader.is_alive():
+            self.reader.join(timeout=1.0)
+        self.reader = None
+        with self.lock:
+            self.bridge.close()
+        for entity in self.entities:
+            if entity in self._managed_entities:
+                self.destroy_lifecycle_publisher(entity)
+            elif entity in self.publishers:
+                self.destroy_publisher(entity)
+            elif entity in self.subscriptions:
+                self.destroy_subscription(entity)
+            else:
+                self.destroy_timer(entity)
+        self.entities = []
+
+    def _log_configuration(self) -> None:
         self.get_logger().info(
             f"MAVLink vehicle bridge for {self.model.describe()} on {self.settings.url}: "
             f"{self.settings.command_message} at >= {self.settings.command_rate_hz:g} Hz, telemetry "
@@ -203,6 +274,8 @@ class VehicleBridgeNode(Node):
                 time.sleep(0.05)
 
     def publish_sample(self, sample) -> None:
+        if not self.active:
+            return                          # inactive: telemetry is read (link monitor), not published
         stamp_ns = int(round(sample.stamp * NS_PER_S))
         state = PlantState(sample.stamp, sample.q, sample.q_dot, sample.z, sample.z_dot, sample.multiplier,
                            sample.constraint_residual)
@@ -215,6 +288,8 @@ class VehicleBridgeNode(Node):
             self.get_logger().info(f"first state published: t = 0 of the run (stamp {sample.stamp:.3f})")
 
     def publish_raw(self, raw) -> None:
+        if not self.active:
+            return
         stamp, vehicle = raw
         msg = self.raw_msg
         ns_to_stamp(int(round(stamp * NS_PER_S)), msg.header.stamp)
@@ -228,6 +303,8 @@ class VehicleBridgeNode(Node):
 
     # ---- commands -----------------------------------------------------------------------------
     def on_control_input(self, msg: ControlInput) -> None:
+        if not self.active:
+            return                          # inactive: no command leaves the bridge
         try:
             state_stamp_ns, tau = tau_from_msg(msg, self.model.r)
         except InvalidInputError as exc:
@@ -250,7 +327,10 @@ class VehicleBridgeNode(Node):
 
     def on_command_timer(self) -> None:
         # keep-alive: only when no command went out for 1.5 periods (new states drive the commands)
-        if time.monotonic() - self.last_sent >= 1.5 / self.settings.command_rate_hz:
+        if not self.active:
+            if time.monotonic() - self.last_status >= 1.0 / self.status_rate_hz:
+                self.publish_status(None)
+        elif time.monotonic() - self.last_sent >= 1.5 / self.settings.command_rate_hz:
             self.command_period()
         elif time.monotonic() - self.last_status >= 1.0 / self.status_rate_hz:
             self.publish_status(self.last_report)
@@ -280,7 +360,7 @@ class VehicleBridgeNode(Node):
 
     def on_heartbeat_timer(self) -> None:
         with self.lock:
-            self.bridge.send_heartbeat(time.time())
+            self.bridge.send_heartbeat(time.time(), may_arm=self.active)
         if self.first_state_wall is not None:
             elapsed = time.monotonic() - self.first_state_wall
             with self.lock:
@@ -311,7 +391,7 @@ class VehicleBridgeNode(Node):
                 msg.thrust_requested = [float(v) for v in report.thrust_requested]
                 msg.thrust_commanded = [float(v) for v in report.thrust_commanded]
                 msg.saturated = bool(report.saturated or report.rate_limited)
-            parts = []
+            parts = [] if self.active else ["inactive: no state published, no commands sent (lifecycle)"]
             if bridge.connect_error:
                 parts.append(bridge.connect_error)
             elif not msg.link_up:
@@ -330,7 +410,7 @@ class VehicleBridgeNode(Node):
 
     def destroy_node(self):
         self.running = False
-        if self.reader.is_alive():
+        if self.reader is not None and self.reader.is_alive():
             self.reader.join(timeout=1.0)
         with self.lock:
             self.bridge.close()
