@@ -273,10 +273,23 @@ def scheduling_permitted() -> str:
 def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], realtime_scheduling: bool = False,
                 controller_extra: list[str] = ()):
     args = ["--ros-args", "-p", f"mode:={mode}", "-p", f"run.duration:={duration}", *extra]
-    return [Proc([executable("affine_nh_controller", "controller_node"), *args, *controller_extra,
-                  *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
-            Proc([executable("affine_nh_controller", "trajectory_node"), *args,
-                  *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
+    procs = [Proc([executable("affine_nh_controller", "controller_node"), *args, *controller_extra,
+                   *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
+             Proc([executable("affine_nh_controller", "trajectory_node"), *args,
+                   *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
+    # controller_node is a managed node: configure, then activate it, as scripts/run_sim.sh does
+    lifecycle = Proc([sys.executable, "-m", "affine_nh_ros.lifecycle", "--timeout", "60", f"{NS}/controller_node",
+                      "configure", "activate"], log_dir, f"{mode}_lifecycle")
+    try:
+        rc = lifecycle.popen.wait(timeout=90)
+    except subprocess.TimeoutExpired:
+        rc = None
+    if rc != 0:
+        lifecycle.stop()
+        for p in reversed(procs):
+            p.stop()
+        raise SystemExit(f"bench_ros: the controller could not be activated (log {lifecycle.log}):\n{lifecycle.text()}")
+    return procs
 
 
 def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False,

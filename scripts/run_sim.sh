@@ -252,6 +252,26 @@ stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, 
     for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$pid" 2>/dev/null; done
 }
 
+LIFECYCLE_PID=""
+drive_lifecycle() {  # configure, then activate, the managed nodes (one process); a refused or failed transition fails the run
+    local managed=controller_node rc
+    [ "$PLANT" = mavlink ] && managed+=,vehicle_bridge
+    python -m affine_nh_ros.lifecycle --prefix "[run_sim] " --timeout 60 "$managed" configure activate \
+        >"$LOG_DIR/lifecycle.log" 2>"$LOG_DIR/lifecycle.err" </dev/null &
+    LIFECYCLE_PID=$!
+    while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
+    wait "$LIFECYCLE_PID"; rc=$?
+    LIFECYCLE_PID=""
+    cat "$LOG_DIR/lifecycle.log"
+    [ "$rc" = 0 ] && return 0
+    echo "run_sim.sh: lifecycle transitions failed (exit $rc):" >&"$ERR"
+    sed 's/^/  | /' "$LOG_DIR/lifecycle.err" >&"$ERR"
+    stop_nodes
+    stop_recorder
+    say "failed before the run started; the nodes were stopped; logs in $LOG_DIR"
+    exit 1
+}
+
 RECORDER_PID=""
 stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (summary, index, metadata.yaml)
     local i
@@ -268,13 +288,14 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
     RECORDER_RC=$?
     RECORDER_PID=""
 }
-on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
+on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
     trap 'say "already stopping the nodes (at most ~15 s)"' INT TERM HUP
     trap '' PIPE                          # a closed stdout/stderr must not end the script before the nodes
     [ "$1" = PIPE ] && exec >/dev/null    # stdout went away (run_sim.sh | head): stop quietly
     say "interrupted (SIG$1): stopping the nodes"
+    [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null
     stop_nodes
     stop_recorder
     say "stopped; logs in $LOG_DIR"
@@ -371,11 +392,56 @@ sched_args() {  # sched_args NODE: the scheduling parameters of that node (none 
     [ "$CPUS" = "$LAST_CPU" ] && cpus=""     # one CPU: no pinning
     echo "-p realtime_priority:=$priority${cpus:+ -p cpu_affinity:=$cpus}"
 }
+# shellcheck disable=SC2046
+start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}" $(sched_args plant_node); }
+start_vehicle_bridge() {  # the bridge in the plant's place (started with the controller: both are managed)
+    local url="$MAVLINK_URL" port
+    if [ -z "$url" ]; then
+        port="$(python -c 'import random, socket
+ports = list(range(14600, 14700)); random.shuffle(ports)
+for p in ports:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", p)); print(p); break
+    except OSError: pass
+    finally: s.close()')" || return 1
+        url="udpin:127.0.0.1:$port"
+    fi
+    EMULATOR_URL=""
+    BRIDGE_URL="$url"
+    [ "$url" = "udpin:127.0.0.1:${port:-14650}" ] && EMULATOR_URL="udpout:127.0.0.1:${port:-14650}"
+    PLANT_LABEL=vehicle_bridge
+    start_node vehicle_bridge affine_nh_sim vehicle_bridge --ros-args "${PARAMS[@]}" \
+        -p "mavlink.url:=$url" -p stop_at_duration:=true || return 1
+    PLANT_PID="${NODE_PIDS[-1]}"
+}
+start_emulator() {  # once the configured bridge has opened the link: (local default) the emulator behind it
+    local emulator_url="$EMULATOR_URL" i
+    for i in $(seq 1 300); do grep -q "MAVLink connection opened" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
+        group_alive "$PLANT_PID" || break; sleep 0.1; done
+    if [ -n "$emulator_url" ]; then
+        sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
+        # the controller computes once per new state (trigger:=state), whatever the telemetry phase
+        setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
+            --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
+        NODE_PIDS+=("$!")
+        NODE_LABELS+=(vehicle_emulator)
+        say "started vehicle_emulator (pid $!): MAVLink $emulator_url, true state in $OUT/vehicle_emulator.jsonl"
+    else
+        say "no emulator: the bridge waits for the vehicle at $BRIDGE_URL"
+    fi
+}
 # shellcheck disable=SC2046  # sched_args prints words without spaces inside them
 start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
 # shellcheck disable=SC2046
 start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" $(sched_args trajectory_node) \
     -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" || exit 1   # GraphGuard: no foreign endpoint
+PLANT_LABEL=plant_node
+if [ "$PLANT" = mavlink ]; then
+    start_vehicle_bridge || exit 1
+fi
+# the managed nodes (controller_node; vehicle_bridge) are unconfigured until told: configure, then activate
+drive_lifecycle
 if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
     for i in $(seq 1 600); do
         n=0; for t in control_input controller_status reference; do
@@ -388,43 +454,8 @@ if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has e
     [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
     PARAMS+=(-p wait_for_recorder:=true)
 fi
-PLANT_LABEL=plant_node
-# shellcheck disable=SC2046
-start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}" $(sched_args plant_node); }
-start_vehicle_bridge() {  # the bridge in the plant's place, then (local default) the emulator behind it
-    local url="$MAVLINK_URL" emulator_url="" port i
-    if [ -z "$url" ]; then
-        port="$(python -c 'import random, socket
-ports = list(range(14600, 14700)); random.shuffle(ports)
-for p in ports:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", p)); print(p); break
-    except OSError: pass
-    finally: s.close()')" || return 1
-        url="udpin:127.0.0.1:$port"
-    fi
-    [ "$url" = "udpin:127.0.0.1:${port:-14650}" ] && emulator_url="udpout:127.0.0.1:${port:-14650}"
-    PLANT_LABEL=vehicle_bridge
-    start_node vehicle_bridge affine_nh_sim vehicle_bridge --ros-args "${PARAMS[@]}" \
-        -p "mavlink.url:=$url" -p stop_at_duration:=true || return 1
-    PLANT_PID="${NODE_PIDS[-1]}"
-    for i in $(seq 1 300); do grep -q "MAVLink connection opened" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
-        group_alive "$PLANT_PID" || break; sleep 0.1; done
-    if [ -n "$emulator_url" ]; then
-        sleep 2   # DDS discovery among bridge, controller and trajectory before the first state
-        # the controller computes once per new state (trigger:=state), whatever the telemetry phase
-        setsid bash "$REPO/scripts/vehicle_emulator.sh" --url "$emulator_url" ${CONFIG:+--config "$CONFIG"} \
-            --record "$OUT/vehicle_emulator.jsonl" >"$LOG_DIR/vehicle_emulator.log" 2>&1 </dev/null &
-        NODE_PIDS+=("$!")
-        NODE_LABELS+=(vehicle_emulator)
-        say "started vehicle_emulator (pid $!): MAVLink $emulator_url, true state in $OUT/vehicle_emulator.jsonl"
-    else
-        say "no emulator: the bridge waits for the vehicle at $url"
-    fi
-}
 if [ "$PLANT" = mavlink ]; then
-    start_vehicle_bridge || exit 1
+    start_emulator || exit 1
 else
     start_plant || exit 1
     PLANT_PID="${NODE_PIDS[-1]}"

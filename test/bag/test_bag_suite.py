@@ -57,6 +57,10 @@ def lockstep_bag(tmp_path_factory, request):
         rec.wait_for_output('recording to', 30)
         ctrl = start(sys.executable, COUNTER, 'affine_nh_controller', 'controller_node', *params, name='controller')
         traj = start(sys.executable, COUNTER, 'affine_nh_controller', 'trajectory_node', *params, name='trajectory')
+        # controller_node is a managed node: configure, then activate it (as run_sim.sh does)
+        lifecycle = start(sys.executable, '-m', 'affine_nh_ros.lifecycle', '--timeout', '60',
+                          '/affine_nh/controller_node', 'configure', 'activate', name='lifecycle')
+        assert lifecycle.wait(timeout=90) == 0, lifecycle.describe()
         for topic in ('control_input', 'controller_status', 'reference'):
             rec.wait_for_output(rf'matched /affine_nh/{topic}: 1', 60)
         plant = start(sys.executable, COUNTER, 'affine_nh_sim', 'plant_node', *params, '-p', 'wait_for_recorder:=true',

@@ -6,7 +6,8 @@ states there. A scenario runs `pre` s, applies its fault for `outage` s, then ru
 every figure comes from those bags and the nodes' logs (wall-clock stamps; one machine, one clock):
 
     partition        the plant's link down (ip link): controller and plant cut off from each other
-    controller_kill  SIGKILL of controller_node, a new one started `outage` s later
+    controller_kill  SIGKILL of controller_node, a new one started `outage` s later; it stays
+                     unconfigured (no command) for UNACTIVATED_WAIT s, then is configured and activated
     plant_kill       SIGKILL of plant_node, a new one started `outage` s later (it restarts at q0)
     rate_limit       tc tbf at `rate` on the plant's link for `outage` s
     recorder_partition  a third recorder on host `rec`, its link down for `outage` s
@@ -42,6 +43,8 @@ COMMAND_TIMEOUT = 0.1         # plant_node's default
 STATUS_OK, STATUS_STALE_STATE = 0, 2
 # longer than any scenario (the plant ends there); trajectory_node precomputes every sample of it at start
 RUN_DURATION = 120.0
+#: s a restarted controller is left unconfigured before it is activated (it must not command meanwhile)
+UNACTIVATED_WAIT = 1.0
 LOG_LINE = re.compile(r"^\[(\w+)\] \[(\d+\.\d+)\] \[[^\]]+\]: (.*)$", re.MULTILINE)
 
 
@@ -87,6 +90,7 @@ class Run:
     procs: dict = field(default_factory=dict)
     t_fault: float = 0.0       # wall s: the fault applied (link down, kill, rate on)
     t_clear: float = 0.0       # wall s: the fault removed (link up, restart, rate off)
+    t_activate: float = 0.0    # wall s: controller_kill, the restarted controller is told to configure and activate
 
     def __enter__(self) -> "Run":
         self.hosts = NetHosts(*self.host_names).__enter__()
@@ -113,9 +117,20 @@ class Run:
         proc.wait_for_output(r"recording to", 30)
         return proc
 
-    def start_controller(self):
-        return self.start("controller", "ctrl", "affine_nh_controller", "controller_node", *self.loop_params(80),
+    def start_controller(self, activate: bool = True):
+        proc = self.start("controller", "ctrl", "affine_nh_controller", "controller_node", *self.loop_params(80),
                           "-p", f"state_timeout:={self.state_timeout}")
+        if activate:
+            self.activate_controller()
+        return proc
+
+    def activate_controller(self) -> None:
+        """configure, then activate the controller (a managed node), as scripts/run_sim.sh does, from its host."""
+        proc = self.hosts.run("ctrl", [sys.executable, "-m", "affine_nh_ros.lifecycle", "--timeout", "60",
+                                       f"{NS}/controller_node", "configure", "activate"],
+                              domain_id=self.domain_id, name="lifecycle", log_path=self.log("lifecycle"))
+        if proc.wait(90) != 0:
+            raise AssertionError(f"the controller could not be activated:\n{proc.describe()}")
 
     def start_plant(self, wait_for_recorder: bool = False):
         return self.start("plant", "plant", "affine_nh_sim", "plant_node", *self.loop_params(80),
@@ -250,6 +265,9 @@ def control_figures(run: Run, bag: Path, after_ns: int = 0) -> dict:
     f["states_received_ctrl"] = len(states)
     f["_state_stamps"] = states
     f["_command_sequences"] = [m.sequence for m in commands]
+    if run.t_activate:   # commands stamped between the restart and the activation: must be none
+        f["commands_before_activation"] = sum(1 for m in commands
+                                              if run.t_clear <= stamp_ns(m.header.stamp) * 1e-9 < run.t_activate)
     return f
 
 
@@ -320,8 +338,11 @@ def loop_scenario(workdir: Path, domain_id: int, fault: str, outage: float, wind
         run.t_clear = time.time()      # the fault starts to be removed
         if fault == "partition":
             run.hosts.link("plant", "up")
-        elif fault == "controller_kill":
-            run.start_controller()
+        elif fault == "controller_kill":   # a restarted controller commands only once activated
+            run.start_controller(activate=False).wait_for_output(r"unconfigured: waiting for configure", 60)
+            time.sleep(UNACTIVATED_WAIT)
+            run.t_activate = time.time()
+            run.activate_controller()
         elif fault == "plant_kill":
             run.start_plant()
         elif fault == "rate_limit":

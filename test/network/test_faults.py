@@ -5,7 +5,7 @@ joined by veth links through a bridge (scripts/hosts.sh); DDS over UDP only. Eac
 what a user must be able to rely on and prints its figures; every namespace and process is gone
 afterwards. scripts/bench_faults.sh runs the same scenarios with longer windows and prints a table.
 
-Not covered yet: a restarted controller that waits to be activated (lifecycle nodes do not exist yet).
+A restarted controller is a managed node: it commands only once activated (test_controller_sigkill_and_restart).
 """
 from __future__ import annotations
 
@@ -81,6 +81,8 @@ def test_controller_sigkill_and_restart(tmp_path, ros_domain):
     # time to see its first command, that command is t = 0 of eq. (19): theta_hat0 (on a loaded machine the
     # recorder may match the restarted publisher a few hundred periods late)
     assert f["resumed"] and f["first_sequence_after"] < f["last_sequence_before"], f
+    # the restarted controller is a managed node: no command before it was activated (issue 12)
+    assert f["commands_before_activation"] == 0, f
     assert f["first_sequence_after"] != 0 or f["theta_hat_after"] == 1.0, f
     assert f["all_tau_finite"], f
     assert not math.isnan(f["time_to_recover"]), f

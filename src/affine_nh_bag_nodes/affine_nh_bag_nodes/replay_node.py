@@ -238,6 +238,10 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
                                   start_new_session=True)
     output: list[str] = []
     threading.Thread(target=lambda: output.extend(controller.stdout), daemon=True).start()
+    # controller_node is a managed node: configure, then activate it (as scripts/run_sim.sh does)
+    lifecycle = subprocess.Popen([sys.executable, '-m', 'affine_nh_ros.lifecycle', '--timeout', '60',
+                                  f'{namespace.rstrip("/")}/controller_node', 'configure', 'activate'],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -251,9 +255,19 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
                 code = controller.returncode
                 raise ControllerFailed(f'the fresh controller_node did not start (exit status {code}):\n'
                                        + _controller_output(output), 2 if code == 2 else 1)
+            if lifecycle.poll() not in (None, 0):
+                raise ControllerFailed('the fresh controller_node could not be activated:\n'
+                                       + lifecycle.communicate()[0], 1)
             if time.monotonic() > deadline:
                 raise BagError('controller_node did not subscribe to state/reference within 60 s:\n' + ''.join(output))
             time.sleep(0.05)
+        while lifecycle.poll() is None:     # subscribed once configured; computing once active
+            if controller.poll() is not None or time.monotonic() > deadline:
+                raise ControllerFailed('the fresh controller_node was not activated:\n' + _controller_output(output), 1)
+            time.sleep(0.05)
+        if lifecycle.returncode != 0:
+            raise ControllerFailed('the fresh controller_node could not be activated:\n' + lifecycle.communicate()[0], 1)
+        log(f'[replay] {lifecycle.communicate()[0].strip()}')
         time.sleep(0.3)
         for i, stamp in enumerate(steps):
             arrived.clear()
@@ -273,6 +287,7 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
                 arrived.wait(0.05)
                 arrived.clear()
     finally:
+        _stop_controller(lifecycle)
         _stop_controller(controller)
         executor.shutdown(timeout_sec=1.0)
         spinner.join(timeout=2.0)

@@ -53,20 +53,27 @@ class LifecycleClient:
                     f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}): is it running, in this "
                     "namespace and on this domain? (scripts/run_sim.sh prints its ROS_DOMAIN_ID)")
 
-    def _call(self, client, request, timeout: float):
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout)
-        if not future.done():
+    def _call(self, client, request, timeout: float, attempt: float | None = None):
+        """The response; a query (`attempt` s each) is sent again until `timeout`: a node restarted under
+        the same name leaves its dead predecessor's services on the graph for a while, so a service
+        can be 'available' before the new node's has matched this client, and the first request is lost."""
+        deadline = time.monotonic() + timeout
+        while True:
+            future = client.call_async(request)
+            wait = timeout if attempt is None else min(attempt, max(0.0, deadline - time.monotonic()))
+            rclpy.spin_until_future_complete(self.node, future, timeout_sec=wait)
+            if future.done():
+                return future.result()
             client.remove_pending_request(future)
-            raise LifecycleError(f"node {self.target}: no answer from {client.srv_name} within {timeout:g} s")
-        return future.result()
+            if attempt is None or time.monotonic() >= deadline:
+                raise LifecycleError(f"node {self.target}: no answer from {client.srv_name} within {timeout:g} s")
 
-    def state(self, timeout: float = 5.0) -> str:
-        return self._call(self.get_state_client, GetState.Request(), timeout).current_state.label
+    def state(self, timeout: float = 10.0) -> str:
+        return self._call(self.get_state_client, GetState.Request(), timeout, attempt=1.0).current_state.label
 
-    def allowed(self, timeout: float = 5.0) -> list[str]:
+    def allowed(self, timeout: float = 10.0) -> list[str]:
         """Labels of the transitions the current state allows (without the error-processing ones)."""
-        response = self._call(self.transitions_client, GetAvailableTransitions.Request(), timeout)
+        response = self._call(self.transitions_client, GetAvailableTransitions.Request(), timeout, attempt=1.0)
         labels = [t.transition.label for t in response.available_transitions]
         return [label for label in labels if label in TRANSITIONS]
 
@@ -77,7 +84,17 @@ class LifecycleClient:
             raise LifecycleError(f"node {self.target}: transition '{label}' refused in state '{before}' "
                                  f"(allowed: {', '.join(allowed) or 'none'})")
         request = ChangeState.Request(transition=Transition(label=label))
-        success = self._call(self.change_client, request, timeout).success
+        deadline = time.monotonic() + timeout
+        while True:     # a lost request (see _call) is sent again only while the state has not moved
+            try:
+                success = self._call(self.change_client, request, 2.0).success
+                break
+            except LifecycleError:
+                if self.state() != before:
+                    success = True
+                    break
+                if time.monotonic() >= deadline:
+                    raise
         after = self.state()
         if not success:
             raise LifecycleError(f"node {self.target}: transition '{label}' from '{before}' failed, now in state "
