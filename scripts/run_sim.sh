@@ -29,6 +29,11 @@
 #   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
 #               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
+# controller_node and vehicle_bridge are managed (lifecycle) nodes: once started, one process drives
+# them through configure, then activate, and prints one line per node ("[run_sim] controller_node:
+# configure -> inactive, activate -> active"); a refused or failed transition fails the run (exit 1).
+# During the run: scripts/lifecycle.sh --domain <the ROS_DOMAIN_ID printed below> controller_node
+# deactivate|activate|get (docs/interfaces.md, "Lifecycle").
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>affine_nh_msgs</exec_depend>
   <exec_depend>affine_nh_core</exec_depend>
   <exec_depend>affine_nh_ros</exec_depend>

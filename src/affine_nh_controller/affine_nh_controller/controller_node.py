@@ -21,6 +21,9 @@ Rejected input (NaN, inf, wrong length) is reported with a throttled warning nam
 the last good input is kept and no non-finite tau is ever published. `~/reset` (std_srvs/Trigger)
 re-initialises the integrators. Gains are parameters (`controller.*`) changeable at run time:
 a change is validated by the core and rejected with its reason, or applied between two periods.
+A managed (lifecycle) node: configure creates its topics and ~/reset, activate resets the
+integrators (t = 0 of eq. (19)) and starts the pacer; only an active controller publishes;
+deactivate stops the pacer and, in realtime mode, sends one tau = 0 (docs/interfaces.md, "Lifecycle").
 """
 from __future__ import annotations
 
@@ -31,8 +34,9 @@ from affine_nh_core.config import build_controller, build_gains, build_nominal_m
 from affine_nh_core.errors import AffineNHError, ConfigError, InvalidInputError, SingularInputMatrixError
 from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
 from affine_nh_ros.conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg,
@@ -54,7 +58,7 @@ OPTION_KEYS = ("controller.boundary_layer", "controller.adaptation_dead_zone", "
 _EMPTY = to_msg_array(())
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     NODE_NAME = "controller_node"
     MAX_REFERENCES = 256      # lockstep: references held by stamp (trajectory_node sends 64 ahead)
 
@@ -76,11 +80,6 @@ class ControllerNode(Node):
         self.control_rate_hz = float(config.run.control_rate_hz)
         self.r = self.model.r
 
-        self.control_pub = self.create_publisher(ControlInput, CONTROL_INPUT_TOPIC, output_qos(self.mode))
-        self.status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS_TOPIC, output_qos(self.mode))
-        self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_state, input_qos(self.mode))
-        self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, input_qos(self.mode))
-        self.create_service(Trigger, "~/reset", self.on_reset)
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
 
@@ -102,10 +101,72 @@ class ControllerNode(Node):
 
         # when update runs (mode x trigger): affine_nh_ros.pacer
         self.pacer = make_controller_pacer(self, self.mode, self.trigger, self.control_rate_hz, self.timer_phase)
-        self.pacer.start()
+        self.entities = []                # created by on_configure, destroyed by on_cleanup
+        self.get_logger().info("unconfigured: waiting for configure, then activate (scripts/lifecycle.sh "
+                               "controller_node configure; scripts/run_sim.sh drives both)")
+
+    # ---- lifecycle --------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """The topics (publishers silent unless active) and ~/reset; inputs are held from here on."""
+        self.control_pub = self.create_lifecycle_publisher(ControlInput, CONTROL_INPUT_TOPIC, output_qos(self.mode))
+        self.status_pub = self.create_lifecycle_publisher(ControllerStatus, CONTROLLER_STATUS_TOPIC,
+                                                          output_qos(self.mode))
+        self.entities = [self.control_pub, self.status_pub,
+                         self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_state, input_qos(self.mode)),
+                         self.create_subscription(Reference, REFERENCE_TOPIC, self.on_reference, input_qos(self.mode)),
+                         self.create_service(Trigger, "~/reset", self.on_reset)]
         self.get_logger().info(
             f"adaptive controller on {self.model.describe()} (nominal model), mode={self.mode}, "
             f"{self.control_rate_hz:g} Hz, gains {self._gains_text(self.controller.gains, self.controller.options)}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From t = 0 of eq. (19) (mu = 0, theta_hat = theta_hat0): what was integrated before is not resumed."""
+        self.controller.reset()
+        self.sequence, self.last_output, self.next_log_ns = 0, None, 0
+        self.first_log_ns = 0 if self.mode == "lockstep" else None
+        result = super().on_activate(state)       # the publishers first: the pacer's first period publishes
+        self.pacer.start()
+        self.get_logger().info("active: integrators at t = 0 of eq. (19), commanding")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_commanding("deactivated")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if state.label == "active":
+            self._stop_commanding("shutting down")
+            super().on_deactivate(state)
+        if self.entities:
+            self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_commanding(self, why: str) -> None:
+        """Stop the pacer. Realtime: one tau = 0, since the plant holds the last tau (zero-order hold,
+        for up to its command_timeout); lockstep: nothing, the plant waits for the next answer."""
+        self.pacer.stop()
+        if self.mode == "realtime" and self.sequence > 0:
+            now_ns = self.get_clock().now().nanoseconds
+            self.publish_control(self.zero_tau, now_ns)
+            self.publish_status(ControllerStatus.STATUS_WAITING, f"{why}: tau = 0, no command until activated",
+                                now_ns, self.state_ns or 0, tau=self.zero_tau)
+        self.get_logger().info(f"{why}: {'tau = 0 sent, ' if self.mode == 'realtime' else ''}no command until activated")
+
+    def _release(self) -> None:
+        """Destroy what on_configure created."""
+        self.destroy_lifecycle_publisher(self.control_pub)
+        self.destroy_lifecycle_publisher(self.status_pub)
+        for entity in self.entities[2:]:
+            if isinstance(entity, Subscription):
+                self.destroy_subscription(entity)
+            else:
+                self.destroy_service(entity)
+        self.entities = []
 
     # ---- inputs -----------------------------------------------------------------------------
     def _reject(self, kind: str, exc: Exception) -> None:
