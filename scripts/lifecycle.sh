@@ -22,6 +22,7 @@ die_usage() { echo "lifecycle.sh: $*" >&2; echo "usage: scripts/lifecycle.sh [--
 
 DOMAIN=""
 ARGS=()
+POSITIONAL=()
 while [ $# -gt 0 ]; do
     case "$1" in
         --domain) [ $# -ge 2 ] || die_usage "--domain needs a ROS_DOMAIN_ID"; DOMAIN="$2"; shift 2 ;;
@@ -30,17 +31,11 @@ while [ $# -gt 0 ]; do
         --namespace=*|--timeout=*) ARGS+=("$1"); shift ;;
         -h|--help) usage; exit 0 ;;
         -*) die_usage "unknown option '$1'" ;;
-        *) ARGS+=("$1"); shift ;;
+        *) POSITIONAL+=("$1"); shift ;;
     esac
 done
-POSITIONAL=0; NODE=""; COMMAND=""
-for a in "${ARGS[@]+"${ARGS[@]}"}"; do
-    case "$a" in --*) continue ;; esac
-    POSITIONAL=$((POSITIONAL + 1))
-    [ "$POSITIONAL" = 1 ] && NODE="$a"
-    [ "$POSITIONAL" = 2 ] && COMMAND="$a"
-done
-[ "$POSITIONAL" = 2 ] || die_usage "expected NODE and COMMAND, got ${POSITIONAL} argument(s)"
+[ "${#POSITIONAL[@]}" = 2 ] || die_usage "expected NODE and COMMAND, got ${#POSITIONAL[@]} argument(s)"
+NODE="${POSITIONAL[0]}"; COMMAND="${POSITIONAL[1]}"
 case "${NODE##*/}" in controller_node|vehicle_bridge) ;; *) die_usage "unknown node '$NODE' (managed nodes: controller_node, vehicle_bridge)" ;; esac
 case "$COMMAND" in get|configure|activate|deactivate|cleanup|shutdown) ;; *) die_usage "unknown command '$COMMAND' (get, configure, activate, deactivate, cleanup, shutdown)" ;; esac
 
@@ -64,4 +59,4 @@ fi
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh" >/dev/null 2>&1 || { echo "lifecycle.sh: the environment is not built (run scripts/setup.sh)" >&2; exit 1; }
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-AFFINE_NH_PROG=lifecycle.sh exec python -m affine_nh_ros.lifecycle "${ARGS[@]}"
+AFFINE_NH_PROG=lifecycle.sh exec python -m affine_nh_ros.lifecycle "${ARGS[@]+"${ARGS[@]}"}" "$NODE" "$COMMAND"

@@ -69,12 +69,11 @@ def test_controller_commands_only_while_active_and_leaves_no_stale_tau(ros_proce
         ros_process("affine_nh_controller", "trajectory_node", *args)
         plant = ros_process("affine_nh_sim", "plant_node", *args)
         controller.wait_for_output("unconfigured: waiting for configure", 60)
-        plant.wait_for_output(r"t = ", 60)              # the plant's time runs, the states flow
         time.sleep(1.0)
         assert probe.count(CONTROL) == 0 and probe.count(STATUS) == 0, "an unconfigured controller published"
 
         assert "controller_node: configure -> inactive" in transition(ros_domain, "configure")
-        probe.wait_for_publisher(CONTROL)
+        plant.wait_for_output(r"controller found: running", 60)   # the plant's time runs, the states flow
         time.sleep(1.5)
         assert probe.count(CONTROL) == 0 and probe.count(STATUS) == 0, "an inactive controller published"
 
