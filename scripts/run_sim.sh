@@ -261,8 +261,9 @@ LIFECYCLE_PID=""
 drive_lifecycle() {  # configure, then activate, the managed nodes (one process); a refused or failed transition fails the run
     local managed=controller_node rc
     [ "$PLANT" = mavlink ] && managed+=,vehicle_bridge
-    python -m affine_nh_ros.lifecycle --prefix "[run_sim] " --timeout 60 "$managed" configure activate \
-        >"$LOG_DIR/lifecycle.log" 2>"$LOG_DIR/lifecycle.err" </dev/null &
+    CMD=(python -m affine_nh_ros.lifecycle --prefix "[run_sim] " --timeout 60 "$managed" configure activate)
+    place_on_host controller_node || exit 1     # on the controller's network host (run_hosts.sh), to see it
+    "${CMD[@]}" >"$LOG_DIR/lifecycle.log" 2>"$LOG_DIR/lifecycle.err" </dev/null &
     LIFECYCLE_PID=$!
     while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
     wait "$LIFECYCLE_PID"; rc=$?
