@@ -277,9 +277,16 @@ def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], rea
                    *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
              Proc([executable("affine_nh_controller", "trajectory_node"), *args,
                    *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
-    # controller_node is a managed node: configure, then activate it, as scripts/run_sim.sh does
-    lifecycle = Proc([sys.executable, "-m", "affine_nh_ros.lifecycle", "--timeout", "60", f"{NS}/controller_node",
-                      "configure", "activate"], log_dir, f"{mode}_lifecycle")
+    # controller_node is a managed node: configure, then activate it, as scripts/run_sim.sh does (lock-step:
+    # before the plant starts; realtime: beside it, see run_sim.sh); wait_active() waits for it
+    procs.append(Proc([sys.executable, "-m", "affine_nh_ros.lifecycle", "--timeout", "60", f"{NS}/controller_node",
+                       "configure", "activate"], log_dir, f"{mode}_lifecycle"))
+    return procs
+
+
+def wait_active(procs: list[Proc]) -> None:
+    """The lifecycle process of start_suite (the last of procs) ended with 0, else stop the benchmark."""
+    lifecycle = procs.pop()
     try:
         rc = lifecycle.popen.wait(timeout=90)
     except subprocess.TimeoutExpired:
@@ -289,7 +296,6 @@ def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], rea
         for p in reversed(procs):
             p.stop()
         raise SystemExit(f"bench_ros: the controller could not be activated (log {lifecycle.log}):\n{lifecycle.text()}")
-    return procs
 
 
 def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False,
@@ -307,6 +313,7 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
         plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
                       "-p", f"run.duration:={duration}", *scheduling_args("plant_node", realtime_scheduling)],
                      log_dir, "realtime_plant")
+        wait_active(procs)
         procs.append(plant)
         while plant.popen.poll() is None:
             require_alive(procs[:-1], "real-time run")
@@ -345,6 +352,7 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
 
 def lockstep_run(duration: float, log_dir: Path) -> tuple[float, float]:
     procs = start_suite("lockstep", duration, log_dir, [])
+    wait_active(procs)
     try:
         plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
                       "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")

@@ -258,24 +258,41 @@ stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, 
 }
 
 LIFECYCLE_PID=""
-drive_lifecycle() {  # configure, then activate, the managed nodes (one process); a refused or failed transition fails the run
-    local managed=controller_node rc
+start_lifecycle() {  # configure, then activate, the managed nodes, in one background process
+    local managed=controller_node
     [ "$PLANT" = mavlink ] && managed+=,vehicle_bridge
     CMD=(python -m affine_nh_ros.lifecycle --prefix "[run_sim] " --timeout 60 "$managed" configure activate)
     place_on_host controller_node || exit 1     # on the controller's network host (run_hosts.sh), to see it
     "${CMD[@]}" >"$LOG_DIR/lifecycle.log" 2>"$LOG_DIR/lifecycle.err" </dev/null &
     LIFECYCLE_PID=$!
-    while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
-    wait "$LIFECYCLE_PID"; rc=$?
-    LIFECYCLE_PID=""
-    cat "$LOG_DIR/lifecycle.log"
-    [ "$rc" = 0 ] && return 0
-    echo "run_sim.sh: lifecycle transitions failed (exit $rc):" >&"$ERR"
+}
+lifecycle_failed() {  # the transitions' process ended with a failure: report it and stop the run (exit 1)
+    sleep 0.2; fail_if_a_node_died    # a node that died is the better explanation (it exits naming it)
+    echo "run_sim.sh: lifecycle transitions failed (exit $1):" >&"$ERR"
     sed 's/^/  | /' "$LOG_DIR/lifecycle.err" >&"$ERR"
     stop_nodes
     stop_recorder
     say "failed before the run started; the nodes were stopped; logs in $LOG_DIR"
     exit 1
+}
+check_lifecycle() {  # while waiting for something else: a failed transition fails the run at once
+    local rc
+    [ -n "$LIFECYCLE_PID" ] || return 0
+    kill -0 "$LIFECYCLE_PID" 2>/dev/null && return 0
+    wait "$LIFECYCLE_PID"; rc=$?
+    [ "$rc" = 0 ] && return 0
+    LIFECYCLE_PID=""
+    lifecycle_failed "$rc"
+}
+finish_lifecycle() {  # wait for the transitions; print them (one line per node); a refused or failed one fails the run
+    local rc
+    [ -n "$LIFECYCLE_PID" ] || return 0
+    while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
+    wait "$LIFECYCLE_PID"; rc=$?
+    LIFECYCLE_PID=""
+    cat "$LOG_DIR/lifecycle.log"
+    [ "$rc" = 0 ] && return 0
+    lifecycle_failed "$rc"
 }
 
 RECORDER_PID=""
@@ -446,8 +463,12 @@ PLANT_LABEL=plant_node
 if [ "$PLANT" = mavlink ]; then
     start_vehicle_bridge || exit 1
 fi
-# the managed nodes (controller_node; vehicle_bridge) are unconfigured until told: configure, then activate
-drive_lifecycle
+# the managed nodes (controller_node; vehicle_bridge) are unconfigured until told: configure, then activate.
+# Lock-step: before the plant. Realtime: beside it (the plant waits for the configured controller):
+# a plant started 1-2 s after the others under SCHED_FIFO was measured to get the controller its
+# references 2-3 s late (a realtime run that starts without reference).
+start_lifecycle
+[ "$MODE" = lockstep ] && finish_lifecycle
 if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
     for i in $(seq 1 600); do
         n=0; for t in control_input controller_status reference; do
@@ -455,6 +476,7 @@ if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has e
         [ "$n" = 3 ] && break
         [ "$MODE" = realtime ] && grep -q "matched /affine_nh/control_input: [1-9]" "$LOG_DIR/recorder_node.log" && break
         fail_if_a_node_died
+        check_lifecycle
         sleep 0.1
     done
     [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
@@ -466,6 +488,7 @@ else
     start_plant || exit 1
     PLANT_PID="${NODE_PIDS[-1]}"
 fi
+finish_lifecycle
 
 # Wait for the plant to finish the run (it exits 0 at run.duration); any other exit is a failure.
 shown=0

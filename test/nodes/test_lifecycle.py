@@ -166,7 +166,8 @@ def test_run_sim_reports_transitions_and_lifecycle_sh_works_against_it(tmp_path)
                            stdin=subprocess.DEVNULL, env=user_env(AFFINE_NH_TEST_MARKER=marker), start_new_session=True)
     try:
         deadline = time.monotonic() + 120
-        while "started plant_node" not in stdout.read_text() and run.poll() is None and time.monotonic() < deadline:
+        while "controller_node: configure" not in stdout.read_text() and run.poll() is None \
+                and time.monotonic() < deadline:
             time.sleep(0.2)
         text = stdout.read_text()
         assert "[run_sim] controller_node: configure -> inactive, activate -> active\n" in text, text + stderr.read_text()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 
@@ -18,6 +19,7 @@ import rclpy
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from .topics import DEFAULT_NAMESPACE
 
@@ -141,9 +143,17 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    rclpy.init(args=["--ros-args", "--disable-rosout-logs"])
+    # SIGINT and SIGTERM end the process at once (rclpy's own handlers would only shut the context down,
+    # and a background job of a script starts with SIGINT ignored)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    rclpy.init(args=["--ros-args", "--disable-rosout-logs"], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"lifecycle_client_{os.getpid()}", start_parameter_services=False)
     prog = os.environ.get("AFFINE_NH_PROG", "lifecycle")
     try:
