@@ -283,10 +283,34 @@ def start_composed(mode: str, duration: float, log_dir: Path, realtime_schedulin
 def start_suite(mode: str, duration: float, log_dir: Path, extra: list[str], realtime_scheduling: bool = False,
                 controller_extra: list[str] = ()):
     args = ["--ros-args", "-p", f"mode:={mode}", "-p", f"run.duration:={duration}", *extra]
-    return [Proc([executable("affine_nh_controller", "controller_node"), *args, *controller_extra,
-                  *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
-            Proc([executable("affine_nh_controller", "trajectory_node"), *args,
-                  *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
+    procs = [Proc([executable("affine_nh_controller", "controller_node"), *args, *controller_extra,
+                   *scheduling_args("controller_node", realtime_scheduling)], log_dir, f"{mode}_controller"),
+             Proc([executable("affine_nh_controller", "trajectory_node"), *args,
+                   *scheduling_args("trajectory_node", realtime_scheduling)], log_dir, f"{mode}_trajectory")]
+    # controller_node is a managed node: configure, then activate it, as scripts/run_sim.sh does (lock-step:
+    # before the plant starts; realtime: beside it, see run_sim.sh); wait_active() waits for it
+    procs.append(start_lifecycle(mode, log_dir))
+    return procs
+
+
+def start_lifecycle(mode: str, log_dir: Path) -> Proc:
+    """configure, then activate, the managed controller_node (of three processes or of the composed one)."""
+    return Proc([sys.executable, "-m", "affine_nh_ros.lifecycle", "--timeout", "60", f"{NS}/controller_node",
+                 "configure", "activate"], log_dir, f"{mode}_lifecycle")
+
+
+def wait_active(procs: list[Proc]) -> None:
+    """The lifecycle process of start_suite (the last of procs) ended with 0, else stop the benchmark."""
+    lifecycle = procs.pop()
+    try:
+        rc = lifecycle.popen.wait(timeout=90)
+    except subprocess.TimeoutExpired:
+        rc = None
+    if rc != 0:
+        lifecycle.stop()
+        for p in reversed(procs):
+            p.stop()
+        raise SystemExit(f"bench_ros: the controller could not be activated (log {lifecycle.log}):\n{lifecycle.text()}")
 
 
 def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_scheduling: bool = False,
@@ -305,10 +329,12 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
             executor.spin_once(timeout_sec=0.05)
         if processes == "one":   # plant, controller and trajectory: the plant's figures are in this log
             plant = start_composed("realtime", duration, log_dir, realtime_scheduling, trigger_args)
+            wait_active([plant, start_lifecycle("realtime", log_dir)])
         else:
             plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
                           "-p", f"run.duration:={duration}", *scheduling_args("plant_node", realtime_scheduling)],
                          log_dir, "realtime_plant")
+            wait_active(procs)
         procs.append(plant)
         while plant.popen.poll() is None:
             require_alive(procs[:-1], "real-time run")
@@ -347,9 +373,12 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
 
 def lockstep_run(duration: float, log_dir: Path, processes: str = "three") -> tuple[float, float]:
     procs = [] if processes == "one" else start_suite("lockstep", duration, log_dir, [])
+    if processes == "three":
+        wait_active(procs)
     try:
         if processes == "one":
             plant = start_composed("lockstep", duration, log_dir)
+            wait_active([plant, start_lifecycle("lockstep", log_dir)])
         else:
             plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
                           "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")

@@ -37,6 +37,11 @@
 #   --mavlink-url URL  the vehicle (default: a vehicle emulator on a free 127.0.0.1 UDP port, started
 #               here; with a URL no emulator is started unless it is udpin:127.0.0.1:14650)
 #
+# controller_node and vehicle_bridge are managed (lifecycle) nodes: once started, one process drives
+# them through configure, then activate, and prints one line per node ("[run_sim] controller_node:
+# configure -> inactive, activate -> active"); a refused or failed transition fails the run (exit 1).
+# During the run: scripts/lifecycle.sh --domain <the ROS_DOMAIN_ID printed below> controller_node
+# deactivate|activate|get (docs/interfaces.md, "Lifecycle").
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
@@ -272,6 +277,44 @@ stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, 
     for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$pid" 2>/dev/null; done
 }
 
+LIFECYCLE_PID=""
+start_lifecycle() {  # configure, then activate, the managed nodes, in one background process
+    local managed=controller_node
+    [ "$PLANT" = mavlink ] && managed+=,vehicle_bridge
+    CMD=(python -m affine_nh_ros.lifecycle --prefix "[run_sim] " --timeout 60 "$managed" configure activate)
+    place_on_host controller_node || exit 1     # on the controller's network host (run_hosts.sh), to see it
+    "${CMD[@]}" >"$LOG_DIR/lifecycle.log" 2>"$LOG_DIR/lifecycle.err" </dev/null &
+    LIFECYCLE_PID=$!
+}
+lifecycle_failed() {  # the transitions' process ended with a failure: report it and stop the run (exit 1)
+    sleep 0.2; fail_if_a_node_died    # a node that died is the better explanation (it exits naming it)
+    echo "run_sim.sh: lifecycle transitions failed (exit $1):" >&"$ERR"
+    sed 's/^/  | /' "$LOG_DIR/lifecycle.err" >&"$ERR"
+    stop_nodes
+    stop_recorder
+    say "failed before the run started; the nodes were stopped; logs in $LOG_DIR"
+    exit 1
+}
+check_lifecycle() {  # while waiting for something else: a failed transition fails the run at once
+    local rc
+    [ -n "$LIFECYCLE_PID" ] || return 0
+    kill -0 "$LIFECYCLE_PID" 2>/dev/null && return 0
+    wait "$LIFECYCLE_PID"; rc=$?
+    [ "$rc" = 0 ] && return 0
+    LIFECYCLE_PID=""
+    lifecycle_failed "$rc"
+}
+finish_lifecycle() {  # wait for the transitions; print them (one line per node); a refused or failed one fails the run
+    local rc
+    [ -n "$LIFECYCLE_PID" ] || return 0
+    while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
+    wait "$LIFECYCLE_PID"; rc=$?
+    LIFECYCLE_PID=""
+    cat "$LOG_DIR/lifecycle.log"
+    [ "$rc" = 0 ] && return 0
+    lifecycle_failed "$rc"
+}
+
 RECORDER_PID=""
 stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (summary, index, metadata.yaml)
     local i
@@ -288,13 +331,14 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
     RECORDER_RC=$?
     RECORDER_PID=""
 }
-on_exit() { [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
+on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
     trap 'say "already stopping the nodes (at most ~15 s)"' INT TERM HUP
     trap '' PIPE                          # a closed stdout/stderr must not end the script before the nodes
     [ "$1" = PIPE ] && exec >/dev/null    # stdout went away (run_sim.sh | head): stop quietly
     say "interrupted (SIG$1): stopping the nodes"
+    [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null
     stop_nodes
     stop_recorder
     say "stopped; logs in $LOG_DIR"
@@ -415,31 +459,10 @@ start_suite() {  # --processes one: plant, controller and trajectory in one proc
         -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" $([ "$RECORD" = 1 ] && echo "-p wait_for_recorder:=true") || return 1
     PLANT_PID="${NODE_PIDS[-1]}"
 }
-if [ "$PROCESSES" = one ]; then
-    start_suite || exit 1
-else
-# shellcheck disable=SC2046  # sched_args prints words without spaces inside them
-start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
-# shellcheck disable=SC2046
-start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" $(sched_args trajectory_node) \
-    -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" || exit 1   # GraphGuard: no foreign endpoint
-if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
-    for i in $(seq 1 600); do
-        n=0; for t in control_input controller_status reference; do
-            grep -q "matched /affine_nh/$t: [1-9]" "$LOG_DIR/recorder_node.log" 2>/dev/null && n=$((n + 1)); done
-        [ "$n" = 3 ] && break
-        [ "$MODE" = realtime ] && grep -q "matched /affine_nh/control_input: [1-9]" "$LOG_DIR/recorder_node.log" && break
-        fail_if_a_node_died
-        sleep 0.1
-    done
-    [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
-    PARAMS+=(-p wait_for_recorder:=true)
-fi
-PLANT_LABEL=plant_node
 # shellcheck disable=SC2046
 start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}" $(sched_args plant_node); }
-start_vehicle_bridge() {  # the bridge in the plant's place, then (local default) the emulator behind it
-    local url="$MAVLINK_URL" emulator_url="" port i
+start_vehicle_bridge() {  # the bridge in the plant's place (started with the controller: both are managed)
+    local url="$MAVLINK_URL" port
     if [ -z "$url" ]; then
         port="$(python -c 'import random, socket
 ports = list(range(14600, 14700)); random.shuffle(ports)
@@ -451,11 +474,16 @@ for p in ports:
     finally: s.close()')" || return 1
         url="udpin:127.0.0.1:$port"
     fi
-    [ "$url" = "udpin:127.0.0.1:${port:-14650}" ] && emulator_url="udpout:127.0.0.1:${port:-14650}"
+    EMULATOR_URL=""
+    BRIDGE_URL="$url"
+    [ "$url" = "udpin:127.0.0.1:${port:-14650}" ] && EMULATOR_URL="udpout:127.0.0.1:${port:-14650}"
     PLANT_LABEL=vehicle_bridge
     start_node vehicle_bridge affine_nh_sim vehicle_bridge --ros-args "${PARAMS[@]}" \
         -p "mavlink.url:=$url" -p stop_at_duration:=true || return 1
     PLANT_PID="${NODE_PIDS[-1]}"
+}
+start_emulator() {  # once the configured bridge has opened the link: (local default) the emulator behind it
+    local emulator_url="$EMULATOR_URL" i
     # until the URL is open, or cannot be opened now (the bridge retries; the wait loop shows its warnings)
     for i in $(seq 1 300); do grep -qE "MAVLink connection opened|retrying every" "$LOG_DIR/vehicle_bridge.log" 2>/dev/null && break
         group_alive "$PLANT_PID" || break; sleep 0.1; done
@@ -469,15 +497,49 @@ for p in ports:
         NODE_LABELS+=(vehicle_emulator)
         say "started vehicle_emulator (pid $!): MAVLink $emulator_url, true state in $OUT/vehicle_emulator.jsonl"
     else
-        say "no emulator: the bridge waits for the vehicle at $url"
+        say "no emulator: the bridge waits for the vehicle at $BRIDGE_URL"
     fi
 }
+if [ "$PROCESSES" = one ]; then   # the managed controller_node lives in the suite process
+    start_suite || exit 1
+    start_lifecycle
+    finish_lifecycle
+else
+# shellcheck disable=SC2046  # sched_args prints words without spaces inside them
+start_node controller_node affine_nh_controller controller_node --ros-args "${PARAMS[@]}" $(sched_args controller_node) || exit 1
+# shellcheck disable=SC2046
+start_node trajectory_node affine_nh_controller trajectory_node --ros-args "${PARAMS[@]}" $(sched_args trajectory_node) \
+    -p "run_nodes:=$RUN_NODES$([ "$RECORD" = 1 ] && echo ,recorder)" || exit 1   # GraphGuard: no foreign endpoint
+PLANT_LABEL=plant_node
 if [ "$PLANT" = mavlink ]; then
     start_vehicle_bridge || exit 1
+fi
+# the managed nodes (controller_node; vehicle_bridge) are unconfigured until told: configure, then activate.
+# Lock-step: before the plant. Realtime: beside it (the plant waits for the configured controller):
+# a plant started 1-2 s after the others under SCHED_FIFO was measured to get the controller its
+# references 2-3 s late (a realtime run that starts without reference).
+start_lifecycle
+[ "$MODE" = lockstep ] && finish_lifecycle
+if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has every publisher
+    for i in $(seq 1 600); do
+        n=0; for t in control_input controller_status reference; do
+            grep -q "matched /affine_nh/$t: [1-9]" "$LOG_DIR/recorder_node.log" 2>/dev/null && n=$((n + 1)); done
+        [ "$n" = 3 ] && break
+        [ "$MODE" = realtime ] && grep -q "matched /affine_nh/control_input: [1-9]" "$LOG_DIR/recorder_node.log" && break
+        fail_if_a_node_died
+        check_lifecycle
+        sleep 0.1
+    done
+    [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
+    PARAMS+=(-p wait_for_recorder:=true)
+fi
+if [ "$PLANT" = mavlink ]; then
+    start_emulator || exit 1
 else
     start_plant || exit 1
     PLANT_PID="${NODE_PIDS[-1]}"
 fi
+finish_lifecycle
 fi   # --processes three
 
 # Wait for the plant to finish the run (it exits 0 at run.duration); any other exit is a failure.
