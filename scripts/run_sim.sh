@@ -49,7 +49,7 @@
 # another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
 # node it started is stopped on exit, Ctrl-C or SIGTERM, and gets SIGTERM if the script itself is killed
 # (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it.
-# Exit status: 0 run complete, 1 a node failed, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
+# Exit status: 0 run complete, 1 a node failed or the recorded data is incomplete, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
 # Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -608,6 +608,12 @@ if [ "$RECORD" = 1 ]; then
     "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
         || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
+    if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
+        echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
+             | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
+             "are from what was recorded; see $LOG_DIR/recorder_node.log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+        exit 1
+    fi
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"
     say "figures: $OUT/fig2_e1.png $OUT/fig3_e1_dot.png $OUT/fig4_theta_hat_e_lambda.png $OUT/fig5_tau.png $OUT/trajectory.png"
     say "summary: $OUT/summary.json"

@@ -188,3 +188,27 @@ def test_analyze_of_a_repaired_bag_reports_it_incomplete_and_keeps_the_configure
     assert bare['control_rate_hz'] == 1000.0 and bare['duration_s'] == pytest.approx(6.0, abs=1e-9)
     intact = read_rows(offline_bag)
     assert not intact.gaps and not intact.repaired and 'complete' not in summary_of(intact, 'paper', 1000.0)
+
+
+def test_analyze_of_a_lockstep_bag_with_a_few_periods_missing_says_incomplete(offline_bag, tmp_path):
+    """Simulated-time rows sit on the exact grid k * Ts: 40 periods missing (0.04 s, far below the 0.5 s
+    gap rule for wall-clock stamps) are lost data, named with their span, and "complete": false."""
+    import json
+    from affine_nh_bag.bagfile import BagReader, BagWriter
+    reader = BagReader(offline_bag)
+    holed = tmp_path / 'holed'
+    writer = BagWriter(holed, max_chunk_interval_s=None)
+    channels = {name: writer.add_topic(name, info.type, info.qos_profiles)
+                for name, info in reader.topics.items()}
+    for topic, log_time, publish_time, data in reader.messages():
+        if not (2_000_000_000 <= log_time < 2_040_000_000):     # t = 2.000 .. 2.039 s left out
+            writer.write(channels[topic], data, log_time, publish_time)
+    writer.close(dict(reader.custom_data))
+    proc = _script('analyze.sh', holed, '--out', tmp_path / 'analysis')
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r'warning: .* incomplete: no rows for t = 2\.000 to 2\.040 s', proc.stderr), proc.stderr
+    summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
+    assert summary['complete'] is False and summary['gaps'][0]['start_s'] == 2.0, summary
+    complete = _script('analyze.sh', offline_bag, '--out', tmp_path / 'whole')
+    assert complete.returncode == 0 and 'incomplete' not in complete.stderr, complete.stderr
+    assert 'complete' not in json.loads((tmp_path / 'whole' / 'summary.json').read_text())

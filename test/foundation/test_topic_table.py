@@ -35,7 +35,7 @@ def test_every_topic_type_is_a_message_class(name):
 
 def test_latched_topics_and_qos():
     assert [n for n, t in topics.TOPICS.items() if t.latched] == [topics.DESIRED_PATH_TOPIC]
-    assert (topics.DATA_QOS.depth, topics.LOCKSTEP_OUTPUT_QOS.depth, topics.LATEST_QOS.depth) == (100, 1000, 1)
+    assert (topics.DATA_QOS.depth, topics.LOCKSTEP_OUTPUT_QOS.depth, topics.LATEST_QOS.depth) == (100, 5000, 1)
     assert topics.output_qos("lockstep") is topics.LOCKSTEP_OUTPUT_QOS
     assert topics.output_qos("realtime") is topics.DATA_QOS
     assert topics.input_qos("realtime") is topics.LATEST_QOS

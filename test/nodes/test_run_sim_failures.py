@@ -217,6 +217,25 @@ def test_a_dead_recorder_stops_the_run(tmp_path, monkeypatch):
     run.assert_nothing_left()
 
 
+def test_a_stalled_recorder_that_lost_messages_fails_the_run(tmp_path, monkeypatch):
+    """A recorder stopped (SIGSTOP) for 8 s of simulated time of a lock-step run loses what the publishers'
+    5000 samples could not hold; the run then says so and exits 1 ("complete": false)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "20", "--processes", "one")
+    run.wait_for("plant: t = 2.000 s")
+    recorder = run.node_pids("recorder_node")
+    assert recorder, marked_processes(run.marker)
+    for pid in recorder:
+        os.kill(pid, signal.SIGSTOP)
+    run.wait_for("plant: t = 10.000 s")
+    for pid in recorder:
+        os.kill(pid, signal.SIGCONT)
+    assert run.wait(240) == 1, run.stdout + run.stderr
+    assert "run_sim.sh: the recorded data is incomplete (no rows for t = " in run.stderr, run.stderr
+    assert json.loads((run.out / "summary.json").read_text())["complete"] is False
+    run.assert_nothing_left()
+
+
 # ---- the kill trial: run_sim.sh itself hung up on or killed ------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL])
 def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, sig):

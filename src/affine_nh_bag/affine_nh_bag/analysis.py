@@ -207,7 +207,14 @@ def read_rows(path) -> BagRows:
     row_topic = topics['controller_status'] if statuses else topics['state']
     for stamp, _ in rows:
         gaps.add(row_topic, stamp)
-    found = gaps.as_list()
+    if rows and rows[0][0] > 100_000_000 * 1_000_000_000:
+        found = gaps.as_list()
+    else:   # simulated time: each of the row topic, state and control_input must hold every period
+        found = _missing_periods([stamp for stamp, _ in rows], row_topic)
+        for kind, by_stamp in (('state', states), ('control_input', controls)):
+            if topics[kind] is not None and topics[kind] != row_topic:
+                found += [g for g in _missing_periods(sorted(by_stamp), topics[kind])   # one entry a span
+                          if not any(g['start_ns'] <= f['end_ns'] and f['start_ns'] <= g['end_ns'] for f in found)]
     try:  # what recorder_node found while recording (same rule, by publish stamp), for the other topics
         recorded = [g for g in json.loads(reader.custom_data.get('affine_nh.gaps', '[]'))
                     if isinstance(g, dict) and g.get('topic') != row_topic and 'start_ns' in g and 'end_ns' in g]
@@ -219,6 +226,21 @@ def read_rows(path) -> BagRows:
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
                    reader.custom_data.get('affine_nh.repaired', ''))
+
+
+def _missing_periods(sorted_stamps: list[int], topic: str) -> list[dict]:
+    """Simulated-time (lock-step) stamps sit on the exact grid k * Ts from t = 0: every period missing from
+    it is lost data, however short the span (wall-clock stamps jitter: GapFinder's rule judges those)."""
+    stamps = np.array(sorted_stamps, dtype=np.int64)
+    if len(stamps) < 3:
+        return []
+    period = int(np.median(np.diff(stamps)))
+    if period <= 0:
+        return []
+    starts = np.concatenate(([-period], stamps[:-1]))   # a missing first period: the run starts at t = 0
+    holes = np.nonzero(stamps - starts > period + period // 2)[0]
+    return [{'topic': topic, 'start_ns': int(starts[i]) + period, 'end_ns': int(stamps[i]),
+             'seconds': (int(stamps[i]) - int(starts[i]) - period) * 1e-9} for i in holes]
 
 
 def _clean(value):

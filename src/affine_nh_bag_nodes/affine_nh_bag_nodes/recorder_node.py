@@ -81,7 +81,7 @@ class RecorderNode(Node):
             regex = DEFAULT_REGEX
         self.regex = re.compile(regex) if regex else None
         self.queue_size = int(_declare(self, 'queue_size', 200000).value)
-        self.qos_depth = int(_declare(self, 'qos_depth', 1000).value)
+        self.qos_depth = int(_declare(self, 'qos_depth', 5000).value)   # >= the lock-step publishers' depth
         discovery_period = float(_declare(self, 'discovery_period', 0.25).value)
         status_period = float(_declare(self, 'status_period', 1.0).value)
         status_topic = _declare(self, 'status_topic', f'{DEFAULT_NAMESPACE}/{RECORDER_STATUS_TOPIC}').value

@@ -61,11 +61,13 @@ TOPICS: dict[str, TopicType] = {**SUITE_TOPICS, **BRIDGE_TOPICS, **RECORDER_TOPI
 # reliable writer drops a sample for a reader only once it has left the writer's history.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# reliable, volatile, keep last 1000: the publishers of a lock-step run. The loop runs faster than real
+# reliable, volatile, keep last 5000: the publishers of a lock-step run. The loop runs faster than real
 # time, as fast as plant and controller allow, and a reader in Python that records several topics
-# (a recorder, a test probe) can fall more than 0.1 s of samples behind it under load; 1000 samples
-# (about 200 kB per topic) keep such a reader lossless for 1 s of lag. Depth is not matched.
-LOCKSTEP_OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# (a recorder, a test probe) can fall behind it under load: 1000 samples lost periods of a run on a
+# loaded 2-core machine (one process, 1-3 simulated s per wall s); 5000 (5 s of simulated time at
+# 1 kHz, about 1 MB per topic) keep such a reader lossless through seconds of lag. A longer stall loses
+# periods, and the analysis then says the run is incomplete (run_sim.sh exit 1). Depth is not matched.
+LOCKSTEP_OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # reliable, volatile, keep last 1: what a realtime node reads (the newest sample wins; a node that
 # fell behind never works through a backlog of old states). Compatible with DATA_QOS publishers.
@@ -84,6 +86,6 @@ def input_qos(mode: str) -> QoSProfile:
 
 
 def output_qos(mode: str) -> QoSProfile:
-    """Publishers of the data topics: keep last 100 in realtime, 1000 in lockstep (see LOCKSTEP_OUTPUT_QOS)."""
+    """Publishers of the data topics: keep last 100 in realtime, 5000 in lockstep (see LOCKSTEP_OUTPUT_QOS)."""
     return LOCKSTEP_OUTPUT_QOS if mode == "lockstep" else DATA_QOS
 
