@@ -394,3 +394,13 @@ def test_explicit_mass_matrix_equals_the_energy_form(tmp_path):
                    ROBOT_FILE)
     with pytest.raises(SystemFileError, match=r"mass_matrix\[0\]\[1\]: M is not symmetric"):
         load_system(bad)
+
+
+def test_a_huge_finite_parameter_is_checked_without_a_numpy_error(tmp_path):
+    """A mass of 1e308 is finite, but 0.5 * (M + M.T) overflowed and eigvalsh raised LinAlgError (a traceback
+    from simulate.sh and run_sim.sh's pre-check, issue 10 trial): the checks now run at that scale."""
+    path = _variant(tmp_path, "mass:    {value: 1.1,", "mass:    {value: 1e308,")
+    system_file._LOADED.clear()
+    with np.errstate(all="raise"):
+        cfg = load_config(REPO / "config" / "paper.yaml", {"plant.system": f"file:{path}"})
+    assert cfg.plant.system == f"file:{path}"

@@ -376,24 +376,36 @@ def check_initial_state(definition: SystemDefinition, q0, where: str = "plant.q0
         for name, value in mats.items():
             if not np.all(np.isfinite(value)):
                 raise SystemFileError(path, _ENTRY[name], f"is not finite at {where}={q0} ({which} parameters)")
-        eig = np.linalg.eigvalsh(0.5 * (M + M.T))
-        if np.max(np.abs(M - M.T)) > 1e-9 * (1.0 + np.max(np.abs(M))) or not eig[0] > 0.0:
-            raise SystemFileError(path, _ENTRY["M"], f"M is not symmetric positive definite at {where}={q0} "
-                                                     f"({which} parameters): eigenvalues {np.round(eig, 6).tolist()}")
-        m, k = definition.m, definition.n - definition.m
-        rank_J = np.linalg.matrix_rank(J)
-        if rank_J < m:
-            raise SystemFileError(path, "constraints", f"J^T has rank {rank_J} < m = {m} at {where}={q0}: the "
-                                                       "constraints are dependent there")
-        rank_S = np.linalg.matrix_rank(S)
-        if rank_S < k or np.max(np.abs(J.T @ S)) > 1e-9 * (1.0 + np.max(np.abs(S))):
-            raise SystemFileError(path, "z", f"S has rank {rank_S} < n - m = {k} at {where}={q0}: this choice of z "
-                                             "does not span the null space of J^T there")
-        StB = S.T @ B
-        cond = np.linalg.cond(StB)
-        if not cond <= condition_max:
-            raise SystemFileError(path, "input_matrix", f"S^T B is singular at {where}={q0} (condition number "
-                                                        f"{cond:.3g}): the inputs cannot steer z there")
+        try:
+            _check_matrices(path, where, q0, which, definition, M, J, S, B, condition_max)
+        except np.linalg.LinAlgError as exc:  # finite but huge entries (a parameter of 1e308): no factorisation
+            raise SystemFileError(path, "parameters", f"the model cannot be checked numerically at {where}={q0} "
+                                                      f"({which} parameters): {exc}; its largest entry is "
+                                                      f"{max(float(np.max(np.abs(v))) for v in mats.values()):.3g} "
+                                                      "(rescale the units)") from None
+
+
+def _check_matrices(path, where: str, q0: list, which: str, definition: SystemDefinition, M, J, S, B,
+                    condition_max: float) -> None:
+    """The rank and definiteness checks of check_initial_state at one q0 (numpy may raise LinAlgError)."""
+    eig = np.linalg.eigvalsh(0.5 * M + 0.5 * M.T)   # not 0.5 * (M + M.T): that overflows for entries near 1e308
+    if np.max(np.abs(M - M.T)) > 1e-9 * (1.0 + np.max(np.abs(M))) or not eig[0] > 0.0:
+        raise SystemFileError(path, _ENTRY["M"], f"M is not symmetric positive definite at {where}={q0} "
+                                                 f"({which} parameters): eigenvalues {np.round(eig, 6).tolist()}")
+    m, k = definition.m, definition.n - definition.m
+    rank_J = np.linalg.matrix_rank(J)
+    if rank_J < m:
+        raise SystemFileError(path, "constraints", f"J^T has rank {rank_J} < m = {m} at {where}={q0}: the "
+                                                   "constraints are dependent there")
+    rank_S = np.linalg.matrix_rank(S)
+    if rank_S < k or np.max(np.abs(J.T @ S)) > 1e-9 * (1.0 + np.max(np.abs(S))):
+        raise SystemFileError(path, "z", f"S has rank {rank_S} < n - m = {k} at {where}={q0}: this choice of z "
+                                         "does not span the null space of J^T there")
+    StB = S.T @ B
+    cond = np.linalg.cond(StB)
+    if not cond <= condition_max:
+        raise SystemFileError(path, "input_matrix", f"S^T B is singular at {where}={q0} (condition number "
+                                                    f"{cond:.3g}): the inputs cannot steer z there")
 
 
 _ENTRY = {"M": "kinetic_energy/mass_matrix", "J": "constraints", "A": "constraints", "S": "z", "eta": "eta",
