@@ -22,6 +22,8 @@ SIMULATE = Path(__file__).resolve().parents[2] / "scripts" / "simulate.sh"
     (["--duration", "1e12"], "run.duration: exceeds the range of ROS time stamps"),
     (["--set", "run.integrator_dt=1e-12"], "run.integrator_dt: gives 1e+09 RK4 substeps per control period"),
     (["--rate", "1e12"], "run.control_rate_hz: gives a period below 1 ns"),
+    # a delay line of 1e303 commands: simulate.sh hung until memory ran out (issue 10 trial)
+    (["--set", "run.actuation_delay=1e300"], "run.actuation_delay: is 1e+303 control periods at 1000 Hz"),
 ])
 def test_simulate_refuses_a_run_that_cannot_fit(tmp_path, args, named):
     out = tmp_path / "run"

@@ -16,6 +16,8 @@ MAX_SUBSTEPS_PER_PERIOD = 100_000
 MAX_SAMPLES = 2 ** 53
 #: ROS stamps are int64 nanoseconds
 MAX_STAMP_NS = 2 ** 63 - 1
+#: control periods of run.actuation_delay at most: the delay line holds one command per period (~120 B each)
+MAX_DELAY_PERIODS = 1_000_000
 
 #: peak bytes per control period of what keeps the whole run in memory (measured, see the docstring)
 BYTES_PER_SAMPLE = {
@@ -78,6 +80,10 @@ def check_run_size(config, holds: str | None = None, runs: int = 1) -> None:
     if run.duration * 1e9 > MAX_STAMP_NS:
         raise ConfigError("run.duration", f"exceeds the range of ROS time stamps (int64 ns, "
                                           f"{MAX_STAMP_NS / 1e9:.4g} s): {run.duration!r}")
+    if run.actuation_delay * run.control_rate_hz > MAX_DELAY_PERIODS:
+        raise ConfigError("run.actuation_delay", f"is {run.actuation_delay * run.control_rate_hz:.4g} control periods "
+                                                 f"at {run.control_rate_hz:g} Hz (at most {MAX_DELAY_PERIODS}: the "
+                                                 f"delay line keeps every command in flight): {run.actuation_delay!r}")
     if config.samples > MAX_SAMPLES:
         raise ConfigError("run.duration", f"gives {config.samples:.4g} samples at {run.control_rate_hz:g} Hz "
                                           f"(at most 2^53): {run.duration!r}")
