@@ -464,7 +464,12 @@ while [ -z "$RESULT" ]; do
     rc=$?
     if [ "${DONE_PID:-}" = "$TICKER" ]; then
         show_progress
-        continue
+        # a node that ended while bash ran a foreground command was reaped then, and `wait -n` never returns it
+        DONE_PID=""; for pid in "${NODE_PIDS[@]}" ${RECORDER_PID:+"$RECORDER_PID"}; do
+            group_alive "$pid" || { DONE_PID="$pid"; break; }; done
+        [ -n "$DONE_PID" ] || continue
+        wait "$DONE_PID" 2>/dev/null
+        rc=$?
     fi
     kill "$TICKER" 2>/dev/null; wait "$TICKER" 2>/dev/null; TICKER=""
     label="$(label_of "${DONE_PID:-}")"
