@@ -666,10 +666,10 @@ node:
     unit: s
     description: s of controller time between progress lines (0 = off)
     default: 1.0
-    range: '>= 0'
+    range: '[0, 1e9]'
     choices: null
     read_only: true
-    reason: null
+    reason: int64 ns of the node clock
     nodes: [controller_node]
   publish_rate_hz:
     type: float
