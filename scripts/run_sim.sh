@@ -139,6 +139,7 @@ if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,traject
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
+import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
 from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
 from affine_nh_core.config import SECTIONS, ConfigError, load_config

@@ -1,4 +1,5 @@
-"""A node that dies while run_sim.sh runs a foreground command is still reported (issue 10 trial).
+"""Failure paths of run_sim.sh found by the issue 10 trial. A node that dies while run_sim.sh runs a
+foreground command is still reported; Ctrl-C during the parameter check exits 130 without a traceback.
 
 bash reaps every child while it waits for a foreground command (show_progress's wc/sed/grep), prints its
 job notice (to /dev/null in run_sim.sh) and drops the job; `wait -n PIDS` then never returns it. In the
@@ -56,4 +57,32 @@ def test_a_node_killed_during_a_foreground_command_fails_the_run(tmp_path, monke
     assert rc == 1, run.stdout + run.stderr
     assert f"controller_node (pid {controller}) exited with status 137 (killed by SIGKILL)" in run.stderr, run.stderr
     assert "run complete" not in run.stdout and "plant: t = 20" not in run.stdout, run.stdout   # stopped at once
+    run.assert_nothing_left()
+
+
+def _python_child(pid: int, timeout: float) -> int:
+    """The pid of run_sim.sh's --set/--config check (python - ... RUN_NODES ...), before any node."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+                if b"plant_node,controller_node,trajectory_node" in Path(f"/proc/{child}/cmdline").read_bytes():
+                    return int(child)
+        except OSError:
+            pass
+        time.sleep(0.005)
+    raise AssertionError(f"run_sim.sh (pid {pid}) started no python check in {timeout} s")
+
+
+def test_ctrl_c_during_the_parameter_check_exits_130_without_a_traceback(tmp_path, monkeypatch):
+    """Ctrl-C while the --set/--config check imports rclpy printed a 20-line KeyboardInterrupt traceback."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "2", "--no-record")
+    _python_child(run.proc.pid, 60)
+    time.sleep(0.1)                               # inside its imports
+    os.killpg(run.proc.pid, signal.SIGINT)        # what a terminal's Ctrl-C does: the whole foreground group
+    rc = run.wait(60)
+    assert rc in (130, -signal.SIGINT), run.stdout + run.stderr
+    assert "Traceback" not in run.stderr and "KeyboardInterrupt" not in run.stderr, run.stderr
+    assert "started" not in run.stdout, run.stdout
     run.assert_nothing_left()
