@@ -78,8 +78,11 @@ def test_ctrl_c_during_the_parameter_check_exits_130_without_a_traceback(tmp_pat
     """Ctrl-C while the --set/--config check imports rclpy printed a 20-line KeyboardInterrupt traceback."""
     _default_environment(monkeypatch)
     run = Run(tmp_path, "--duration", "2", "--no-record")
-    _python_child(run.proc.pid, 60)
-    time.sleep(0.1)                               # inside its imports
+    maps = Path(f"/proc/{_python_child(run.proc.pid, 60)}/maps")
+    deadline = time.monotonic() + 60
+    while b"_rclpy_pybind11" not in maps.read_bytes():   # inside its imports: past Python's own start-up
+        assert time.monotonic() < deadline, "the check never loaded rclpy"
+        time.sleep(0.002)
     os.killpg(run.proc.pid, signal.SIGINT)        # what a terminal's Ctrl-C does: the whole foreground group
     rc = run.wait(60)
     assert rc in (130, -signal.SIGINT), run.stdout + run.stderr
