@@ -102,3 +102,18 @@ def test_replay_controller_with_a_bad_set_says_why(offline_bag, tmp_path, settin
     assert 'replay.sh --controller: error: ' in result.stderr and named in result.stderr, result.stderr
     assert 'Traceback' not in result.stderr and 'terminate called' not in result.stderr, result.stderr
     assert_no_orphans(marker, tmp_path / 'replay.log')
+
+
+@pytest.mark.parametrize('rate, named', [
+    ('1e-300', 'parameter rate: must be at least 1e-06 (a million times slower), got 1e-300'),  # was OverflowError
+    ('abc', "parameter rate: must be a number, got 'abc'"),          # was "could not convert string to float"
+])
+def test_replay_rate_out_of_reach_exits_2_naming_it(offline_bag, tmp_path, rate, named):
+    """replay.sh --rate that no wait can hold, or not a number: exit 2, one message, no traceback (issue 10 trial)."""
+    import os
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(offline_bag), '--rate', rate],
+                            capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert named in result.stderr and 'Traceback' not in result.stderr, result.stderr
+    assert 'replay done' not in result.stdout + result.stderr

@@ -39,13 +39,25 @@ def _declare(node: Node, name: str, default):
 
 
 
+#: the slowest replay rate
+MIN_RATE = 1e-6
+
+
+def _number(value, name: str) -> float:
+    """A parameter that must be a number (replay.sh passes --rate as text): BagError naming it otherwise."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise BagError(f'parameter {name}: must be a number, got {value!r}') from None
+
+
 class ReplayNode(Node):
     """Timed playback of a bag's topics."""
 
     def __init__(self) -> None:
         super().__init__('replay')
         self.bag_path = _declare(self, 'bag', '').value
-        self.rate = float(_declare(self, 'rate', 1.0).value)
+        self.rate = _number(_declare(self, 'rate', 1.0).value, 'rate')
         topics = [t for t in (_declare(self, 'topics', ['']).value or []) if t]
         self.loop = bool(_declare(self, 'loop', False).value)
         self.clock = bool(_declare(self, 'clock', False).value)
@@ -55,6 +67,8 @@ class ReplayNode(Node):
             raise BagError('parameter bag: no bag given (-p bag:=PATH)')
         if not self.rate > 0:
             raise BagError(f'parameter rate: must be > 0, got {self.rate}')
+        if self.rate < MIN_RATE:   # a wait of recorded time / rate beyond the platform's time_t: OverflowError
+            raise BagError(f'parameter rate: must be at least {MIN_RATE:g} (a million times slower), got {self.rate:g}')
         self.reader = BagReader(self.bag_path)
         require_intact(self.reader, self.bag_path)   # a damaged chunk: bag.sh info's message, not a ZstdError
         unknown = [t for t in topics if t not in self.reader.topics]
