@@ -206,3 +206,25 @@ def test_metadata_yaml_matches_rosbag2_v9_layout(offline_run):
         'sec': 9223372036, 'nsec': 854775807}
     assert info['files'][0]['path'] == 'bag_0.mcap' and info['files'][0]['message_count'] == info['message_count']
     assert all(isinstance(v, str) for v in info['custom_data'].values())  # rosbag2 reads a str->str map
+
+
+@pytest.mark.parametrize('args, config_system', [
+    (['--scenario', 'wheeled_robot'], 'wheeled_robot'),
+    (['--config', str(REPO / 'config' / 'sled_on_conveyor.yaml')], 'sled_on_conveyor'),
+])
+def test_analysis_with_the_configuration_of_another_system_is_refused(offline_run, tmp_path, args, config_system):
+    """A boat bag analysed as another system wrote its figures and summary.json with exit 0 (issue 10 trial)."""
+    bag = offline_run / 'bag'
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'a'), *args],
+                            capture_output=True, text=True, timeout=300)
+    _assert_clean_error(result, f'{bag}: recorded from the system boat_on_river, but the configuration '
+                                f'(--scenario/--config) is {config_system}')
+    assert not (tmp_path / 'a' / 'summary.json').exists()
+
+
+def test_analysis_to_an_output_directory_that_cannot_be_made_names_it(offline_run):
+    """--out /proc/x said "error: FileNotFoundError: [Errno 2] ..." (issue 10 trial)."""
+    result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', '/proc/x'],
+                            capture_output=True, text=True, timeout=300)
+    _assert_clean_error(result, 'analyze.sh: error: /proc/x: cannot create the output directory: No such file or directory')
+    assert 'FileNotFoundError' not in result.stderr

@@ -254,6 +254,20 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
     return summary
 
 
+def _check_system(bags: list, all_rows: list, system: str | None, log) -> None:
+    """BagError when the first bag was recorded from another system than the configuration's (--scenario,
+    --config): its figures and summary would carry the wrong model; a later bag of another system: a warning."""
+    for i, (bag, rows) in enumerate(zip(bags, all_rows)):
+        recorded = rows.timeseries.meta.get('system')
+        if not recorded or not system or recorded == system:
+            continue
+        if i == 0:
+            raise BagError(f'{bag}: recorded from the system {recorded}, but the configuration (--scenario/--config) '
+                           f'is {system}; leave both out to use the bag\'s own, or name a configuration of {recorded}')
+        log(f'[analyze] warning: {bag} was recorded from {recorded}, the first bag from {system}: '
+            'the overlaid figures compare different systems')
+
+
 def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
@@ -262,7 +276,10 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
                                       plot_robust_status, plot_trajectory)
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
+        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     all_rows = []
     for bag in bags:
         rows = read_rows(bag)
@@ -287,6 +304,10 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     else:
         cfg = load_config(config_path, scenario=scenario or recorded or (None if config_path else 'paper'))
     model = build_model(cfg)
+    system = getattr(model, 'name', None)
+    if scenario in SCENARIOS:   # a built-in scenario named by --scenario is its system, whatever file was read
+        system = getattr(build_model(load_config(None, scenario=scenario)), 'name', system)
+    _check_system(bags, all_rows, system, log)
     paths: dict[str, Path] = {}
     labels = labels or ([None] if len(bags) == 1 else [Path(b).name for b in bags])
     runs = []
