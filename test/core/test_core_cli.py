@@ -38,6 +38,8 @@ def test_simulate_writes_outputs(tmp_path):
     (("--set", "plant.colour=red"), "plant.colour: unknown key"),
     (("--set", "nonsense"), "--set needs KEY=VALUE"),
     (("--config", "/nonexistent/x.yaml"), "no such file"),
+    (("--config", "/tmp"), "--config: is a directory: /tmp"),               # was "no such file" (issue 10 trial)
+    (("--config", "/dev/null"), "--config: is not a regular file: /dev/null"),
     (("--rate", "-5"), "run.control_rate_hz"),
     (("--duration", "abc"), "invalid float value"),
     (("--scenario", "moon"), "invalid choice"),

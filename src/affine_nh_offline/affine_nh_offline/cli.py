@@ -70,7 +70,9 @@ def resolve_config(args):
             config_path = root / "config" / "paper.yaml"
         scenario = "paper"
     if config_path is not None and not Path(config_path).is_file():
-        raise ConfigError("--config", f"no such file: {config_path}")
+        what = "is a directory" if Path(config_path).is_dir() else \
+            "is not a regular file" if Path(config_path).exists() else "no such file"
+        raise ConfigError("--config", f"{what}: {config_path}")
     if args.rate is not None:
         if not (math.isfinite(args.rate) and args.rate > 0):
             raise ConfigError("run.control_rate_hz", f"must be > 0, got {args.rate}")
