@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
+import subprocess
 
 import pytest
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -206,3 +208,22 @@ def test_queue_overflow_is_counted_and_reported(ros_process, tmp_path):
     last = statuses[-1]
     assert '/affine_nh/state' in last.topics
     assert last.lost[list(last.topics).index('/affine_nh/state')] > 0  # RecorderStatus reported it live
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='mounts a tmpfs (root)')
+def test_a_full_disk_ends_the_recorder_with_one_message_and_no_traceback(ros_process, tmp_path):
+    """A disk that fills up: exit 1, 'No space left on device' and repair named; before, the executor thread died
+    with an rclpy traceback (AttributeError: 'NoneType' object has no attribute 'trigger') (issue 10 trial)."""
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=200k', 'tmpfs', str(disk)], check=True)
+    try:
+        rec = start_recorder(ros_process, disk / 'bag')
+        for topic in ('/affine_nh/state', '/affine_nh/pose', '/affine_nh/odom'):   # the executor busy as in a run
+            ros_process.python(PUBLISHER, topic, 'state', '0', '20000')
+        assert rec.wait(timeout=60) == 1, rec.output()
+        out = rec.output()
+        assert 'No space left on device' in out and f'scripts/bag.sh repair {disk / "bag"}' in out, out
+        assert 'Traceback' not in out, out
+    finally:
+        subprocess.run(['umount', '-l', str(disk)], check=False)
