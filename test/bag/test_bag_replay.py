@@ -117,3 +117,25 @@ def test_replay_rate_out_of_reach_exits_2_naming_it(offline_bag, tmp_path, rate,
     assert result.returncode == 2, result.stdout + result.stderr
     assert named in result.stderr and 'Traceback' not in result.stderr, result.stderr
     assert 'replay done' not in result.stdout + result.stderr
+
+
+def test_replay_controller_of_another_systems_bag_names_both_systems(tmp_path):
+    """A sled bag replayed into the default (boat) controller waited 10 s and said only "no control_input for
+    the state stamped 0 s" (issue 10 trial); with the run's --config it is reproduced."""
+    import os
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    sled = REPO / 'config' / 'sled_on_conveyor.yaml'
+    made = subprocess.run([str(REPO / 'scripts' / 'simulate.sh'), '--config', str(sled), '--duration', '0.2',
+                           '--out', str(tmp_path / 'sled'), '--bag', '--quiet'], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert made.returncode == 0, made.stderr
+    bag = tmp_path / 'sled' / 'bag'
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(bag), '--controller'],
+                            capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert (f'{bag}: recorded from the system sled_on_conveyor, but the fresh controller would run boat_on_river; '
+            'pass the run\'s configuration: --config FILE') in result.stderr, result.stderr
+    assert 'starting a fresh controller' not in result.stderr and 'Traceback' not in result.stderr, result.stderr
+    again = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(bag), '--controller', '--config', str(sled)],
+                           capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert again.returncode == 0 and 'tau reproduced bit for bit' in again.stdout + again.stderr, again.stderr

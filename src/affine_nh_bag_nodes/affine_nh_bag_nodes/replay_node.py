@@ -193,6 +193,22 @@ def _executable(package: str, executable: str) -> Path:
     return Path(get_package_prefix(package)) / 'lib' / package / executable
 
 
+def _check_controller_system(bag: str, recorded: str, controller_args: list[str]) -> None:
+    """BagError when the fresh controller would run another system than the bag's states were of (it would
+    never answer, or answer for the wrong model): the system named, and --config to pass."""
+    from affine_nh_core.config import ConfigError, build_model, load_config
+    params = dict(a.split(':=', 1) for a in controller_args[1::2] if ':=' in a)   # ['-p', 'KEY:=VALUE', ...]
+    try:
+        cfg = load_config(params.get('config_file'), {k: v for k, v in params.items() if k.startswith('plant.')},
+                          scenario=params.get('scenario'))
+    except ConfigError:
+        return   # the controller itself refuses it, with its message
+    system = getattr(build_model(cfg), 'name', None)
+    if recorded and system and recorded != system:
+        raise BagError(f'{bag}: recorded from the system {recorded}, but the fresh controller would run {system}; '
+                       f'pass the run\'s configuration: --config FILE (a configuration of {recorded})')
+
+
 def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 10.0, log=print) -> dict:
     """Lock-step replay of a bag's state/reference into a fresh controller_node; compare tau.
 
@@ -230,6 +246,7 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     if not steps:
         raise BagError(f'{bag}: no state with both a reference and a recorded control_input of the same stamp '
                        '(is this a lock-step bag?)')
+    _check_controller_system(bag, decoders['state'](states[steps[0]]).system, controller_args)
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node('replay_controller_check')
