@@ -36,6 +36,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 NS = "/affine_nh"
 
@@ -385,63 +386,82 @@ def main(argv=None) -> int:
     print(f"bench_ros: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {log_dir}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}", flush=True)
 
-    rclpy.init()
+    # our own handlers: rclpy's would shut the context down under the running benchmark (RCLError tracebacks)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupted)
     node = Node("bench_ros", namespace="/")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        base_periods = baseline_timer(node, executor, rate, min(args.duration, 10.0))
-        rtt = baseline_round_trip(node, executor, log_dir, args.round_trips)
-        require_samples("publish -> echo process -> receive", rtt, log_dir)
-        print(f"[baseline] empty rclpy timer at 1 kHz ({len(base_periods)} periods): "
-              f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
-        print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
-              f"reliable): {stats_ms(rtt)}", flush=True)
-        lean_rtt, paced_rtt = lean_round_trips(log_dir, args.round_trips, rate)
-        require_samples("LeanExecutor back to back", lean_rtt, log_dir)
-        require_samples("LeanExecutor at 1 kHz", paced_rtt, log_dir)
-        print(f"[baseline] the same on the nodes' LeanExecutor, no work ({len(lean_rtt)} back to back): "
-              f"{stats_ms(lean_rtt)}; one per period at 1 kHz ({len(paced_rtt)}): {stats_ms(paced_rtt)}",
-              flush=True)
-
-        refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
-        periods, latency, ok, state_age, compute, scheduling = realtime_run(node, executor, args.duration, log_dir,
-                                                                            not refused, args.trigger)
-        print(f"[realtime] scheduling: {'; '.join(scheduling) if scheduling else 'normal'}"
-              + (f" (real-time scheduling not used: {refused})" if refused else ""), flush=True)
-        late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
-        base_late = float(np.mean(base_periods > 1.5e-3))
-        print(f"[realtime] 1 kHz for {args.duration:g} s (trigger {args.trigger or 'timer'}): {len(periods)} control "
-              f"periods ({ok} OK), "
-              f"{100 * late:.3f}% longer than 1.5 ms (target < 0.1%; baseline timer {100 * base_late:.3f}%); "
-              f"period {stats_ms(periods)}", flush=True)
-        if latency is None:
-            print("[realtime] state-to-command latency: not reported by plant_node (see its log)", flush=True)
-        else:
-            p50, p99, worst, n = latency
-            print(f"[realtime] state-to-command latency at the plant ({n} commands): p50 {p50 * 1e3:.3f} ms, "
-                  f"p99 {p99 * 1e3:.3f} ms, max {worst * 1e3:.3f} ms (target p99 < 1 ms); "
-                  f"p50 = {p50 / np.percentile(rtt, 50):.2f}x, p99 = {p99 / np.percentile(rtt, 99):.2f}x the bare "
-                  f"round trip's; the LeanExecutor round trip at 1 kHz with no work alone has p99 "
-                  f"{np.percentile(paced_rtt, 99) * 1e3:.3f} ms", flush=True)
-        print(f"[realtime] at the controller: state age {stats_ms(state_age)}; compute time "
-              f"p50 {np.percentile(compute, 50) * 1e6:.0f} us, p99 {np.percentile(compute, 99) * 1e6:.0f} us",
-              flush=True)
-
-        simulated, wall = lockstep_run(args.lockstep_duration, log_dir)
-        offline = offline_speed(args.lockstep_duration)
-        speed = simulated / wall
-        bound = 1e-3 / float(np.percentile(rtt, 50))
-        floor = 1e-3 / float(np.mean(lean_rtt))
-        print(f"[lockstep] 1 kHz, {simulated:g} s simulated in {wall:.2f} s wall: {speed:.2f} simulated s per "
-              f"wall s (target >= 2); offline closed loop {offline:.1f} simulated s per wall s "
-              f"(ROS/offline = {speed / offline:.3f}); one bare round trip per period would give {bound:.2f} "
-              f"(ROS/bound = {speed / bound:.2f}); one LeanExecutor round trip per period with no work (mean) "
-              f"{floor:.2f} (ROS/floor = {speed / floor:.2f})", flush=True)
+        return _benchmark(args, node, executor, log_dir, rate)
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the finally blocks have stopped every process started
+        name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+        print(f"bench_ros: interrupted ({name}); nothing measured is reported, logs in {log_dir}", file=sys.stderr)
+        return 143 if name == "SIGTERM" else 130
     finally:
         executor.shutdown()
         node.destroy_node()
-        rclpy.shutdown()
+        rclpy.try_shutdown()
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the benchmark is, like Ctrl-C's KeyboardInterrupt."""
+
+
+def _interrupted(signum, _frame) -> None:
+    raise Terminated()
+
+
+def _benchmark(args, node, executor, log_dir: Path, rate: float) -> int:
+    """The baselines, the real-time run and the lock-step run, printed as they come."""
+    base_periods = baseline_timer(node, executor, rate, min(args.duration, 10.0))
+    rtt = baseline_round_trip(node, executor, log_dir, args.round_trips)
+    require_samples("publish -> echo process -> receive", rtt, log_dir)
+    print(f"[baseline] empty rclpy timer at 1 kHz ({len(base_periods)} periods): "
+          f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
+    print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
+          f"reliable): {stats_ms(rtt)}", flush=True)
+    lean_rtt, paced_rtt = lean_round_trips(log_dir, args.round_trips, rate)
+    require_samples("LeanExecutor back to back", lean_rtt, log_dir)
+    require_samples("LeanExecutor at 1 kHz", paced_rtt, log_dir)
+    print(f"[baseline] the same on the nodes' LeanExecutor, no work ({len(lean_rtt)} back to back): "
+          f"{stats_ms(lean_rtt)}; one per period at 1 kHz ({len(paced_rtt)}): {stats_ms(paced_rtt)}",
+          flush=True)
+
+    refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
+    periods, latency, ok, state_age, compute, scheduling = realtime_run(node, executor, args.duration, log_dir,
+                                                                        not refused, args.trigger)
+    print(f"[realtime] scheduling: {'; '.join(scheduling) if scheduling else 'normal'}"
+          + (f" (real-time scheduling not used: {refused})" if refused else ""), flush=True)
+    late = float(np.mean(periods > 1.5e-3)) if len(periods) else float("nan")
+    base_late = float(np.mean(base_periods > 1.5e-3))
+    print(f"[realtime] 1 kHz for {args.duration:g} s (trigger {args.trigger or 'timer'}): {len(periods)} control "
+          f"periods ({ok} OK), "
+          f"{100 * late:.3f}% longer than 1.5 ms (target < 0.1%; baseline timer {100 * base_late:.3f}%); "
+          f"period {stats_ms(periods)}", flush=True)
+    if latency is None:
+        print("[realtime] state-to-command latency: not reported by plant_node (see its log)", flush=True)
+    else:
+        p50, p99, worst, n = latency
+        print(f"[realtime] state-to-command latency at the plant ({n} commands): p50 {p50 * 1e3:.3f} ms, "
+              f"p99 {p99 * 1e3:.3f} ms, max {worst * 1e3:.3f} ms (target p99 < 1 ms); "
+              f"p50 = {p50 / np.percentile(rtt, 50):.2f}x, p99 = {p99 / np.percentile(rtt, 99):.2f}x the bare "
+              f"round trip's; the LeanExecutor round trip at 1 kHz with no work alone has p99 "
+              f"{np.percentile(paced_rtt, 99) * 1e3:.3f} ms", flush=True)
+    print(f"[realtime] at the controller: state age {stats_ms(state_age)}; compute time "
+          f"p50 {np.percentile(compute, 50) * 1e6:.0f} us, p99 {np.percentile(compute, 99) * 1e6:.0f} us",
+          flush=True)
+
+    simulated, wall = lockstep_run(args.lockstep_duration, log_dir)
+    offline = offline_speed(args.lockstep_duration)
+    speed = simulated / wall
+    bound = 1e-3 / float(np.percentile(rtt, 50))
+    floor = 1e-3 / float(np.mean(lean_rtt))
+    print(f"[lockstep] 1 kHz, {simulated:g} s simulated in {wall:.2f} s wall: {speed:.2f} simulated s per "
+          f"wall s (target >= 2); offline closed loop {offline:.1f} simulated s per wall s "
+          f"(ROS/offline = {speed / offline:.3f}); one bare round trip per period would give {bound:.2f} "
+          f"(ROS/bound = {speed / bound:.2f}); one LeanExecutor round trip per period with no work (mean) "
+          f"{floor:.2f} (ROS/floor = {speed / floor:.2f})", flush=True)
     return 0
 
 

@@ -30,3 +30,35 @@ def test_bench_ros_short_mode_prints_its_figures(ros_domain, tmp_path):
     assert re.search(r"\[baseline\] the same on the nodes. LeanExecutor, no work \(\d+ back to back\): p50 [0-9.]+ ms, "
                      r"p99 [0-9.]+ ms.*; one per period at 1 kHz \(\d+\): p50 [0-9.]+ ms, p99 [0-9.]+ ms", out), out
     assert "ROS/offline" in out and "ROS/bound" in out and "ROS/floor" in out
+
+
+def test_bench_ros_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path):
+    """SIGTERM in the real-time run gave two chained RCLError tracebacks (rclpy's handler shut the context
+    down under the benchmark) (issue 10 trial); in the user's environment (no ROS_DOMAIN_ID)."""
+    import signal
+    import time
+    import uuid
+
+    from helpers import assert_no_orphans
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    log = tmp_path / "bench.log"
+    proc = subprocess.Popen([str(REPO / "scripts" / "bench_ros.sh"), "--duration", "120", "--lockstep-duration", "1",
+                             "--round-trips", "300", "--scheduling", "off", "--out", str(tmp_path / "logs")],
+                            env=env, stdout=open(log, "wb"), stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 200
+        while "[baseline] the same on the nodes' LeanExecutor" not in log.read_text(errors="replace"):
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text(errors="replace")
+            time.sleep(0.2)
+        time.sleep(3)                                  # inside the real-time run, its nodes up
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    out = log.read_text(errors="replace")
+    assert rc == 143, out
+    assert "bench_ros: interrupted (SIGTERM)" in out and "Traceback" not in out and "RCLError" not in out, out
+    assert_no_orphans(marker, log)
