@@ -46,7 +46,7 @@ def _stop_a_foreground_child(pid: int, timeout: float) -> int:
 def test_a_node_killed_during_a_foreground_command_fails_the_run(tmp_path, monkeypatch):
     _default_environment(monkeypatch)
     run = Run(tmp_path, "--mode", "realtime", "--duration", "30", "--no-record", "--scheduling", "off")
-    run.wait_for("plant: t = 1.000 s")
+    run.wait_for(" s of 30 s (")   # the plant's first progress line (realtime: t = 1.000 or 1.001 s)
     child = _stop_a_foreground_child(run.proc.pid, 60)
     try:
         controller = run.kill_node("controller_node")
