@@ -38,6 +38,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 NS = "/affine_nh"
 
@@ -477,39 +478,58 @@ def main(argv=None) -> int:
     print(f"bench_ros: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {log_dir}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}", flush=True)
 
-    rclpy.init()
+    # our own handlers: rclpy's would shut the context down under the running benchmark (RCLError tracebacks)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupted)
     node = Node("bench_ros", namespace="/")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        base_periods = baseline_timer(node, executor, rate, min(args.duration, 10.0))
-        rtt = baseline_round_trip(node, executor, log_dir, args.round_trips)
-        require_samples("publish -> echo process -> receive", rtt, log_dir)
-        print(f"[baseline] empty rclpy timer at 1 kHz ({len(base_periods)} periods): "
-              f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
-        print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
-              f"reliable): {stats_ms(rtt)}", flush=True)
-        lean_rtt, paced_rtt = lean_round_trips(log_dir, args.round_trips, rate)
-        require_samples("LeanExecutor back to back", lean_rtt, log_dir)
-        require_samples("LeanExecutor at 1 kHz", paced_rtt, log_dir)
-        print(f"[baseline] the same on the nodes' LeanExecutor, no work ({len(lean_rtt)} back to back): "
-              f"{stats_ms(lean_rtt)}; one per period at 1 kHz ({len(paced_rtt)}): {stats_ms(paced_rtt)}",
-              flush=True)
-
-        refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
-        realtime = {processes: report_realtime(node, executor, args, log_dir, refused, base_periods, rtt, paced_rtt,
-                                               processes) for processes in ("three", "one")}
-        lockstep = {processes: report_lockstep(args, log_dir, rtt, lean_rtt, processes)
-                    for processes in ("three", "one")}
-        (late3, p99_3), (late1, p99_1) = realtime["three"], realtime["one"]
-        print(f"[one vs three] lock-step: {lockstep['one']:.2f} against {lockstep['three']:.2f} simulated s per "
-              f"wall s (one/three = {lockstep['one'] / lockstep['three']:.2f}); realtime: periods > 1.5 ms "
-              f"{100 * late1:.3f}% against {100 * late3:.3f}%, latency p99 {p99_1 * 1e3:.3f} against "
-              f"{p99_3 * 1e3:.3f} ms (load average {os.getloadavg()[0]:.2f})", flush=True)
+        return _benchmark(args, node, executor, log_dir, rate)
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the finally blocks have stopped every process started
+        name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+        print(f"bench_ros: interrupted ({name}); nothing measured is reported, logs in {log_dir}", file=sys.stderr)
+        return 143 if name == "SIGTERM" else 130
     finally:
         executor.shutdown()
         node.destroy_node()
-        rclpy.shutdown()
+        rclpy.try_shutdown()
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the benchmark is, like Ctrl-C's KeyboardInterrupt."""
+
+
+def _interrupted(signum, _frame) -> None:
+    raise Terminated()
+
+
+def _benchmark(args, node, executor, log_dir: Path, rate: float) -> int:
+    """The baselines, the real-time run and the lock-step run, printed as they come."""
+    base_periods = baseline_timer(node, executor, rate, min(args.duration, 10.0))
+    rtt = baseline_round_trip(node, executor, log_dir, args.round_trips)
+    require_samples("publish -> echo process -> receive", rtt, log_dir)
+    print(f"[baseline] empty rclpy timer at 1 kHz ({len(base_periods)} periods): "
+          f"{100 * np.mean(base_periods > 1.5e-3):.3f}% > 1.5 ms; {stats_ms(base_periods)}", flush=True)
+    print(f"[baseline] publish -> echo process -> receive ({len(rtt)} round trips, ControlInput, "
+          f"reliable): {stats_ms(rtt)}", flush=True)
+    lean_rtt, paced_rtt = lean_round_trips(log_dir, args.round_trips, rate)
+    require_samples("LeanExecutor back to back", lean_rtt, log_dir)
+    require_samples("LeanExecutor at 1 kHz", paced_rtt, log_dir)
+    print(f"[baseline] the same on the nodes' LeanExecutor, no work ({len(lean_rtt)} back to back): "
+          f"{stats_ms(lean_rtt)}; one per period at 1 kHz ({len(paced_rtt)}): {stats_ms(paced_rtt)}",
+          flush=True)
+
+    refused = scheduling_permitted() if args.scheduling == "auto" else "--scheduling off"
+    realtime = {processes: report_realtime(node, executor, args, log_dir, refused, base_periods, rtt, paced_rtt,
+                                           processes) for processes in ("three", "one")}
+    lockstep = {processes: report_lockstep(args, log_dir, rtt, lean_rtt, processes)
+                for processes in ("three", "one")}
+    (late3, p99_3), (late1, p99_1) = realtime["three"], realtime["one"]
+    print(f"[one vs three] lock-step: {lockstep['one']:.2f} against {lockstep['three']:.2f} simulated s per "
+          f"wall s (one/three = {lockstep['one'] / lockstep['three']:.2f}); realtime: periods > 1.5 ms "
+          f"{100 * late1:.3f}% against {100 * late3:.3f}%, latency p99 {p99_1 * 1e3:.3f} against "
+          f"{p99_3 * 1e3:.3f} ms (load average {os.getloadavg()[0]:.2f})", flush=True)
     return 0
 
 

@@ -161,6 +161,7 @@ if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,traject
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
+import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
 from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
@@ -566,7 +567,12 @@ while [ -z "$RESULT" ]; do
     rc=$?
     if [ "${DONE_PID:-}" = "$TICKER" ]; then
         show_progress
-        continue
+        # a node that ended while bash ran a foreground command was reaped then, and `wait -n` never returns it
+        DONE_PID=""; for pid in "${NODE_PIDS[@]}" ${RECORDER_PID:+"$RECORDER_PID"}; do
+            group_alive "$pid" || { DONE_PID="$pid"; break; }; done
+        [ -n "$DONE_PID" ] || continue
+        wait "$DONE_PID" 2>/dev/null
+        rc=$?
     fi
     kill "$TICKER" 2>/dev/null; wait "$TICKER" 2>/dev/null; TICKER=""
     label="$(label_of "${DONE_PID:-}")"

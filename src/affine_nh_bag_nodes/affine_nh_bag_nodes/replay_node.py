@@ -39,13 +39,25 @@ def _declare(node: Node, name: str, default):
 
 
 
+#: the slowest replay rate
+MIN_RATE = 1e-6
+
+
+def _number(value, name: str) -> float:
+    """A parameter that must be a number (replay.sh passes --rate as text): BagError naming it otherwise."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise BagError(f'parameter {name}: must be a number, got {value!r}') from None
+
+
 class ReplayNode(Node):
     """Timed playback of a bag's topics."""
 
     def __init__(self, node_name: str = 'replay', **kwargs: object) -> None:
         super().__init__(node_name, **kwargs)   # kwargs: rclpy Node's (namespace, parameter_overrides, ...)
         self.bag_path = _declare(self, 'bag', '').value
-        self.rate = float(_declare(self, 'rate', 1.0).value)
+        self.rate = _number(_declare(self, 'rate', 1.0).value, 'rate')
         topics = [t for t in (_declare(self, 'topics', ['']).value or []) if t]
         self.loop = bool(_declare(self, 'loop', False).value)
         self.clock = bool(_declare(self, 'clock', False).value)
@@ -55,6 +67,8 @@ class ReplayNode(Node):
             raise BagError('parameter bag: no bag given (-p bag:=PATH)')
         if not self.rate > 0:
             raise BagError(f'parameter rate: must be > 0, got {self.rate}')
+        if self.rate < MIN_RATE:   # a wait of recorded time / rate beyond the platform's time_t: OverflowError
+            raise BagError(f'parameter rate: must be at least {MIN_RATE:g} (a million times slower), got {self.rate:g}')
         self.reader = BagReader(self.bag_path)
         require_intact(self.reader, self.bag_path)   # a damaged chunk: bag.sh info's message, not a ZstdError
         unknown = [t for t in topics if t not in self.reader.topics]
@@ -179,6 +193,22 @@ def _executable(package: str, executable: str) -> Path:
     return Path(get_package_prefix(package)) / 'lib' / package / executable
 
 
+def _check_controller_system(bag: str, recorded: str, controller_args: list[str]) -> None:
+    """BagError when the fresh controller would run another system than the bag's states were of (it would
+    never answer, or answer for the wrong model): the system named, and --config to pass."""
+    from affine_nh_core.config import ConfigError, build_model, load_config
+    params = dict(a.split(':=', 1) for a in controller_args[1::2] if ':=' in a)   # ['-p', 'KEY:=VALUE', ...]
+    try:
+        cfg = load_config(params.get('config_file'), {k: v for k, v in params.items() if k.startswith('plant.')},
+                          scenario=params.get('scenario'))
+    except ConfigError:
+        return   # the controller itself refuses it, with its message
+    system = getattr(build_model(cfg), 'name', None)
+    if recorded and system and recorded != system:
+        raise BagError(f'{bag}: recorded from the system {recorded}, but the fresh controller would run {system}; '
+                       f'pass the run\'s configuration: --config FILE (a configuration of {recorded})')
+
+
 def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 10.0, log=print) -> dict:
     """Lock-step replay of a bag's state/reference into a fresh controller_node; compare tau.
 
@@ -216,6 +246,7 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     if not steps:
         raise BagError(f'{bag}: no state with both a reference and a recorded control_input of the same stamp '
                        '(is this a lock-step bag?)')
+    _check_controller_system(bag, decoders['state'](states[steps[0]]).system, controller_args)
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node('replay_controller_check')
