@@ -236,6 +236,24 @@ def test_a_stalled_recorder_that_lost_messages_fails_the_run(tmp_path, monkeypat
     run.assert_nothing_left()
 
 
+def test_a_frozen_controller_ends_a_lockstep_run_after_the_answer_timeout(tmp_path, monkeypatch):
+    """SIGSTOP of controller_node in a lock-step run: the plant re-publishes, then after
+    lockstep_answer_timeout ends the run (exit 1) naming the unresponsive controller; nothing is left
+    (the stopped process too). It waited for ever before (issue 10 trial, item 41)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "30", "--set", "lockstep_answer_timeout=3")
+    run.wait_for("plant: t = 1.000 s")
+    controller = run.node_pids("controller_node")
+    assert controller, marked_processes(run.marker)
+    for pid in controller:
+        os.kill(pid, signal.SIGSTOP)
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    assert "plant_node (pid" in run.stderr and "exited with status 1" in run.stderr, run.stderr
+    assert "the controller (controller_node) is not responding; stopping the run" in run.stderr, run.stderr
+    assert "run complete" not in run.stdout, run.stdout
+    run.assert_nothing_left()
+
+
 # ---- the kill trial: run_sim.sh itself hung up on or killed ------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL])
 def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, sig):

@@ -617,6 +617,16 @@ node:
     read_only: true
     reason: a timer period
     nodes: [plant_node]
+  lockstep_answer_timeout:
+    type: float
+    unit: s
+    description: 's, lockstep: end the run (exit 1) when no ControlInput answered the current state for this long (a controller that hangs or was stopped); 0 = wait for ever'
+    default: 30.0
+    range: '>= 0'
+    choices: null
+    read_only: true
+    reason: null
+    nodes: [plant_node]
   wait_for_recorder:
     type: bool
     unit: ''

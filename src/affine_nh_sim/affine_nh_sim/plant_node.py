@@ -56,6 +56,7 @@ class PlantNode(Node):
         self.pose_rate_hz = declare_node_parameter(self, "pose_rate_hz")
         self.command_timeout = declare_node_parameter(self, "command_timeout")
         self.retry_period = declare_node_parameter(self, "lockstep_retry_period")
+        self.answer_timeout = declare_node_parameter(self, "lockstep_answer_timeout")
         self.stop_at_duration = declare_node_parameter(self, "stop_at_duration")
         self.wait_for_recorder = declare_node_parameter(self, "wait_for_recorder")
         frame_id = declare_node_parameter(self, "frame_id")
@@ -101,6 +102,7 @@ class PlantNode(Node):
 
         self.t0_ns = 0                   # stamp of t = 0 (0 in lockstep, wall time in realtime)
         self.last_publish_wall = 0.0
+        self.last_answer_wall = 0.0      # lockstep: when a command last advanced the plant (begin, step)
         self.last_command_wall = None
         self.command_timed_out = False
         self.rejected = 0
@@ -154,7 +156,7 @@ class PlantNode(Node):
     def begin(self, t0_ns: int) -> None:
         """The pacer started: t = 0 is t0_ns; publish the first state."""
         self.t0_ns = t0_ns
-        self.last_command_wall = time.monotonic()
+        self.last_command_wall = self.last_answer_wall = time.monotonic()
         self.publish_state()
 
     # ---- publishing -------------------------------------------------------------------------
@@ -224,6 +226,7 @@ class PlantNode(Node):
         if not self.advance(tau, self.Ts):
             return
         self.k += 1
+        self.last_answer_wall = time.monotonic()
         self.publish_state()
         self.log_progress()
 
@@ -243,7 +246,16 @@ class PlantNode(Node):
         return True
 
     def republish(self) -> None:
-        """Lockstep: re-publish the current state when nobody answered (a message lost at start-up)."""
+        """Lockstep: re-publish the current state when nobody answered (a message lost at start-up);
+        after lockstep_answer_timeout without an answer the controller is gone or hung: end the run."""
+        waited = time.monotonic() - self.last_answer_wall
+        if self.answer_timeout > 0 and waited > self.answer_timeout:
+            self.get_logger().error(f"no control_input answered the state at t = {self.k * self.Ts:.6f} s for "
+                                    f"{waited:.1f} s (lockstep_answer_timeout {self.answer_timeout:g} s): the "
+                                    "controller (controller_node) is not responding; stopping the run")
+            self.exit_code = 1
+            self.done.set_result(True)
+            return
         self.get_logger().warning(f"no control_input for t = {self.k * self.Ts:.6f} s after "
                                   f"{self.retry_period:g} s; re-publishing /clock and the state",
                                   throttle_duration_sec=5.0)
