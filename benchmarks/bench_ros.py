@@ -40,6 +40,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
+from affine_nh_core.config import load_config
+from affine_nh_core.errors import ConfigError
+from affine_nh_core.resources import check_run_size
+
 NS = "/affine_nh"
 
 
@@ -400,7 +404,6 @@ def lockstep_run(duration: float, log_dir: Path, processes: str = "three") -> tu
 
 def offline_speed(duration: float) -> float:
     from affine_nh_core.closed_loop import run_closed_loop
-    from affine_nh_core.config import load_config
     config = load_config(overrides={"run.duration": duration})
     start = time.perf_counter()
     run_closed_loop(config)
@@ -467,6 +470,10 @@ def main(argv=None) -> int:
     for name, value in (("--duration", args.duration), ("--lockstep-duration", args.lockstep_duration)):
         if not (math.isfinite(value) and value > 0):
             ap.error(f"{name} must be a positive number of seconds, got {value!r}")
+        try:   # one sample a period is kept (and the lock-step's offline baseline holds a Timeseries)
+            check_run_size(load_config(overrides={"run.duration": value}), holds="offline")
+        except ConfigError as exc:
+            ap.error(f"{name} {value:g}: {exc}")
     if args.round_trips < 1:
         ap.error(f"--round-trips must be at least 1, got {args.round_trips}")
     log_dir = Path(args.out or tempfile.mkdtemp(prefix="affine_nh_bench_ros_"))

@@ -68,3 +68,19 @@ def test_bench_ros_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path
     assert rc == 143, out
     assert "bench_ros: interrupted (SIGTERM)" in out and "Traceback" not in out and "RCLError" not in out, out
     assert_no_orphans(marker, log)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--duration", "1e9"], "--duration 1e+09: run.duration: 1e+09 s at 1000 Hz"),
+    (["--lockstep-duration", "1e12"], "--lockstep-duration 1e+12: run.duration: exceeds the range of ROS time stamps"),
+    (["--duration", "nan"], "--duration must be a positive number of seconds"),
+])
+def test_bench_ros_refuses_durations_it_cannot_hold_up_front(args, says):
+    """A duration whose samples cannot fit in memory (or in ROS stamps) is exit 2 before anything starts
+    (issue 10 trial, item 34: --duration 1e9 ran until killed); no ROS_DOMAIN_ID set."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    res = subprocess.run([str(REPO / "scripts" / "bench_ros.sh"), *args], capture_output=True, text=True,
+                         timeout=120, env=env)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert says in res.stderr and "Traceback" not in res.stderr, res.stderr
+    assert "[baseline]" not in res.stdout, res.stdout
