@@ -1,8 +1,11 @@
-"""The executor of a suite node and its main(): LeanExecutor, run_node, flushing publishers at the end."""
+"""The executor of a suite node and its main(): LeanExecutor, run_node, the safe stop of managed nodes,
+flushing publishers at the end."""
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from typing import Callable, Sequence
@@ -13,7 +16,10 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from .parameters import StartupError
 
@@ -151,12 +157,105 @@ def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
     return not unacknowledged
 
 
+#: the signals that stop a node process; each is a clean stop (run_node returns 0, as on SIGINT)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: s the safe stop of the active managed nodes may take (their deactivate, then their readers'
+#: acknowledgements); a vehicle link that is gone must not hang the exit. Below run_sim.sh's 5 s from
+#: SIGINT to SIGTERM.
+SAFE_STOP_TIMEOUT = 3.0
+
+
+class StopSignals:
+    """SIGINT, SIGTERM and SIGHUP complete `stopped` with the ROS context still up, so that the active
+    managed nodes can still publish while they deactivate (rclpy's own handlers shut the context down).
+
+    Python runs a handler only in the main thread between bytecodes, and that thread sleeps in the
+    executor's wait: the signal's byte on a wakeup fd lets a thread complete `stopped`, which wakes
+    the executor. While the nodes are built a signal raises KeyboardInterrupt (as before); once the
+    safe stop runs, a further signal is ignored (the stop is bounded by SAFE_STOP_TIMEOUT).
+    """
+
+    def __init__(self) -> None:
+        self.stopped = Future()
+        self.phase = "starting"               # starting -> spinning -> stopping
+        self._read_fd, self._write_fd = os.pipe()
+        os.set_blocking(self._write_fd, False)
+        self._previous = {sig: signal.signal(sig, self._on_signal) for sig in STOP_SIGNALS}
+        self._previous_fd = signal.set_wakeup_fd(self._write_fd, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._wait_for_signal, name="stop_signals", daemon=True)
+        self._thread.start()
+
+    def _on_signal(self, signum, frame) -> None:
+        if self.phase == "starting":
+            raise KeyboardInterrupt
+
+    def _wait_for_signal(self) -> None:
+        while True:
+            byte = os.read(self._read_fd, 1)
+            if byte in (b"", b"\0"):          # closed, or close() asks the thread to end
+                return
+            if not self.stopped.done():
+                self.stopped.set_result(signal.Signals(byte[0]).name)
+
+    def spin_ended(self) -> str:
+        """From here (the safe stop) a signal no longer interrupts; the signal that ended the spin, or ''."""
+        self.phase = "stopping"
+        return self.stopped.result() if self.stopped.done() else ""
+
+    def close(self) -> None:
+        """The previous handlers again (a signal during the nodes' destruction acts as it did before)."""
+        signal.set_wakeup_fd(self._previous_fd)
+        for sig, handler in self._previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        try:
+            os.write(self._write_fd, b"\0")
+        except BlockingIOError:               # a full pipe: the thread has bytes to read and ends at the close
+            pass
+        self._thread.join(timeout=1.0)
+        os.close(self._read_fd)
+        os.close(self._write_fd)
+
+
+def _is_active(node: Node) -> bool:
+    # rclpy's LifecycleNode has no public accessor of its state
+    return isinstance(node, LifecycleNode) and node._state_machine.current_state[1] == "active"
+
+
+def _deactivate(nodes: Sequence[LifecycleNode], why: str) -> None:
+    for node in nodes:
+        node.get_logger().info(f"{why}: deactivating (the safe stop before the process exits)")
+        if node.trigger_deactivate() != TransitionCallbackReturn.SUCCESS:
+            node.get_logger().error(f"{why}: the deactivate transition failed")
+
+
+def stop_managed_nodes(nodes: Sequence[Node], why: str, timeout: float = SAFE_STOP_TIMEOUT) -> list[Node]:
+    """Deactivate every active managed node (the bridge: neutral thrust, disarm; the controller: tau = 0
+    in realtime) and wait for the readers of what they published, within `timeout` s: then the process
+    exits anyway, saying so. Returns the nodes deactivated (or tried)."""
+    active = [node for node in nodes if _is_active(node)]
+    if not active:
+        return []
+    deadline = time.monotonic() + timeout
+    worker = threading.Thread(target=_deactivate, args=(active, why), name="safe_stop", daemon=True)
+    worker.start()
+    worker.join(timeout)
+    if worker.is_alive():
+        for node in active:
+            node.get_logger().error(f"{why}: the deactivate transition did not end within {timeout:g} s; "
+                                    "exiting anyway (a vehicle's own failsafe must act)")
+        return active
+    for node in active:
+        flush_publishers(node, max(0.0, deadline - time.monotonic()))
+    return active
+
+
 def run_node(node_class: Callable[[], Node], args=None) -> int:
     """main() of a node: init, build (startup errors -> message naming the parameter, exit 2), spin, clean exit.
 
     A node may finish on its own by completing `node.done` (an rclpy Future); it then waits for
     its readers to acknowledge what it published (flush_publishers) and its `exit_code` attribute
-    is returned. SIGINT/SIGTERM end the spin and return 0.
+    is returned. SIGINT/SIGTERM/SIGHUP end the spin and return 0. Either way an active managed node
+    is deactivated first (stop_managed_nodes).
     """
     return run_nodes([node_class], args)
 
@@ -174,8 +273,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
     node's publishers are flushed. With more than one node, an ending other than 0 and a callback
     that raises are reported on stderr naming the node (`trajectory_node: ended the run with status 1`,
     `plant_node: failed: ...`, exit 1); a node that cannot start says so as run_node does (exit 2).
+    However the spin ends (a node's `done`, a signal, a callback that raised), every active managed
+    node is deactivated before the nodes are destroyed (stop_managed_nodes, bounded in time).
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)   # StopSignals handles them
+    stop = StopSignals()
     nodes: list[Node] = []
     exit_code = 0
     composed = len(factories) > 1
@@ -187,7 +289,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        finished = _spin_until_one_is_done(executor, nodes)
+        stop.phase = "spinning"
+        finished = _spin_until_one_is_done(executor, nodes, stop.stopped)
+        signalled = stop.spin_ended()
+        if rclpy.ok():
+            stop_managed_nodes(nodes, f"the run ended ({finished.get_name()})" if finished else signalled or "stopping")
         if finished is not None and rclpy.ok():   # finished on its own, not stopped by a signal
             for node in nodes:
                 flush_publishers(node)
@@ -202,7 +308,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
     except RCLError:
         if rclpy.ok():
             raise
-        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
+        # the context was shut down while the executor was building its wait set
         exit_code = _exit_code_of(nodes)
     except Exception as exc:   # noqa: BLE001 - a callback raised: one process, so name the node
         if not composed:
@@ -213,6 +319,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
               f"{type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         exit_code = 1
     finally:
+        stop.spin_ended()
+        if rclpy.ok():
+            stop_managed_nodes(nodes, "a callback raised")   # nothing left to do when the stop above ran
+        stop.close()
         for node in reversed(nodes):
             try:
                 node.destroy_node()
@@ -223,21 +333,19 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
     return exit_code
 
 
-def _spin_until_one_is_done(executor, nodes: Sequence[Node]) -> Node | None:
-    """Spin until a node's `done` future completes and return that node; spin forever if none has one."""
+def _spin_until_one_is_done(executor, nodes: Sequence[Node], stopped: Future) -> Node | None:
+    """Spin until a node's `done` future (or `stopped`: a signal) completes; the node that is done, else None."""
     waiting = [(node, node.done) for node in nodes if getattr(node, "done", None) is not None]
-    if len(waiting) == 1 and len(nodes) == 1:
-        executor.spin_until_future_complete(waiting[0][1])
-        return waiting[0][0] if waiting[0][1].done() else None
-    if not waiting:
-        executor.spin()
-        return None
-    while rclpy.ok():
-        executor.spin_once()
-        for node, done in waiting:
-            if done.done():
-                return node
-    return None
+    ended = Future()
+
+    def end(_future) -> None:
+        if not ended.done():
+            ended.set_result(None)
+    for _node, done in waiting:
+        done.add_done_callback(end)
+    stopped.add_done_callback(end)
+    executor.spin_until_future_complete(ended)
+    return next((node for node, done in waiting if done.done()), None)
 
 
 def _exit_code_of(nodes: Sequence[Node]) -> int:

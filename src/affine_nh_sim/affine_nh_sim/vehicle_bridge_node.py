@@ -12,7 +12,9 @@ neutral thrust. Also publishes `bridge_status` (BridgeStatus), `vehicle/local_ne
 (nav_msgs/Odometry, the raw telemetry in the autopilot's local NED frame) and `vehicle/command`
 (sensor_msgs/Joy, each MAVLink command sent) so that a recording holds the MAVLink streams.
 On link loss it stops publishing `state` (the controller's staleness logic acts) and stops
-commanding (the vehicle's own failsafe acts). It never arms unless `mavlink.arm` is true.
+commanding (the vehicle's own failsafe acts). It never arms unless `mavlink.arm` is true. At
+run.duration (stop_at_duration) and on SIGINT/SIGTERM/SIGHUP the process deactivates it before it
+exits (affine_nh_ros.executor.stop_managed_nodes): neutral thrust, then disarm.
 A managed (lifecycle) node: configure opens the link (GCS heartbeat, telemetry read); only while
 active does it publish state/pose/odom/vehicle/*, command and arm; deactivate sends neutral thrust
 and disarms; bridge_status is published from configure on (docs/interfaces.md, "Lifecycle").
@@ -353,7 +355,7 @@ class VehicleBridgeNode(LifecycleNode):
                     f"{counters.saturation_count}  rejected {counters.rejected_messages}")
             if self.stop_at_duration and elapsed >= self.duration and not self.done.done():
                 self.get_logger().info(f"run complete: {self.duration:g} s since the first state; "
-                                       f"stopping (no further commands: the vehicle's failsafe acts)")
+                                       "stopping (deactivate: neutral thrust, disarm)")
                 self.done.set_result(True)
 
     def publish_status(self, report: CommandReport | None) -> None:
