@@ -172,8 +172,10 @@ class VehicleEmulator:
                 x, r = manual_from_rc_pwm(throttle, steering)
                 self._command(commands_from_manual_control(x, r), wall, x, r)
             elif kind == "COMMAND_LONG":
+                # u: the command held when it came (a disarm after a neutral command shows [0, 0])
                 self.write(event="command_long", wall=wall, t=self.sim_time, command=int(message.command),
-                           param1=float(message.param1), source_system=message.get_srcSystem())
+                           param1=float(message.param1), source_system=message.get_srcSystem(),
+                           u=self.u_command.tolist())
                 result = mavlink.MAV_RESULT_UNSUPPORTED
                 if message.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                     self.armed = message.param1 > 0.5
