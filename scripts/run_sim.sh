@@ -254,30 +254,39 @@ signal_group() {  # signal_group SIG PID: the node's process group, or the node 
     kill "-$1" -- "-$2" 2>/dev/null || kill "-$1" "$2" 2>/dev/null
 }
 
-stop_nodes() {  # SIGINT every node group (clean rclpy shutdown), then SIGTERM, then SIGKILL
-    local sig pid i alive
+stop_nodes() {  # the nodes, then the vehicle emulator (it must still get the bridge's neutral command and disarm)
+    local i nodes=() vehicle=()
     STOPPING=1
     # no `wait` on the ticker here: in a trap that interrupted `wait -n` it can block on every child (the nodes)
     [ -n "$TICKER" ] && kill "$TICKER" 2>/dev/null
+    for i in "${!NODE_PIDS[@]}"; do
+        if [ "${NODE_LABELS[$i]}" = vehicle_emulator ]; then vehicle+=("${NODE_PIDS[$i]}"); else nodes+=("${NODE_PIDS[$i]}"); fi
+    done
+    stop_groups "${nodes[@]+"${nodes[@]}"}"
+    stop_groups "${vehicle[@]+"${vehicle[@]}"}"
+    for i in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$i" 2>/dev/null; done
+}
+stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown), then SIGTERM, then SIGKILL
+    local sig pid i alive
     for sig in INT TERM KILL; do
         alive=0
-        for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do
+        for pid in "$@"; do
             if group_alive "$pid"; then signal_group "$sig" "$pid"; alive=1; fi
         done
         [ "$alive" = 1 ] || break
         for i in $(seq 1 50); do   # up to 5 s per signal
             alive=0
-            for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do group_alive "$pid" && alive=1; done
+            for pid in "$@"; do group_alive "$pid" && alive=1; done
             [ "$alive" = 1 ] || break
             sleep 0.1
         done
         [ "$alive" = 1 ] || break
         [ "$sig" = KILL ] || say "nodes still running after SIG$sig; escalating"
     done
-    for pid in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$pid" 2>/dev/null; done
 }
 
 LIFECYCLE_PID=""
+LIFECYCLE_RC=""   # its status once reaped: a pid waited for twice may give 127 (bash forgets it after a bare `wait`)
 start_lifecycle() {  # configure, then activate, the managed nodes, in one background process
     local managed=controller_node
     [ "$PLANT" = mavlink ] && managed+=,vehicle_bridge
@@ -300,16 +309,19 @@ check_lifecycle() {  # while waiting for something else: a failed transition fai
     [ -n "$LIFECYCLE_PID" ] || return 0
     kill -0 "$LIFECYCLE_PID" 2>/dev/null && return 0
     wait "$LIFECYCLE_PID"; rc=$?
+    LIFECYCLE_PID=""; LIFECYCLE_RC=$rc     # finish_lifecycle prints its lines
     [ "$rc" = 0 ] && return 0
-    LIFECYCLE_PID=""
     lifecycle_failed "$rc"
 }
 finish_lifecycle() {  # wait for the transitions; print them (one line per node); a refused or failed one fails the run
-    local rc
-    [ -n "$LIFECYCLE_PID" ] || return 0
-    while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
-    wait "$LIFECYCLE_PID"; rc=$?
-    LIFECYCLE_PID=""
+    local rc="$LIFECYCLE_RC"
+    if [ -n "$LIFECYCLE_PID" ]; then
+        while kill -0 "$LIFECYCLE_PID" 2>/dev/null; do fail_if_a_node_died; sleep 0.1; done
+        wait "$LIFECYCLE_PID"; rc=$?
+        LIFECYCLE_PID=""
+    fi
+    [ -n "$rc" ] || return 0
+    LIFECYCLE_RC=""
     cat "$LOG_DIR/lifecycle.log"
     [ "$rc" = 0 ] && return 0
     lifecycle_failed "$rc"
