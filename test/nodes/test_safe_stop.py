@@ -31,8 +31,12 @@ class Managed(LifecycleNode):
             self.trigger_activate()
         print("ready", flush=True)
         self.matched = self.create_timer(0.05, self.on_timer)
+        self.spinning = False
 
     def on_timer(self):
+        if not self.spinning:                  # a signal from here on is the running node's
+            self.spinning = True
+            print("spinning", flush=True)
         if self.pub.get_subscription_count() > 0:
             print("matched", flush=True)
             self.destroy_timer(self.matched)
@@ -57,6 +61,7 @@ def _start(tmp_path, hang: float, activate: bool = True) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, str(script), str(hang), "activate" if activate else "configure"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     assert proc.stdout.readline() == "ready\n", proc.stderr.read()
+    assert proc.stdout.readline() == "spinning\n", proc.stderr.read()
     return proc
 
 

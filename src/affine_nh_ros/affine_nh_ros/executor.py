@@ -194,7 +194,7 @@ class StopSignals:
             byte = os.read(self._read_fd, 1)
             if byte in (b"", b"\0"):          # closed, or close() asks the thread to end
                 return
-            if not self.stopped.done():
+            if byte[0] in STOP_SIGNALS and not self.stopped.done():   # (another handler's signal: not ours)
                 self.stopped.set_result(signal.Signals(byte[0]).name)
 
     def spin_ended(self) -> str:
@@ -221,31 +221,34 @@ def _is_active(node: Node) -> bool:
     return isinstance(node, LifecycleNode) and node._state_machine.current_state[1] == "active"
 
 
-def _deactivate(nodes: Sequence[LifecycleNode], why: str) -> None:
-    for node in nodes:
-        node.get_logger().info(f"{why}: deactivating (the safe stop before the process exits)")
-        if node.trigger_deactivate() != TransitionCallbackReturn.SUCCESS:
-            node.get_logger().error(f"{why}: the deactivate transition failed")
+def _deactivate(node: LifecycleNode, why: str) -> None:
+    node.get_logger().info(f"{why}: deactivating (the safe stop before the process exits)")
+    try:
+        result = node.trigger_deactivate()
+    except Exception as exc:  # noqa: BLE001 - the process exits anyway; say why the node may not be safe
+        result = f"{type(exc).__name__}: {exc}"
+    if result != TransitionCallbackReturn.SUCCESS:
+        node.get_logger().error(f"{why}: the deactivate transition failed ({result})")
 
 
 def stop_managed_nodes(nodes: Sequence[Node], why: str, timeout: float = SAFE_STOP_TIMEOUT) -> list[Node]:
     """Deactivate every active managed node (the bridge: neutral thrust, disarm; the controller: tau = 0
-    in realtime) and wait for the readers of what they published, within `timeout` s: then the process
-    exits anyway, saying so. Returns the nodes deactivated (or tried)."""
+    in realtime), each in its own thread, and wait for the readers of what they published, within
+    `timeout` s: then the process exits anyway, saying so. Returns the nodes deactivated (or tried)."""
     active = [node for node in nodes if _is_active(node)]
-    if not active:
-        return []
     deadline = time.monotonic() + timeout
-    worker = threading.Thread(target=_deactivate, args=(active, why), name="safe_stop", daemon=True)
-    worker.start()
-    worker.join(timeout)
-    if worker.is_alive():
-        for node in active:
+    workers = [threading.Thread(target=_deactivate, args=(node, why), name="safe_stop", daemon=True)
+               for node in active]
+    for worker in workers:
+        worker.start()
+    for node, worker in zip(active, workers):
+        worker.join(max(0.0, deadline - time.monotonic()))
+        if worker.is_alive():
             node.get_logger().error(f"{why}: the deactivate transition did not end within {timeout:g} s; "
                                     "exiting anyway (a vehicle's own failsafe must act)")
-        return active
-    for node in active:
-        flush_publishers(node, max(0.0, deadline - time.monotonic()))
+    for node, worker in zip(active, workers):
+        if not worker.is_alive():
+            flush_publishers(node, max(0.0, deadline - time.monotonic()))
     return active
 
 
@@ -321,7 +324,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
     finally:
         stop.spin_ended()
         if rclpy.ok():
-            stop_managed_nodes(nodes, "a callback raised")   # nothing left to do when the stop above ran
+            stop_managed_nodes(nodes, "stopping")   # after an exception; nothing left to do when the stop above ran
         stop.close()
         for node in reversed(nodes):
             try:
