@@ -560,7 +560,7 @@ node:
   stop_at_duration:
     type: bool
     unit: ''
-    description: {plant_node: exit 0 when run.duration of simulated time has passed, vehicle_bridge: 'exit 0 when run.duration s have passed since the first state (scripts/run_sim.sh --plant mavlink); the vehicle''s failsafe then takes over'}
+    description: {plant_node: exit 0 when run.duration of simulated time has passed, vehicle_bridge: 'exit 0 when run.duration s have passed since the first state (scripts/run_sim.sh --plant mavlink), after neutral thrust and a disarm (its deactivate)'}
     default: {plant_node: true, vehicle_bridge: false}
     range: null
     choices: null
