@@ -393,7 +393,7 @@ report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before t
 mark_mixed_bag() {  # the graph guard stopped the run: say so in the bag (bag.sh info shows it, analyze.sh refuses it)
     local reason
     [ "$RECORD" = 1 ] && [ -f "$OUT/bag/metadata.yaml" ] || return 0
-    reason="$(grep -m1 -hoE 'foreign (publisher|subscription) on .*' "$LOG_DIR/trajectory_node.log" "$LOG_DIR/suite.log" 2>/dev/null)"
+    reason="$(grep -m1 -hoE 'foreign (publisher|subscription|node) on .*' "$LOG_DIR/trajectory_node.log" "$LOG_DIR/suite.log" 2>/dev/null)"
     [ -n "$reason" ] || return 0
     python -c 'import sys; from affine_nh_bag.bagfile import mark_mixed; mark_mixed(sys.argv[1], sys.argv[2])' \
         "$OUT/bag" "${reason%%. Another run*}" 2>&"$ERR" \

@@ -186,7 +186,7 @@ def test_a_stray_suite_node_started_by_hand_stops_the_run(tmp_path, ros_domain):
     stray = RosProcess.ros_run("affine_nh_controller", "controller_node", domain_id=ros_domain,
                                log_path=tmp_path / "stray.log")
     try:
-        stray.wait_for_output("adaptive controller on", timeout=60)
+        stray.wait_for_output("unconfigured: waiting for configure", timeout=60)   # a lifecycle node, left so
         run = Run(tmp_path, "--duration", "3", domain=ros_domain)
         rc = run.wait(180)
         assert stray.running, stray.output()         # the run stopped only its own nodes

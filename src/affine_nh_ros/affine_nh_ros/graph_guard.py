@@ -54,6 +54,21 @@ class GraphGuard:
                     self.trip(kind, topic, foreign)
                     return
         self.unnamed_checks = self.unnamed_checks + 1 if unnamed else 0
+        self.check_names()
+
+    def check_names(self) -> None:
+        """A second node under a run node's name, with or without endpoints on the suite's topics (a
+        managed node left unconfigured has none, and would answer the run's lifecycle requests)."""
+        namespace = self.node.get_namespace().rstrip("/")
+        # with_enclaves: get_node_names_and_namespaces() lists a name once however many nodes carry it
+        names = Counter(name for name, ns, _enclave in self.node.get_node_names_and_namespaces_with_enclaves()
+                        if ns.rstrip("/") == namespace and name in self.run_nodes)
+        twice = sorted(name for name, n in names.items() if n > 1)
+        if twice:
+            self.trip("node", "the graph", [
+                f"a second node named {namespace}/{twice[0]} (another run's, one started by hand, or one killed less "
+                "than about 20 s ago: DDS keeps a dead process's endpoints until its lease ends; "
+                f"find a live one with: pgrep -af {twice[0]})"])
 
     def trip(self, kind: str, topic: str, foreign: list[str]) -> None:
         self.tripped = True
