@@ -304,6 +304,24 @@ def start_lifecycle(mode: str, log_dir: Path) -> Proc:
                  "configure", "activate"], log_dir, f"{mode}_lifecycle")
 
 
+def release_plant(node: Node, executor, plant: Proc) -> None:
+    """The plant waits (wait_for_recorder) until this node stands in for a recorder, which it does once
+    the controller is active: the measured run starts with the controller commanding (a short run
+    started beside the transitions could end before the activation)."""
+    from affine_nh_msgs.msg import ConstrainedState
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    subs = [node.create_subscription(kind, f"{NS}/{topic}", lambda _msg: None, qos, raw=True)
+            for kind, topic in ((ConstrainedState, "state"), (PoseStamped, "pose"), (Odometry, "odom"))]
+    deadline = time.monotonic() + 60
+    while "controller found: running" not in plant.text() and plant.popen.poll() is None \
+            and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    for sub in subs:
+        node.destroy_subscription(sub)
+
+
 def wait_active(procs: list[Proc]) -> None:
     """The lifecycle process of start_suite (the last of procs) ended with 0, else stop the benchmark."""
     lifecycle = procs.pop()
@@ -333,13 +351,16 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
                 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         if processes == "one":   # plant, controller and trajectory: the plant's figures are in this log
-            plant = start_composed("realtime", duration, log_dir, realtime_scheduling, trigger_args)
+            plant = start_composed("realtime", duration, log_dir, realtime_scheduling,
+                                   [*trigger_args, "-p", "wait_for_recorder:=true"])
             wait_active([plant, start_lifecycle("realtime", log_dir)])
+            release_plant(node, executor, plant)
         else:
             plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
-                          "-p", f"run.duration:={duration}", *scheduling_args("plant_node", realtime_scheduling)],
-                         log_dir, "realtime_plant")
+                          "-p", f"run.duration:={duration}", "-p", "wait_for_recorder:=true",
+                          *scheduling_args("plant_node", realtime_scheduling)], log_dir, "realtime_plant")
             wait_active(procs)
+            release_plant(node, executor, plant)
         procs.append(plant)
         while plant.popen.poll() is None:
             require_alive(procs[:-1], "real-time run")
