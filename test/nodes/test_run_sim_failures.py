@@ -254,6 +254,25 @@ def test_a_frozen_controller_ends_a_lockstep_run_after_the_answer_timeout(tmp_pa
     run.assert_nothing_left()
 
 
+def test_a_controller_deactivated_and_activated_mid_run_is_not_reported_as_one_run(tmp_path, monkeypatch):
+    """lifecycle.sh deactivate then activate during a lock-step run: the controller begins again at t = 0 of
+    eq. (19), so the run is not one run of the law: exit 1 naming the instant, "complete": false (it was
+    reported as a complete paper run: issue 10 trial 2, item 27)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "8", "--processes", "one")
+    run.wait_for("plant: t = 1.000 s")
+    domain = run.stdout.split("ROS_DOMAIN_ID=", 1)[1].split(",", 1)[0]
+    for command in ("deactivate", "activate"):
+        res = subprocess.run([str(REPO / "scripts" / "lifecycle.sh"), "--domain", domain, "controller_node", command],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stdout + res.stderr
+    assert run.wait(240) == 1, run.stdout + run.stderr
+    assert "the controller began again (re-activated or ~/reset) at t = " in run.stderr, run.stderr
+    summary = json.loads((run.out / "summary.json").read_text())
+    assert summary["complete"] is False and len(summary["controller_restarts_s"]) == 1, summary
+    run.assert_nothing_left()
+
+
 # ---- the kill trial: run_sim.sh itself hung up on or killed ------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL])
 def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, sig):

@@ -39,6 +39,7 @@ class BagRows:
     duration_s: float = 0.0
     gaps: list[dict] = field(default_factory=list)   # spans with no row (gaps.GapFinder over the row stamps)
     repaired: str = ''                                # metadata.yaml's repair report (bag.sh repair dropped data)
+    restarts_s: list[float] = field(default_factory=list)   # t of rows where the controller began again
 
 
 def _ns(stamp) -> int:
@@ -225,7 +226,7 @@ def read_rows(path) -> BagRows:
                   seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
-                   reader.custom_data.get('affine_nh.repaired', ''))
+                   reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first))
 
 
 def _missing_periods(sorted_stamps: list[int], topic: str) -> list[dict]:
@@ -241,6 +242,19 @@ def _missing_periods(sorted_stamps: list[int], topic: str) -> list[dict]:
     holes = np.nonzero(stamps - starts > period + period // 2)[0]
     return [{'topic': topic, 'start_ns': int(starts[i]) + period, 'end_ns': int(stamps[i]),
              'seconds': (int(stamps[i]) - int(starts[i]) - period) * 1e-9} for i in holes]
+
+
+def _restarts(rows: list, first_ns: int) -> list[float]:
+    """t of each row whose command sequence number fell back: the controller began again there (it was
+    re-activated or ~/reset: mu = 0 and theta_hat = theta_hat0 again), so the rows are not one run of the law."""
+    found, last = [], None
+    for stamp, status in rows:
+        if status is None:
+            continue
+        if last is not None and status.sequence < last:
+            found.append(round((stamp - first_ns) * 1e-9, 9))
+        last = status.sequence
+    return found
 
 
 def _clean(value):
@@ -268,11 +282,12 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
     if rate is not None and duration is None:   # with gaps, rows / rate would leave the missing spans out
         duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
     summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
-    if rows.gaps or rows.repaired:   # incomplete data: said in the summary (a complete bag keeps the offline keys)
+    if rows.gaps or rows.repaired or rows.restarts_s:   # said in the summary (a complete bag keeps the offline keys)
         summary['complete'] = False
         summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds']}
                            for g in rows.gaps]
         summary['repaired'] = rows.repaired or None
+        summary['controller_restarts_s'] = rows.restarts_s
     return summary
 
 
@@ -309,9 +324,12 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
             log(f'[analyze] {bag}: topic missing: {topic}; its quantities are left out (NaN)')
         for note in rows.notes:
             log(f'[analyze] {bag}: {note}')
-        if rows.gaps or rows.repaired:
+        if rows.gaps or rows.repaired or rows.restarts_s:
             spans = ', '.join(f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps)
+            restarts = ', '.join(f't = {t:.3f} s' for t in rows.restarts_s)
             log(f'[analyze] warning: {bag} is incomplete: ' + (f'no rows for {spans}' if spans else 'no gap in the rows')
+                + (f'; the controller began again (re-activated or ~/reset) at {restarts}, so the rows are not one '
+                   'run of the law' if restarts else '')
                 + (f'; {rows.repaired}' if rows.repaired else '') + '; summary.json says "complete": false')
         all_rows.append(rows)
     first_info = all_rows[0].run_info
