@@ -450,7 +450,11 @@ if [ "$SCHEDULING" = auto ] && [ "$MODE" = realtime ] && [ "$PLANT" = sim ]; the
         SCHED=1
         CPUS=$(python -c 'import os; print(",".join(map(str, sorted(os.sched_getaffinity(0)))))')
         LAST_CPU="${CPUS##*,}"; OTHER_CPUS="${CPUS%,*}"
-        say "scheduling: SCHED_FIFO (controller, plant 80; trajectory 70); controller on CPU $LAST_CPU, the others on CPU(s) $OTHER_CPUS"
+        if [ "$PROCESSES" = one ]; then   # start_suite: one process, one priority, not pinned
+            say "scheduling: SCHED_FIFO priority 80 for the one process (its three nodes share one executor; no CPU pinning)"
+        else
+            say "scheduling: SCHED_FIFO (controller, plant 80; trajectory 70); controller on CPU $LAST_CPU, the others on CPU(s) $OTHER_CPUS"
+        fi
     else
         say "scheduling: normal (SCHED_FIFO not permitted here: ${why##*$'\n'})"
     fi

@@ -249,7 +249,7 @@ def test_a_frozen_controller_ends_a_lockstep_run_after_the_answer_timeout(tmp_pa
         os.kill(pid, signal.SIGSTOP)
     assert run.wait(120) == 1, run.stdout + run.stderr
     assert "plant_node (pid" in run.stderr and "exited with status 1" in run.stderr, run.stderr
-    assert "the controller (controller_node) is not responding; stopping the run" in run.stderr, run.stderr
+    assert "the controller (controller_node) is not responding (stopped, hung, or left inactive" in run.stderr, run.stderr
     assert "run complete" not in run.stdout, run.stdout
     run.assert_nothing_left()
 

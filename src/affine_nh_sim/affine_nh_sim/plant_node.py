@@ -252,7 +252,8 @@ class PlantNode(Node):
         if self.answer_timeout > 0 and waited > self.answer_timeout:
             self.get_logger().error(f"no control_input answered the state at t = {self.k * self.Ts:.6f} s for "
                                     f"{waited:.1f} s (lockstep_answer_timeout {self.answer_timeout:g} s): the "
-                                    "controller (controller_node) is not responding; stopping the run")
+                                    "controller (controller_node) is not responding (stopped, hung, or left inactive: "
+                                    "scripts/lifecycle.sh controller_node get); stopping the run")
             self.exit_code = 1
             self.done.set_result(True)
             return
