@@ -324,11 +324,12 @@ def release_plant(node: Node, executor, plant: Proc) -> None:
 
 def wait_active(procs: list[Proc]) -> None:
     """The lifecycle process of start_suite (the last of procs) ended with 0, else stop the benchmark."""
-    lifecycle = procs.pop()
+    lifecycle = procs[-1]     # in procs while it runs: a signal meanwhile stops it with the others
     try:
         rc = lifecycle.popen.wait(timeout=90)
     except subprocess.TimeoutExpired:
         rc = None
+    procs.pop()
     if rc != 0:
         lifecycle.stop()
         for p in reversed(procs):
@@ -353,15 +354,18 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
         if processes == "one":   # plant, controller and trajectory: the plant's figures are in this log
             plant = start_composed("realtime", duration, log_dir, realtime_scheduling,
                                    [*trigger_args, "-p", "wait_for_recorder:=true"])
-            wait_active([plant, start_lifecycle("realtime", log_dir)])
-            release_plant(node, executor, plant)
         else:
             plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=realtime",
                           "-p", f"run.duration:={duration}", "-p", "wait_for_recorder:=true",
                           *scheduling_args("plant_node", realtime_scheduling)], log_dir, "realtime_plant")
-            wait_active(procs)
-            release_plant(node, executor, plant)
-        procs.append(plant)
+        # every process in procs from its start (the finally stops them, a signal included); the plant
+        # last once wait_active has taken the lifecycle client off the end
+        if processes == "three":
+            procs.insert(len(procs) - 1, plant)
+        else:
+            procs += [plant, start_lifecycle("realtime", log_dir)]
+        wait_active(procs)
+        release_plant(node, executor, plant)
         while plant.popen.poll() is None:
             require_alive(procs[:-1], "real-time run")
             executor.spin_once(timeout_sec=0.1)
@@ -399,16 +403,15 @@ def realtime_run(node: Node, executor, duration: float, log_dir: Path, realtime_
 
 def lockstep_run(duration: float, log_dir: Path, processes: str = "three") -> tuple[float, float]:
     procs = [] if processes == "one" else start_suite("lockstep", duration, log_dir, [])
-    if processes == "three":
-        wait_active(procs)
-    try:
-        if processes == "one":
-            plant = start_composed("lockstep", duration, log_dir)
-            wait_active([plant, start_lifecycle("lockstep", log_dir)])
+    try:   # every process in procs from its start (the finally stops them, a signal included); the plant last
+        if processes == "three":
+            wait_active(procs)
+            procs.append(Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
+                               "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant"))
         else:
-            plant = Proc([executable("affine_nh_sim", "plant_node"), "--ros-args", "-p", "mode:=lockstep",
-                          "-p", f"run.duration:={duration}"], log_dir, "lockstep_plant")
-        procs.append(plant)
+            procs += [start_composed("lockstep", duration, log_dir), start_lifecycle("lockstep", log_dir)]
+            wait_active(procs)
+        plant = procs[-1]
         deadline = time.monotonic() + max(600.0, 60 * duration)
         while plant.popen.poll() is None and time.monotonic() < deadline:
             require_alive(procs[:-1], "lock-step run")
