@@ -66,12 +66,12 @@ class Run:
     def node_pids(self, name: str) -> list[int]:
         return [pid for pid, cmd in marked_processes(self.marker) if f"/{name} " in cmd or cmd.endswith(f"/{name}")]
 
-    def kill_node(self, name: str) -> int:
-        """SIGKILL the run's node `name` (what a crash looks like); its pid."""
+    def kill_node(self, name: str, sig: int = signal.SIGKILL) -> int:
+        """Signal the run's node `name` (SIGKILL: what a crash looks like; SIGSTOP: a hang); its pid."""
         pids = self.node_pids(name)
         assert pids, marked_processes(self.marker)
         for pid in pids:
-            os.kill(pid, signal.SIGKILL)
+            os.kill(pid, sig)
         return pids[0]
 
     def assert_nothing_left(self) -> None:
@@ -223,13 +223,9 @@ def test_a_stalled_recorder_that_lost_messages_fails_the_run(tmp_path, monkeypat
     _default_environment(monkeypatch)
     run = Run(tmp_path, "--duration", "20", "--processes", "one")
     run.wait_for("plant: t = 2.000 s")
-    recorder = run.node_pids("recorder_node")
-    assert recorder, marked_processes(run.marker)
-    for pid in recorder:
-        os.kill(pid, signal.SIGSTOP)
+    run.kill_node("recorder_node", signal.SIGSTOP)
     run.wait_for("plant: t = 10.000 s")
-    for pid in recorder:
-        os.kill(pid, signal.SIGCONT)
+    run.kill_node("recorder_node", signal.SIGCONT)
     assert run.wait(240) == 1, run.stdout + run.stderr
     assert "run_sim.sh: the recorded data is incomplete (no rows for t = " in run.stderr, run.stderr
     assert json.loads((run.out / "summary.json").read_text())["complete"] is False
@@ -243,10 +239,7 @@ def test_a_frozen_controller_ends_a_lockstep_run_after_the_answer_timeout(tmp_pa
     _default_environment(monkeypatch)
     run = Run(tmp_path, "--duration", "30", "--set", "lockstep_answer_timeout=3")
     run.wait_for("plant: t = 1.000 s")
-    controller = run.node_pids("controller_node")
-    assert controller, marked_processes(run.marker)
-    for pid in controller:
-        os.kill(pid, signal.SIGSTOP)
+    run.kill_node("controller_node", signal.SIGSTOP)
     assert run.wait(120) == 1, run.stdout + run.stderr
     assert "plant_node (pid" in run.stderr and "exited with status 1" in run.stderr, run.stderr
     assert "the controller (controller_node) is not responding (stopped, hung, or left inactive" in run.stderr, run.stderr
