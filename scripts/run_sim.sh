@@ -267,6 +267,14 @@ stop_nodes() {  # the nodes, then the vehicle emulator (it must still get the br
     stop_groups "${vehicle[@]+"${vehicle[@]}"}"
     for i in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$i" 2>/dev/null; done
 }
+labels_of() {  # labels_of PID...: the labels of those of the nodes PID... that are still running, comma-separated
+    local pid i names=()
+    for pid in "$@"; do
+        group_alive "$pid" || continue
+        for i in "${!NODE_PIDS[@]}"; do [ "${NODE_PIDS[$i]}" = "$pid" ] && names+=("${NODE_LABELS[$i]}"); done
+    done
+    (IFS=,; echo "${names[*]}" | sed 's/,/, /g')
+}
 stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown), then SIGTERM, then SIGKILL
     local sig pid i alive
     for sig in INT TERM KILL; do
@@ -282,7 +290,7 @@ stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown),
             sleep 0.1
         done
         [ "$alive" = 1 ] || break
-        [ "$sig" = KILL ] || say "nodes still running after SIG$sig; escalating"
+        [ "$sig" = KILL ] || say "nodes still running after SIG$sig ($(labels_of "$@")); escalating"
     done
 }
 

@@ -143,7 +143,16 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+_ENDING = []     # non-empty once the process is ending: a later SIGINT/SIGTERM is ignored
+
+
 def _interrupt(signum, frame) -> None:
+    """The first SIGINT/SIGTERM ends the process (exit 130); later ones do nothing, so that a second signal
+    (Ctrl-C to run_sim.sh's group, then run_sim.sh's own SIGTERM) cannot interrupt the teardown. (The
+    handler stays installed: a signal already pending for a handler replaced by SIG_IGN raises OSError.)"""
+    if _ENDING:
+        return
+    _ENDING.append(signum)
     raise KeyboardInterrupt
 
 
@@ -153,10 +162,11 @@ def main(argv: list[str] | None = None) -> int:
     # and a background job of a script starts with SIGINT ignored)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    rclpy.init(args=["--ros-args", "--disable-rosout-logs"], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"lifecycle_client_{os.getpid()}", start_parameter_services=False)
     prog = os.environ.get("AFFINE_NH_PROG", "lifecycle")
+    node = None
     try:
+        rclpy.init(args=["--ros-args", "--disable-rosout-logs"], signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node(f"lifecycle_client_{os.getpid()}", start_parameter_services=False)
         drive(node, [full_name(n, args.namespace) for n in args.nodes.split(",")], args.commands, args.timeout,
               out=lambda line: print(args.prefix + line, flush=True))
         return 0
@@ -166,9 +176,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     finally:
-        node.destroy_node()
+        _teardown(node)
+
+
+def _teardown(node: Node | None) -> None:
+    """Destroy the node and shut rclpy down; a signal arriving now is ignored (the work is done or given up)."""
+    _ENDING.append(0)
+    try:
+        if node is not None:
+            node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+    except KeyboardInterrupt:
+        pass
 
 
 if __name__ == "__main__":
