@@ -156,14 +156,15 @@ fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
 # parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,
 # undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS, mavlink.* and vehicle.*
-# against parameters.yaml's sections (the vehicle bridge's; it checks their values at start-up).
+# against parameters.yaml's sections (the vehicle bridge's); the values of all of them against the schema's
+# type, range and choices (the nodes check the same at start-up).
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
-from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
+from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key, check_parameter_value
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
 from affine_nh_core.resources import check_run_size
 config, duration, default_config, nodes, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
@@ -171,7 +172,7 @@ overrides, scenario = {}, None
 for kv in sets:
     key, value = kv.split("=", 1)
     head = key.split(".", 1)[0]
-    problem = check_parameter_key(key, nodes.split(","))
+    problem = check_parameter_key(key, nodes.split(",")) or check_parameter_value(key, value)
     if problem:
         sys.exit(f"run_sim.sh: --set {kv}: {problem}")
     if key == "scenario":

@@ -66,12 +66,13 @@ def test_config_with_unknown_key_is_rejected(tmp_path, ros_domain):
 
 
 def test_a_node_that_cannot_start_fails_the_run_before_the_plant(tmp_path, ros_domain):
-    """A node parameter rejected at start-up: run_sim.sh names the node and its message, starts no plant."""
-    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--set", "trigger=foo")
+    """A node parameter rejected at start-up: run_sim.sh names the node and its message, starts no plant.
+    (cpu_affinity: a value the schema cannot check before the nodes start; trigger=foo, once used here, is.)"""
+    proc, marker, log = start_run_sim(tmp_path, ros_domain, "--set", "cpu_affinity=abc")
     rc, out = wait_run_sim(proc, log, timeout=150)
     assert rc == 2, out                                       # bad input, as the node's own exit status
     assert "controller_node (pid" in out and "exited with status 2" in out, out
-    assert "parameter trigger: must be one of timer, arrival, state, got 'foo'" in out, out
+    assert "parameter cpu_affinity: expected CPU numbers like '0,1', got 'abc'" in out, out
     assert "started plant_node" not in out, out     # it used to wait 60 s for the recorder, then start it
     assert_no_orphans(marker, log)
 

@@ -352,14 +352,14 @@ def replay_controller_main(argv: list[str]) -> int:
                    help='controller parameter override, e.g. --set controller.ks=2 (repeatable)')
     p.add_argument('--timeout', type=float, default=10.0, help='s to wait for each control_input')
     a = p.parse_args(argv)
-    from affine_nh_ros.parameters import check_parameter_key  # the node parameters' one list
+    from affine_nh_ros.parameters import check_parameter_key, check_parameter_value  # the node parameters' one list
     controller_args = []
     if a.config:
         controller_args += ['-p', f'config_file:={Path(a.config).resolve()}']
     for item in a.set:
         key, _, value = item.partition('=')
         problem = (f'expected KEY=VALUE, got {item!r}' if not key or not value
-                   else check_parameter_key(key, ['controller_node']))
+                   else check_parameter_key(key, ['controller_node']) or check_parameter_value(key, value))
         if problem:
             print(f'replay.sh --controller: error: --set {item}: {problem}', file=sys.stderr)
             return 2

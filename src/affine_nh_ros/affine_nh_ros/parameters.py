@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -131,6 +132,70 @@ def _check_section_key(key: str, nodes: tuple[str, ...]) -> str | None:
     return None
 
 
+_TRUE = ("y", "Y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON")
+_FALSE = ("n", "N", "no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF")
+_INT = re.compile(r"[+-]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)")
+_SPECIAL_FLOATS = {".nan": math.nan, ".NaN": math.nan, ".NAN": math.nan, ".inf": math.inf, ".Inf": math.inf,
+                   ".INF": math.inf, "-.inf": -math.inf, "-.Inf": -math.inf, "-.INF": -math.inf}
+
+
+def ros_value(text: str) -> Any:
+    """The value `-p NAME:=TEXT` gives a node, as rcl's YAML value parser types a plain scalar: bool words,
+    then an integer (C strtol, base 0), then a float (strtod: nan and inf too), else the string."""
+    if text in _TRUE or text in _FALSE:
+        return text in _TRUE
+    if _INT.fullmatch(text):
+        value = int(text, 8) if re.fullmatch(r"[+-]?0[0-7]+", text) else int(text, 0)
+        if -2**63 <= value < 2**63:
+            return value
+    if text in _SPECIAL_FLOATS:
+        return _SPECIAL_FLOATS[text]
+    if "_" not in text:
+        try:
+            value = float(text)
+        except ValueError:
+            return text
+        if math.isfinite(value) or re.search(r"inf|nan", text, re.IGNORECASE):
+            return value        # (a finite text that overflows is an ERANGE for strtod: a string)
+    return text
+
+
+def value_problem(name: str, value: Any) -> str | None:
+    """Why `value` is no valid value of the node parameter `name` in parameters.yaml (its type, a finite
+    number, its range, its choices), in the words the node uses at start-up; None if valid or not listed."""
+    entry = _schema_entry(name)
+    if entry is None or entry.check == "code" or entry.type == "float_list":
+        return None
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if entry.type == "bool" and not isinstance(value, bool):
+        return f"must be true or false, got {value!r}"
+    if entry.type == "int" and not (number and isinstance(value, int)):
+        return f"must be an integer, got {value!r}"
+    if entry.type == "float" and not number:
+        return f"must be a number, got {value!r}"
+    if "." in name or entry.message is not None:       # mavlink.*, vehicle.*: the bridge's own check and words
+        try:
+            entry.check_value(value, finite=True)
+        except ConfigError as exc:
+            return str(exc).split(": ", 1)[1]
+        return None
+    if entry.type == "float" and (not math.isfinite(value) or (entry.range and not entry.range.contains(value))):
+        bound = f" {'in ' if entry.range.text.startswith('[') else ''}{entry.range.text}" if entry.range else ""
+        return f"must be a finite number{bound}, got {value!r}"
+    if entry.type == "int" and entry.range is not None and not entry.range.contains(value):
+        return f"must be an integer in {entry.range.text}, got {value!r}"
+    if isinstance(entry.choices, list) and value not in entry.choices:
+        return f"must be one of {', '.join(entry.choices)}, got {value!r}"
+    return None
+
+
+def check_parameter_value(key: str, text: str) -> str | None:
+    """Why `--set KEY=TEXT` gives a node parameter of parameters.yaml an invalid value (checked before any
+    node starts, as the node would at start-up), or None."""
+    problem = value_problem(key, ros_value(text))
+    return f"parameter {key}: {problem}" if problem else None
+
+
 def default_config_path() -> str | None:
     """The repository's config/paper.yaml: under $AFFINE_NH_ROOT (set by scripts/env.sh), or next to
     the sources of this package (symlink install). None: the core's built-in defaults, which are
@@ -248,6 +313,9 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
     except (InvalidParameterTypeException, InvalidParameterValueException, TypeError) as exc:
         raise StartupError(_rejected(node, name, exc)) from exc
     value = coerce_like(default, value, name)
+    problem = value_problem(name, value) if "." not in name else None    # the words of run_sim.sh's check
+    if problem:
+        raise StartupError(f"parameter {name}: {problem}")
     if isinstance(default, float):
         if not isinstance(value, float) or not math.isfinite(value):
             raise StartupError(f"parameter {name}: must be a finite number, got {value!r}")
@@ -260,10 +328,13 @@ def declare_node_parameter(node: Node, name: str, default: Any = None, descripti
 
 
 def _rejected(node: Node, name: str, exc: Exception) -> str:
-    """Why a mavlink.*/vehicle.* override was refused, in the schema's words (rclpy's range check only
-    says 'out of range'); rclpy's message for any other parameter."""
+    """Why an override of a parameter of parameters.yaml was refused, in the schema's words (rclpy's range
+    check only says 'out of range'); rclpy's message for any other parameter."""
     entry = schema.node_section_entry(name)
     override = getattr(node, "_parameter_overrides", {}).get(name)
+    problem = value_problem(name, override.value) if override is not None and entry is None else None
+    if problem:
+        return f"parameter {name}: {problem}"
     if entry is not None and override is not None:
         try:
             entry.check_value(override.value, finite=True)
