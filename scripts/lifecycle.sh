@@ -7,8 +7,9 @@
 #   get          prints the node's state and the transitions it allows
 #   configure .. shutdown  triggers that transition and prints the new state
 #   --domain ID  the ROS_DOMAIN_ID of the run; default: $ROS_DOMAIN_ID if set, else the domain of the
-#                one scripts/run_sim.sh running on this machine (from its lock file; run_sim.sh also
-#                prints "ROS_DOMAIN_ID=N" when it starts); with several runs, --domain chooses
+#                one scripts/run_sim.sh running on this machine (from its lock file; your own runs
+#                first; the run used is named on stderr; run_sim.sh also prints "ROS_DOMAIN_ID=N"
+#                when it starts); with several runs, --domain chooses
 #   --namespace  default /affine_nh;  --timeout S: wait for the node this long (default 10 s)
 #
 # With a full ROS install `ros2 lifecycle set /affine_nh/controller_node activate` does the same.
@@ -43,17 +44,26 @@ if [ -n "$DOMAIN" ]; then
     [[ "$DOMAIN" =~ ^[0-9]+$ ]] && [ "$DOMAIN" -le 232 ] || die_usage "--domain must be a number in 0-232, got '$DOMAIN'"
     export ROS_DOMAIN_ID="$DOMAIN"
 elif [ -z "${ROS_DOMAIN_ID:-}" ]; then
-    # the domain of the one running run_sim.sh: its lock file is held (flock) while it runs
-    HELD=()
-    for f in /tmp/affine_nh_domains/run_sim-*.lock; do
+    # the domain of the one running run_sim.sh: its lock file is held (flock) while it runs, and says
+    # "pid P: run_sim.sh --out OUT"; a run of this user (the uid of process P) is preferred to other users'
+    LOCK_DIR="${AFFINE_NH_DOMAIN_DIR:-/tmp/affine_nh_domains}"
+    HELD=(); MINE=()
+    for f in "$LOCK_DIR"/run_sim-*.lock; do
         [ -e "$f" ] || continue
         flock -n "$f" true 2>/dev/null && continue
-        id="${f##*/run_sim-}"; HELD+=("${id%.lock}")
+        id="${f##*/run_sim-}"; id="${id%.lock}"; HELD+=("$id")
+        pid="$(sed -n '1s/^pid \([0-9]*\): .*/\1/p' "$f" 2>/dev/null)"
+        [ -n "$pid" ] && [ "$(stat -c %u "/proc/$pid" 2>/dev/null)" = "$(id -u)" ] && MINE+=("$id")
     done
+    [ "${#MINE[@]}" -gt 0 ] && HELD=("${MINE[@]}")
     case "${#HELD[@]}" in
-        1) export ROS_DOMAIN_ID="${HELD[0]}" ;;
-        0) echo "lifecycle.sh: no running scripts/run_sim.sh found (no held lock in /tmp/affine_nh_domains) and ROS_DOMAIN_ID is not set: give --domain ID (run_sim.sh prints its ROS_DOMAIN_ID)" >&2; exit 1 ;;
-        *) echo "lifecycle.sh: ${#HELD[@]} runs are on this machine (ROS_DOMAIN_ID $(IFS=,; echo "${HELD[*]}")): choose one with --domain ID" >&2; exit 2 ;;
+        1) export ROS_DOMAIN_ID="${HELD[0]}"
+           holder="$(head -n 1 "$LOCK_DIR/run_sim-$ROS_DOMAIN_ID.lock" 2>/dev/null)"   # pid P: run_sim.sh --out OUT
+           pid="${holder#pid }"; pid="${pid%%:*}"; what="${holder#*: }"
+           owner=""; [ "${#MINE[@]}" = 0 ] && owner=", a run of user $(stat -c %U "/proc/$pid" 2>/dev/null || echo unknown), not yours"
+           echo "lifecycle.sh: using ROS_DOMAIN_ID=$ROS_DOMAIN_ID of ${what%% *} PID $pid (${what#* }$owner); --domain ID chooses another" >&2 ;;
+        0) echo "lifecycle.sh: no running scripts/run_sim.sh found (no held lock in $LOCK_DIR) and ROS_DOMAIN_ID is not set: give --domain ID (run_sim.sh prints its ROS_DOMAIN_ID)" >&2; exit 1 ;;
+        *) echo "lifecycle.sh: ${#HELD[@]} runs$([ "${#MINE[@]}" -gt 0 ] && echo " of yours") are on this machine (ROS_DOMAIN_ID $(IFS=,; echo "${HELD[*]}")): choose one with --domain ID" >&2; exit 2 ;;
     esac
 fi
 # shellcheck disable=SC1091

@@ -78,3 +78,47 @@ def test_ctrl_c_with_a_node_that_ignores_it_names_the_node(tmp_path, monkeypatch
     assert "nodes still running after SIGTERM (controller_node); escalating" in out, out
     assert "Traceback" not in (tmp_path / "run" / "logs" / "lifecycle.err").read_text()
     assert_no_orphans(marker, stderr)
+
+
+# ---- item 3: the auto-picked domain: the user's own run first, and named ----------------------------
+def _hold(lock_dir: Path, domain: int, owner_pid: int, out: str) -> subprocess.Popen:
+    """A run_sim.sh-style lock on `domain` (held by a flock process) naming `owner_pid` as its run."""
+    path = lock_dir / f"run_sim-{domain}.lock"
+    path.write_text(f"pid {owner_pid}: run_sim.sh --out {out}\n")
+    holder = subprocess.Popen(["flock", "-o", str(path), "sleep", "60"],   # -o: the lock dies with flock
+                              start_new_session=True)
+    deadline = time.monotonic() + 10
+    while subprocess.run(["flock", "-n", str(path), "true"]).returncode == 0:
+        assert time.monotonic() < deadline, "the lock was never taken"
+        time.sleep(0.02)
+    return holder
+
+
+def test_lifecycle_sh_prefers_the_users_own_run_and_names_it(tmp_path):
+    lock_dir = tmp_path / "locks"
+    lock_dir.mkdir()
+    other = subprocess.Popen(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", "sleep", "60"])
+    mine = subprocess.Popen(["sleep", "60"])
+    holders = [_hold(lock_dir, 41, other.pid, "/other/out"), _hold(lock_dir, 42, mine.pid, "/mine/out")]
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_DOMAIN_DIR"] = str(lock_dir)
+    try:
+        got = subprocess.run(["bash", str(LIFECYCLE_SH), "--timeout", "1", "controller_node", "get"], env=env,
+                             capture_output=True, text=True, timeout=60)
+        assert got.stderr.startswith(f"lifecycle.sh: using ROS_DOMAIN_ID=42 of run_sim.sh PID {mine.pid} "
+                                     "(--out /mine/out); --domain ID chooses another\n"), got
+        assert "ROS_DOMAIN_ID=42" in got.stderr.splitlines()[-1], got      # and it looked there
+        os.killpg(holders.pop().pid, signal.SIGKILL)
+        mine.kill()
+        time.sleep(0.2)
+        got = subprocess.run(["bash", str(LIFECYCLE_SH), "--timeout", "1", "controller_node", "get"], env=env,
+                             capture_output=True, text=True, timeout=60)
+        assert got.stderr.startswith(f"lifecycle.sh: using ROS_DOMAIN_ID=41 of run_sim.sh PID {other.pid} "
+                                     "(--out /other/out, a run of user nobody, not yours)"), got
+        assert "Traceback" not in got.stderr
+    finally:
+        for proc in holders:
+            os.killpg(proc.pid, signal.SIGKILL)
+        for proc in [other, mine]:
+            proc.kill()
+            proc.wait()
