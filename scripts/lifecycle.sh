@@ -19,7 +19,7 @@
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; }
-die_usage() { echo "lifecycle.sh: $*" >&2; echo "usage: scripts/lifecycle.sh [--domain ID] NODE get|configure|activate|deactivate|cleanup|shutdown (--help for more)" >&2; exit 2; }
+die_usage() { echo "lifecycle.sh: $*" >&2; echo "usage: scripts/lifecycle.sh [--domain ID] [--namespace NS] [--timeout S] NODE get|configure|activate|deactivate|cleanup|shutdown (--help for more)" >&2; exit 2; }
 
 DOMAIN=""
 ARGS=()
@@ -33,6 +33,15 @@ while [ $# -gt 0 ]; do
         -h|--help) usage; exit 0 ;;
         -*) die_usage "unknown option '$1'" ;;
         *) POSITIONAL+=("$1"); shift ;;
+    esac
+done
+for ((i = 0; i < ${#ARGS[@]}; i++)); do   # the values checked here: one usage, this script's (not Python's)
+    opt="${ARGS[$i]}"; val=""
+    case "$opt" in --*=*) val="${opt#*=}"; opt="${opt%%=*}" ;; *) i=$((i + 1)); val="${ARGS[$i]}" ;; esac
+    case "$opt" in
+        --timeout) [[ "$val" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]] && awk -v t="$val" 'BEGIN { exit !(t > 0) }' \
+                       || die_usage "--timeout must be a number of seconds > 0, got '$val'" ;;
+        --namespace) [[ "$val" =~ ^/[A-Za-z0-9_/]*$ ]] || die_usage "--namespace must be an absolute ROS namespace such as /affine_nh, got '$val'" ;;
     esac
 done
 [ "${#POSITIONAL[@]}" = 2 ] || die_usage "expected NODE and COMMAND, got ${#POSITIONAL[@]} argument(s)"

@@ -122,3 +122,19 @@ def test_lifecycle_sh_prefers_the_users_own_run_and_names_it(tmp_path):
         for proc in [other, mine]:
             proc.kill()
             proc.wait()
+
+
+# ---- item 4: one usage, the shell's, and one line naming the bad option --------------------------
+@pytest.mark.parametrize("args, said", [
+    (["controller_node", "get", "--timeout", "abc"], "--timeout must be a number of seconds > 0, got 'abc'"),
+    (["--timeout=-1", "controller_node", "get"], "--timeout must be a number of seconds > 0, got '-1'"),
+    (["controller_node", "get", "--namespace", "affine_nh"],
+     "--namespace must be an absolute ROS namespace such as /affine_nh, got 'affine_nh'"),
+])
+def test_lifecycle_sh_bad_option_values_get_the_shells_usage(args, said):
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    got = subprocess.run(["bash", str(LIFECYCLE_SH), "--domain", "57", *args], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert got.returncode == 2, got
+    assert got.stderr == (f"lifecycle.sh: {said}\nusage: scripts/lifecycle.sh [--domain ID] [--namespace NS] "
+                          "[--timeout S] NODE get|configure|activate|deactivate|cleanup|shutdown (--help for more)\n"), got
