@@ -393,7 +393,10 @@ report_exit() {  # report_exit LABEL PID RC: which node ended, with what status,
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
 report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
-    echo "run_sim.sh: recorder_node (pid $RECORDER_PID) exited with $(status_text "$1") before the run ended: the bag" \
+    local cause   # a file-system error of the writer, named in the first line (the log's tail quotes it too)
+    cause="$(grep -m1 -oE 'No space left on device|Disk quota exceeded|Read-only file system|Input/output error' \
+             "$LOG_DIR/recorder_node.log" 2>/dev/null)"
+    echo "run_sim.sh: recorder_node (pid $RECORDER_PID) exited with $(status_text "$1")${cause:+ (writing the bag: $cause)} before the run ended: the bag" \
          "$OUT/bag holds only what was written until then; the run was stopped. Recover the complete chunks:" \
          "scripts/bag.sh repair $OUT/bag   (log: $LOG_DIR/recorder_node.log)" >&"$ERR"
     tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"

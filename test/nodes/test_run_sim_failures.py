@@ -406,3 +406,25 @@ def test_a_second_ctrl_c_while_stopping_leaves_no_node(tmp_path, monkeypatch):
                                  [(signal.SIGINT, 0.3), (signal.SIGINT, 0)])
     assert rc == 130, out + (tmp_path / "stderr").read_text()
     assert "already stopping the nodes" in out and "stopped; logs in" in out
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='mounts a tmpfs (root)')
+def test_a_full_disk_fails_the_run_naming_the_recorder_and_the_cause(tmp_path, monkeypatch):
+    """--out on a 200 KiB file system (issue 10 trial, item 24): exit 1, the first line names the recorder and
+    'No space left on device' (before, only 'exited with status 1'; the cause was 4 lines down), repair named."""
+    _default_environment(monkeypatch)
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(disk)], check=True)
+    try:
+        run = Run(tmp_path, "--duration", "3", "--out", str(disk / "run"))   # the last --out counts; logs stay off the disk
+        rc = run.wait(180)
+        first = run.stderr.splitlines()[0] if run.stderr else ""
+        assert rc == 1, run.stdout + run.stderr
+        assert first.startswith("run_sim.sh: recorder_node (pid ") and \
+            "exited with status 1 (writing the bag: No space left on device) before the run ended" in first, run.stderr
+        assert f"scripts/bag.sh repair {disk / 'run' / 'bag'}" in first, run.stderr
+        assert "Traceback" not in run.stderr and "run complete" not in run.stdout, run.stdout + run.stderr
+        run.assert_nothing_left()
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
