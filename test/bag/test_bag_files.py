@@ -228,3 +228,39 @@ def test_analysis_to_an_output_directory_that_cannot_be_made_names_it(offline_ru
                             capture_output=True, text=True, timeout=300)
     _assert_clean_error(result, 'analyze.sh: error: /proc/x: cannot create the output directory: No such file or directory')
     assert 'FileNotFoundError' not in result.stderr
+
+
+def test_info_advises_repair_only_where_repair_recovers_something(offline_run, tmp_path):
+    """A bag cut before its first complete chunk: info said 'run scripts/bag.sh repair', and repair then said
+    'no message could be recovered' (issue 10 trial, item 25); info says so itself now."""
+    mcap = offline_run / 'bag' / 'bag_0.mcap'
+    data = mcap.read_bytes()
+    asserted = 0
+    for cut in (8, 100, 5000):
+        bag = tmp_path / f'cut{cut}'
+        shutil.copytree(offline_run / 'bag', bag)
+        (bag / 'bag_0.mcap').write_bytes(data[:cut])
+        repaired_before = bag_sh('repair', bag, '--out', str(tmp_path / f'r{cut}'))
+        if repaired_before.returncode == 0:
+            continue                                    # repair recovers something there: advice is right
+        info = bag_sh('info', bag)
+        assert info.returncode == 2, info
+        assert 'no message can be recovered from it' in info.stderr, info.stderr
+        assert f'run `scripts/bag.sh repair {bag}`' not in info.stderr, info.stderr
+        assert 'Traceback' not in info.stderr
+        asserted += 1
+    assert asserted >= 2, asserted
+
+
+def test_a_second_mcap_in_a_bag_directory_is_named_not_ignored(offline_run, tmp_path):
+    """Two .mcap files in one bag directory (two recordings into one --out, or a copy): info and analyze read
+    the one metadata.yaml names and ignored the other silently (issue 10 trial, left items)."""
+    bag = tmp_path / 'two'
+    shutil.copytree(offline_run / 'bag', bag)
+    shutil.copy(bag / 'bag_0.mcap', bag / 'other_0.mcap')
+    info = bag_sh('info', bag)
+    _assert_clean_error(info, 'other_0.mcap', 'besides bag_0.mcap')
+    analyzed = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'o')], capture_output=True, text=True)
+    _assert_clean_error(analyzed, 'other_0.mcap', 'besides bag_0.mcap')
+    alone = bag_sh('info', bag / 'other_0.mcap')          # either file can still be read on its own
+    assert alone.returncode == 0, alone.stderr

@@ -334,6 +334,20 @@ def _has_footer(path: Path) -> bool:
         return f.read(8) == MCAP_MAGIC
 
 
+def _repair_advice(mcap_path: Path, bag) -> str:
+    """What repair can do for a truncated file: recover its complete chunks, or nothing when it was cut before
+    the first one (bag.sh info once advised repair there, and repair then recovered nothing)."""
+    from affine_nh_bag.repair import scan_mcap   # (repair imports this module)
+    try:
+        chunks = scan_mcap(mcap_path).chunks
+    except Exception:  # noqa: BLE001 - an unreadable file: let repair say why
+        chunks = 1
+    if chunks == 0:
+        return (f'it was cut before its first complete chunk ({mcap_path.stat().st_size} bytes): no message '
+                'can be recovered from it, `scripts/bag.sh repair` included')
+    return f'run `scripts/bag.sh repair {bag}` to recover its complete chunks'
+
+
 class BagReader:
     """Reads a bag directory (or a bare .mcap file) of ours or any rosbag2 mcap bag."""
 
@@ -362,12 +376,17 @@ class BagReader:
             self.mcap_path = self.path / files[0]
             if not self.mcap_path.is_file():
                 raise BagError(f'{meta_path}: names {files[0]}, which is missing from {self.path}')
+            others = sorted(p.name for p in self.path.glob('*.mcap') if p.name != Path(files[0]).name)
+            if others:   # which recording is meant? (two runs into one --out, or a copy): never pick one silently
+                raise BagError(f'{self.path}: holds {", ".join(others)} besides {files[0]}, the file '
+                               f'{METADATA_FILE} names: a bag directory holds one recording; move the other '
+                               f'out (or give its path to read it alone)')
         else:
             self.mcap_path = self.path
         _check_magic(self.mcap_path)
         if not _has_footer(self.mcap_path):
             raise BagError(f'{self.mcap_path}: truncated: no MCAP footer (the writer was killed or the '
-                           f'file was cut); run `scripts/bag.sh repair {self.path}` to recover its complete chunks')
+                           f'file was cut); {_repair_advice(self.mcap_path, self.path)}')
         try:
             with open(self.mcap_path, 'rb') as f:
                 reader = make_reader(f, validate_crcs=True)
