@@ -107,3 +107,26 @@ def test_odometry_with_body_velocity():
 def test_rc_pwm_round_trip():
     assert rc_override_pwm(1000, -1000) == (2000, 1000)
     assert manual_from_rc_pwm(*rc_override_pwm(300, -200)) == (300.0, -200.0)
+
+
+def test_a_udpin_port_another_link_holds_is_refused_not_shared():
+    """pymavlink binds udpin with SO_REUSEADDR: a second bridge on the port of a running one (two runs, or a
+    test, picking the same free port) bound it too, silently, and took its datagrams (issue 10 trial 2,
+    item 20: 'malformed MAVLink bytes' from another user's link). The second is refused, naming the port."""
+    from mavlink_helpers import free_udp_port
+    port = free_udp_port()
+    first = open_mavlink(f"udpin:127.0.0.1:{port}", 255, 190)          # a running bridge's link
+    try:
+        with pytest.raises(MavlinkUrlError, match=f"UDP port {port} is already bound by another process"):
+            open_mavlink(f"udpin:127.0.0.1:{port}", 255, 190)
+        peer = open_mavlink(f"udpout:127.0.0.1:{port}", 1, 1)         # its vehicle: reaches the first link
+        try:
+            peer.mav.heartbeat_send(10, 3, 0, 0, 0)
+            got = first.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
+            assert got is not None and got.get_srcSystem() == 1
+        finally:
+            peer.close()
+    finally:
+        first.close()
+    again = open_mavlink(f"udpin:127.0.0.1:{port}", 255, 190)          # free once the first one closed
+    again.close()

@@ -128,10 +128,29 @@ def _check_resolves(url: str) -> None:
                               f"({exc.strerror})") from None
 
 
+def _check_udp_port_free(url: str) -> None:
+    """A udpin URL's port must not be bound by another socket: pymavlink binds with SO_REUSEADDR, so a second
+    link on the same port (another run's bridge) would share it silently and take the first one's datagrams.
+    A bind without SO_REUSEADDR fails while any other socket holds the port."""
+    match = _NET.match(url)
+    if not match or match.group(1) not in ("udpin", "udp"):
+        return
+    port = int(match.group(3))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind((match.group(2), port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise MavlinkUrlError(f"MAVLink URL {url!r}: UDP port {port} is already bound by another process "
+                                      "(another run's bridge?); two links on one port take each other's "
+                                      "datagrams: choose another port") from None
+
+
 def open_mavlink(url: str, source_system: int, source_component: int):
     """Open a pymavlink connection; raises MavlinkUrlError (never another exception type)."""
     url = check_mavlink_url(url)
     _check_resolves(url)
+    _check_udp_port_free(url)
     kwargs = dict(source_system=source_system, source_component=source_component, robust_parsing=True)
     try:
         if url.startswith("/dev/"):
