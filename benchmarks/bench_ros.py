@@ -24,6 +24,7 @@ import argparse
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -506,7 +507,9 @@ def main(argv=None) -> int:
     except OSError as exc:
         ap.error(f"--out {args.out}: cannot create the directory ({exc.strerror})")
     rate = 1000.0
-    print(f"bench_ros: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {log_dir}, "
+    temporary = args.out is None      # removed after a run that measured everything; kept (and named) otherwise
+    print(f"bench_ros: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {log_dir}"
+          f"{' (removed at the end unless the benchmark fails; --out keeps them)' if temporary else ''}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}", flush=True)
 
     # our own handlers: rclpy's would shut the context down under the running benchmark (RCLError tracebacks)
@@ -516,7 +519,12 @@ def main(argv=None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        return _benchmark(args, node, executor, log_dir, rate)
+        rc = _benchmark(args, node, executor, log_dir, rate)
+        if temporary and rc == 0:
+            shutil.rmtree(log_dir, ignore_errors=True)
+        elif temporary:
+            print(f"bench_ros: the logs are kept in {log_dir}", file=sys.stderr)
+        return rc
     except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the finally blocks have stopped every process started
         name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
         print(f"bench_ros: interrupted ({name}); nothing measured is reported, logs in {log_dir}", file=sys.stderr)

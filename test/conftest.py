@@ -41,6 +41,15 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "ros: needs the built ROS workspace (source scripts/env.sh)")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _process_logs_under_pytest(tmp_path_factory: pytest.TempPathFactory):
+    """Logs of processes started without a log path go under pytest's temp dir, not loose into /tmp."""
+    import helpers
+    helpers.LOG_DIR = tmp_path_factory.mktemp("process_logs")
+    yield
+    helpers.LOG_DIR = None
+
+
 @pytest.fixture
 def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
     """A ROS_DOMAIN_ID (50-101) held by this test alone; also set in os.environ for the test."""

@@ -31,6 +31,9 @@ from typing import Iterable, Mapping, Sequence
 
 
 DOMAIN_LOCK_DIR = Path("/tmp/affine_nh_domains")
+#: where a RosProcess started without a log_path logs: set by conftest.py to a directory of pytest's
+#: (its base temp, of which pytest keeps the last 3 runs); None outside pytest (the system's temp dir)
+LOG_DIR: Path | None = None
 DOMAIN_RANGE = range(50, 102)  # Fast DDS ports of domains above 101 fall into Linux's ephemeral port range
 
 
@@ -118,7 +121,7 @@ class RosProcess:
         self.name = name or Path(self.argv[0]).name
         self.domain_id = domain_id
         if log_path is None:
-            fd, log_path = tempfile.mkstemp(prefix=f"affine_nh_{self.name}_", suffix=".log")
+            fd, log_path = tempfile.mkstemp(prefix=f"affine_nh_{self.name}_", suffix=".log", dir=LOG_DIR)
             os.close(fd)
         self.log_path = Path(log_path)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)

@@ -231,3 +231,18 @@ def test_wait_for_output_reports_the_output_of_a_process_that_died(tmp_path):
 def test_executable_path_names_the_missing_package():
     with pytest.raises(RuntimeError, match="no_such_package.*setup.sh"):
         executable_path("no_such_package", "node")
+
+
+def test_a_process_without_a_log_path_logs_under_pytests_temp_dir(tmp_path_factory):
+    """Tests left ~130 affine_nh_*.log files in /tmp per suite run (lifecycle processes started without a
+    log path); they go under pytest's base temp now, which pytest prunes to the last 3 runs."""
+    import tempfile
+    proc = RosProcess([sys.executable, "-c", "print('logged')"], domain_id=None, name="no_log_path")
+    try:
+        assert proc.wait(30) == 0
+        assert "logged" in proc.output()
+    finally:
+        proc.stop()
+    base = tmp_path_factory.getbasetemp().resolve()
+    assert base in proc.log_path.resolve().parents, proc.log_path
+    assert proc.log_path.resolve().parent != Path(tempfile.gettempdir()).resolve(), proc.log_path
