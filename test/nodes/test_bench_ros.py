@@ -38,6 +38,17 @@ def test_bench_ros_short_mode_prints_its_figures(ros_domain, tmp_path):
                      r"\(one/three = [0-9.]+\)", out), out
 
 
+def test_bench_ros_without_out_leaves_no_temporary_directory(ros_domain, tmp_path):
+    """Without --out the logs went to a temporary directory that was never removed (one per run in /tmp)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), TMPDIR=str(tmp_path))
+    proc = subprocess.run([str(REPO / "scripts" / "bench_ros.sh"), "--duration", "1", "--lockstep-duration", "1",
+                           "--round-trips", "100", "--scheduling", "off"], env=env, capture_output=True, text=True,
+                          timeout=300, start_new_session=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "removed at the end unless the benchmark fails" in proc.stdout, proc.stdout
+    assert not list(tmp_path.glob("affine_nh_bench_ros_*")), list(tmp_path.iterdir())
+
+
 def test_bench_ros_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path):
     """SIGTERM in the real-time run gave two chained RCLError tracebacks (rclpy's handler shut the context
     down under the benchmark) (issue 10 trial); in the user's environment (no ROS_DOMAIN_ID)."""

@@ -138,3 +138,36 @@ def test_lifecycle_sh_bad_option_values_get_the_shells_usage(args, said):
     assert got.returncode == 2, got
     assert got.stderr == (f"lifecycle.sh: {said}\nusage: scripts/lifecycle.sh [--domain ID] [--namespace NS] "
                           "[--timeout S] NODE get|configure|activate|deactivate|cleanup|shutdown (--help for more)\n"), got
+
+
+# ---- item 13: no Fast DDS noise from the lifecycle client ------------------------------------------
+def _client_with_a_dead_shm_port(ros_domain: int, env: dict) -> subprocess.CompletedProcess:
+    """The client started while the lowest free Fast DDS shared-memory port (/dev/shm/fastrtps_portN, one pool
+    for the machine) has its lock held but no segment: the state a live participant is left in when another
+    one removed its segment after a failed health check. (For the ~2 s of the call, other participants that
+    start on this machine print that line once too.)"""
+    import fcntl
+    n = 7000
+    while Path(f"/dev/shm/fastrtps_port{n}").exists():
+        n += 1
+    fd = os.open(f"/dev/shm/fastrtps_port{n}_el", os.O_RDONLY | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return subprocess.run(["bash", str(LIFECYCLE_SH), "--domain", str(ros_domain), "--timeout", "1",
+                               "controller_node", "get"], env=env, capture_output=True, text=True, timeout=60)
+    finally:
+        os.close(fd)
+
+
+def test_lifecycle_sh_prints_no_fast_dds_shared_memory_error(ros_domain, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    own = tmp_path / "own_profiles.xml"        # a profiles file of the user's: kept, and Fast DDS's log with it
+    own.write_text((REPO / "config" / "fastdds_profiles.xml").read_text())
+    seen = _client_with_a_dead_shm_port(ros_domain, dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(own)))
+    assert "RTPS_TRANSPORT_SHM" in seen.stdout + seen.stderr, seen     # the noise is reproduced
+    got = _client_with_a_dead_shm_port(ros_domain, env)
+    assert got.returncode == 1, got
+    assert got.stdout == "", got
+    assert got.stderr.startswith("lifecycle.sh: node /affine_nh/controller_node not found on the graph within 1 s"), got
+    assert "RTPS_TRANSPORT_SHM" not in got.stderr and "\x1b[" not in got.stderr, got

@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from lifecycle_msgs.msg import Transition
@@ -156,8 +157,19 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _quiet_fastdds() -> None:
+    """Fast DDS's own log off for this client (config/fastdds_lifecycle_client.xml says why), unless the user
+    chose a profiles file of their own (scripts/env.sh's default, fastdds_profiles.xml, is replaced)."""
+    root = Path(os.environ.get("AFFINE_NH_ROOT") or Path(__file__).resolve().parents[3])
+    quiet = root / "config" / "fastdds_lifecycle_client.xml"
+    chosen = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "")
+    if quiet.is_file() and (not chosen or Path(chosen).resolve() == (root / "config" / "fastdds_profiles.xml").resolve()):
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(quiet)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    _quiet_fastdds()
     # SIGINT and SIGTERM end the process at once (rclpy's own handlers would only shut the context down,
     # and a background job of a script starts with SIGINT ignored)
     signal.signal(signal.SIGINT, _interrupt)
