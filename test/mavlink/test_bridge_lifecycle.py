@@ -102,3 +102,30 @@ def test_bridge_commands_only_while_active_and_disarms_on_deactivate(ros_process
     # cleanup closes the link; the node stays up and can be configured again
     assert "vehicle_bridge: cleanup -> unconfigured" in _transition(ros_domain, "cleanup")
     assert bridge.running
+
+
+def test_bridge_shut_down_stops_the_vehicle_and_ends_its_process(ros_process, probe, ros_domain, tmp_path):
+    """shutdown (-> finalized) while active: one neutral command and a disarm, as deactivate, then the process
+    ends with status 1 and one line saying why; it stayed alive, finalized, until a signal before
+    (issue 10 trial 2, item 17: a finalized node can never act again)."""
+    port = free_udp_port()
+    bridge = ros_process("affine_nh_sim", "vehicle_bridge", *bridge_args(port), activate=False)
+    bridge.wait_for_output("unconfigured: waiting for configure", timeout=60)
+    record = tmp_path / "emulator.jsonl"
+    start_emulator(ros_process, port, record)
+    assert "vehicle_bridge: configure -> inactive, activate -> active" in _transition(ros_domain, "configure", "activate")
+    bridge.wait_for_output("MAVLink connection opened", timeout=30)
+    _command_for(probe, 2.0)
+    assert any(abs(m.axes[0]) > 0.01 for _, m in probe.get("vehicle/command")), "no thrust commanded while active"
+
+    assert _transition(ros_domain, "shutdown").endswith("vehicle_bridge: shutdown -> finalized\n")
+    assert bridge.wait(30) == 1, bridge.describe()
+    out = bridge.output()
+    assert "shutting down: neutral thrust sent, disarm sent" in out
+    assert "shut down through its lifecycle (finalized): it can never act again; ending the process with status 1" in out
+    assert "Traceback" not in out
+    commands = probe.get("vehicle/command")
+    assert list(commands[-1][1].axes) == [0.0, 0.0], f"the last command is not neutral: {commands[-1][1].axes}"
+    emulator = read_record(record)
+    assert [r for r in emulator if r["event"] == "command_long" and r["command"] == ARM_DISARM and r["param1"] == 0], \
+        "no MAV_CMD_COMPONENT_ARM_DISARM(0) reached the vehicle"

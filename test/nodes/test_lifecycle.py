@@ -4,7 +4,8 @@
 - activate: tracking (||e1|| falls), from t = 0 of eq. (19) (sequence 0, theta_hat = theta_hat0)
 - deactivate during a realtime run: one tau = 0 last, nothing after it (the plant holds no stale tau);
   activated again: integrators reset, tracking again
-- the state machine refuses activate from unconfigured and deactivate from inactive; the node lives on
+- the state machine refuses activate from unconfigured and deactivate from inactive; the node lives on;
+  shutdown (finalized) ends its process with status 1
 - lifecycle.sh: unknown node or command -> exit 2 with usage; a node not on the graph -> exit 1 naming
   node, namespace and domain; used against a running run_sim.sh with the domain it printed
 (The bridge's lifecycle against the MAVLink emulator: test/mavlink/test_bridge_lifecycle.py; a restarted
@@ -134,7 +135,10 @@ def test_state_machine_refuses_forbidden_transitions(ros_process, ros_domain):
     assert got.returncode == 0 and got.stdout == "controller_node: cleanup -> unconfigured\n", got
     got = lifecycle_sh("--domain", domain, "controller_node", "shutdown")
     assert got.returncode == 0 and got.stdout == "controller_node: shutdown -> finalized\n", got
-    assert controller.running       # refusals and shutdown leave the process; it ends on SIGINT
+    # refusals leave the process; shutdown (finalized: it can never act again) ends it with status 1, saying so
+    assert controller.wait(30) == 1, controller.describe()
+    assert ("shut down through its lifecycle (finalized): it can never act again; ending the process with status 1"
+            in controller.output())
 
 
 @pytest.mark.parametrize("args, message", [

@@ -23,7 +23,8 @@ re-initialises the integrators. Gains are parameters (`controller.*`) changeable
 a change is validated by the core and rejected with its reason, or applied between two periods.
 A managed (lifecycle) node: configure creates its topics and ~/reset, activate resets the
 integrators (t = 0 of eq. (19)) and starts the pacer; only an active controller publishes;
-deactivate stops the pacer and, in realtime mode, sends one tau = 0 (docs/interfaces.md, "Lifecycle").
+deactivate stops the pacer and, in realtime mode, sends one tau = 0; shutdown (finalized) ends the process
+with status 1 (docs/interfaces.md, "Lifecycle").
 """
 from __future__ import annotations
 
@@ -37,11 +38,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from affine_nh_ros.conversions import (NS_PER_S, fill_control_input_msg, ns_to_stamp, reference_from_msg,
                                        state_from_msg, to_msg_array)
-from affine_nh_ros.executor import run_node
+from affine_nh_ros.executor import end_when_finalized, run_node
 from affine_nh_ros.pacer import make_controller_pacer
 from affine_nh_ros.parameters import ConfigParameters, declare_node_parameter
 from affine_nh_ros.scheduling import apply_scheduling
@@ -102,6 +104,8 @@ class ControllerNode(LifecycleNode):
         # when update runs (mode x trigger): affine_nh_ros.pacer
         self.pacer = make_controller_pacer(self, self.mode, self.trigger, self.control_rate_hz, self.timer_phase)
         self.entities = []                # created by on_configure, destroyed by on_cleanup
+        self.exit_code = 0
+        self.done = Future()              # completed when finalized: the process ends (end_when_finalized)
         self.get_logger().info("unconfigured: waiting for configure, then activate (scripts/lifecycle.sh "
                                "controller_node configure; scripts/run_sim.sh drives both)")
 
@@ -144,6 +148,7 @@ class ControllerNode(LifecycleNode):
             super().on_deactivate(state)
         if self.entities:
             self._release()
+        end_when_finalized(self)
         return TransitionCallbackReturn.SUCCESS
 
     def _stop_commanding(self, why: str) -> None:

@@ -252,6 +252,28 @@ def stop_managed_nodes(nodes: Sequence[Node], why: str, timeout: float = SAFE_ST
     return active
 
 
+#: the log line of a managed node that reached finalized (run_sim.sh looks for it to name the cause)
+FINALIZED_TEXT = "shut down through its lifecycle (finalized)"
+
+
+#: s between the shutdown transition and the end of the process: the ChangeState response must still reach
+#: the client (seen: a controller under SCHED_FIFO that exited at once lost it, and lifecycle.sh then failed)
+FINALIZED_GRACE = 1.0
+
+
+def end_when_finalized(node: Node) -> None:
+    """A managed node's on_shutdown: finalized, it can never act again, so its process ends (FINALIZED_GRACE s
+    later) with status 1 (run_nodes: the node's `done`), instead of living on silent until a signal."""
+    node.get_logger().error(f"{FINALIZED_TEXT}: it can never act again; ending the process with status 1")
+    node.exit_code = 1
+
+    def end() -> None:
+        timer.cancel()
+        if not node.done.done():
+            node.done.set_result(True)
+    timer = node.create_timer(FINALIZED_GRACE, end)
+
+
 def run_node(node_class: Callable[[], Node], args=None) -> int:
     """main() of a node: init, build (startup errors -> message naming the parameter, exit 2), spin, clean exit.
 

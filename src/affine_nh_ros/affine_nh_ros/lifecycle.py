@@ -97,7 +97,8 @@ class LifecycleClient:
                     break
                 if time.monotonic() >= deadline:
                     raise
-        after = self.state()
+        # a node of ours ends its process once finalized: a successful shutdown is not asked about again
+        after = "finalized" if success and label == "shutdown" else self.state()
         if not success:
             raise LifecycleError(f"node {self.target}: transition '{label}' from '{before}' failed, now in state "
                                  f"'{after}' (see the node's log; allowed now: {', '.join(self.allowed()) or 'none'})")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 from affine_nh_ros.conversions import NS_PER_S, StateMessages, ns_to_stamp, tau_from_msg
-from affine_nh_ros.executor import run_node
+from affine_nh_ros.executor import end_when_finalized, run_node
 from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_ros.topics import (BRIDGE_STATUS_TOPIC, COMMAND_TOPIC, CONTROL_INPUT_TOPIC, DATA_QOS, DEFAULT_NAMESPACE,
                                   ODOM_TOPIC, POSE_TOPIC, RAW_TELEMETRY_TOPIC, STATE_TOPIC)
@@ -149,6 +149,7 @@ class VehicleBridgeNode(LifecycleNode):
         if self.active:
             self._stop_vehicle("shutting down")
         self._release()
+        end_when_finalized(self)
         return TransitionCallbackReturn.SUCCESS
 
     def _reset_commands(self) -> None:
