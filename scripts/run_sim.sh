@@ -159,8 +159,7 @@ fi
 # against parameters.yaml's sections (the vehicle bridge's; it checks their values at start-up).
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
-RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
-    || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
+RUN_DURATION="$(RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF'
 import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
 from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
@@ -191,7 +190,9 @@ try:
     check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
+print(cfg.run.duration)   # the recorder writes it into the bag (analysis: does the data cover the run?)
 PYEOF
+)" || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
     python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
 try: BridgeSettings(url=sys.argv[1]).validate()
@@ -282,7 +283,7 @@ stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown),
             sleep 0.1
         done
         [ "$alive" = 1 ] || break
-        [ "$sig" = KILL ] || say "nodes still running after SIG$sig; escalating"
+        [ "$sig" = KILL ] || say "nodes still running after SIG$sig: $(for pid in "$@"; do group_alive "$pid" && echo "$(label_of "$pid") (pid $pid)"; done | paste -sd, - | sed 's/,/, /g'); escalating"
     done
 }
 
@@ -380,7 +381,13 @@ report_exit() {  # report_exit LABEL PID RC: which node ended, with what status,
         who="$(grep -oE '^[a-z_]+: (ended the run|failed:|cannot start:)' "$LOG_DIR/suite.log" 2>/dev/null | tail -n 1 | cut -d: -f1)"
         who="${who:-a node}"; where=", suite process"
     fi
+    if grep -qE "\[([^]]*\.)?$who\]: shut down through its lifecycle \(finalized\)" "$LOG_DIR/$1.log" 2>/dev/null; then
+        # a managed node ends its process once finalized (scripts/lifecycle.sh NODE shutdown): that is the cause
+        echo "run_sim.sh: $who was shut down through its lifecycle (finalized) during the run; it can never act" \
+             "again, so its process ended (pid ${2:-?}$where, $(status_text "$3")); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    else
     echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    fi
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
 report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
@@ -434,7 +441,7 @@ say "mode $MODE, processes $PROCESSES, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag_nodes recorder_node || exit 1
     place_on_host recorder_node || exit 1
-    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true -p "run_duration:=$RUN_DURATION" >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
     for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break
@@ -633,7 +640,7 @@ if [ "$RECORD" = 1 ]; then
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
              | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
-             "are from what was recorded; see $LOG_DIR/recorder_node.log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+             "are from what was recorded; see $LOG_DIR/$(grep -q 'controller_node was inactive' "$LOG_DIR/analyze.log" && echo controller_node || echo recorder_node).log and scripts/bag.sh info $OUT/bag" >&"$ERR"
         exit 1
     fi
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"

@@ -212,3 +212,30 @@ def test_analyze_of_a_lockstep_bag_with_a_few_periods_missing_says_incomplete(of
     complete = _script('analyze.sh', offline_bag, '--out', tmp_path / 'whole')
     assert complete.returncode == 0 and 'incomplete' not in complete.stderr, complete.stderr
     assert 'complete' not in json.loads((tmp_path / 'whole' / 'summary.json').read_text())
+
+
+def test_analyze_of_a_bag_whose_data_ends_before_the_run_says_incomplete(offline_bag, tmp_path):
+    """A bag cut at t = 4 s of a 6 s run (a bridge deactivated mid-run, issue 10 trial 2 item 18): no gap in
+    the rows, but they do not cover the run's duration (the bag's run info says 6 s): "complete": false and
+    where the data ends. Half a period short of the duration is still complete (round(duration x rate))."""
+    import json
+    from affine_nh_bag.bagfile import BagReader, BagWriter
+
+    def cut(name: str, end_ns: int) -> Path:
+        reader = BagReader(offline_bag)
+        writer = BagWriter(tmp_path / name, max_chunk_interval_s=None)
+        channels = {n: writer.add_topic(n, info.type, info.qos_profiles) for n, info in reader.topics.items()}
+        for topic, log_time, publish_time, data in reader.messages():
+            if log_time < end_ns:
+                writer.write(channels[topic], data, log_time, publish_time)
+        writer.close(dict(reader.custom_data))
+        return tmp_path / name
+
+    proc = _script('analyze.sh', cut('cut', 4_000_000_000), '--out', tmp_path / 'analysis')
+    assert proc.returncode == 0, proc.stderr
+    assert 'incomplete: data ends at t = 4.000 s of the 6 s run' in proc.stderr, proc.stderr
+    summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
+    assert summary['complete'] is False and summary['data_ends_s'] == 4.0 and summary['gaps'] == [], summary
+    # the last period alone missing is lost data too (simulated time: an exact grid)
+    proc = _script('analyze.sh', cut('last', 5_999_000_000), '--out', tmp_path / 'last')
+    assert 'incomplete: data ends at t = 5.999 s of the 6 s run' in proc.stderr, proc.stderr

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from affine_nh_bag.bagfile import MIXED_KEY, BagError, BagReader
-from affine_nh_bag.gaps import GapFinder
+from affine_nh_bag.gaps import GAP_MIN_S, GAP_PERIODS, GapFinder
 from affine_nh_bag.repair import require_intact
 
 STATE = 'affine_nh_msgs/msg/ConstrainedState'
@@ -27,6 +27,7 @@ REFERENCE = 'affine_nh_msgs/msg/Reference'
 STATUS = 'affine_nh_msgs/msg/ControllerStatus'
 CONTROL = 'affine_nh_msgs/msg/ControlInput'
 STATUS_OK = 0
+INACTIVE_DETAIL = 'no command until activated'   # controller_node._stop_commanding's status detail
 
 
 @dataclass
@@ -40,6 +41,8 @@ class BagRows:
     gaps: list[dict] = field(default_factory=list)   # spans with no row (gaps.GapFinder over the row stamps)
     repaired: str = ''                                # metadata.yaml's repair report (bag.sh repair dropped data)
     restarts_s: list[float] = field(default_factory=list)   # t of rows where the controller began again
+    ends_early: dict | None = None    # the rows end before the run's requested duration (_ends_early)
+    inactive: list[dict] = field(default_factory=list)   # spans the controller was deactivated (_inactive_spans)
 
 
 def _ns(stamp) -> int:
@@ -81,6 +84,7 @@ def read_rows(path) -> BagRows:
     references: dict[int, object] = {}
     statuses: list[object] = []
     controls: dict[int, object] = {}
+    stopped_ns: list[int] = []
     skipped = 0
     for topic, _, _, msg in reader.messages(topics=wanted, decode=True):
         if topic == topics['state']:
@@ -92,6 +96,8 @@ def read_rows(path) -> BagRows:
                 statuses.append(msg)
             else:
                 skipped += 1
+                if INACTIVE_DETAIL in msg.detail:   # controller_node's last status before it stops commanding
+                    stopped_ns.append(_ns(msg.header.stamp))
         elif topic == topics['control_input']:
             controls.setdefault(_ns(msg.state_stamp), msg)
     if skipped:
@@ -225,8 +231,65 @@ def read_rows(path) -> BagRows:
     spans = [dict(g, start_s=(g['start_ns'] - first) * 1e-9, end_s=(g['end_ns'] - first) * 1e-9,
                   seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
+    start = min([rows[0][0]] + ([min(states)] if states else [])) if first else 0   # t = 0 (realtime: the first state)
+    ends_early = _ends_early([stamp for stamp, _ in rows], start, first, _requested_duration(reader, run_info))
+    # the controller's stop at the end of a complete run (the safe stop on SIGINT) is no inactive span
+    inactive = [span for span in _inactive_spans([stamp for stamp, _ in rows], stopped_ns, first)
+                if span['end_s'] is not None or ends_early]
+    for g in spans:   # a gap that overlaps a span where the controller was inactive: that is its cause
+        if any(span['start_s'] <= g['end_s'] and (span['end_s'] is None or g['start_s'] <= span['end_s'])
+               for span in inactive):
+            g['cause'] = 'controller_node was inactive'
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
-                   reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first))
+                   reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive)
+
+
+def _inactive_spans(row_stamps: list[int], stopped_ns: list[int], first_ns: int) -> list[dict]:
+    """Where the controller was deactivated (or shut down) during the run: from its status saying so (realtime:
+    `deactivated: tau = 0, no command until activated`) to its next row (re-activated), or to the end (None)."""
+    spans = []
+    for stopped in sorted(set(stopped_ns)):
+        if spans and spans[-1]['end_ns'] is None:
+            break
+        i = bisect.bisect_right(row_stamps, stopped)
+        end = row_stamps[i] if i < len(row_stamps) else None
+        spans.append({'start_ns': stopped, 'end_ns': end})
+    return [{'start_s': round((s['start_ns'] - first_ns) * 1e-9, 6),
+             'end_s': None if s['end_ns'] is None else round((s['end_ns'] - first_ns) * 1e-9, 6)} for s in spans]
+
+
+def _requested_duration(reader: BagReader, run_info: dict) -> float | None:
+    """The run's requested duration (s): recorder_node's run_duration (run_sim.sh sets it), else the offline
+    run info's; None when the bag does not say (a bag recorded by hand: its end cannot be judged)."""
+    for value in (reader.custom_data.get('affine_nh.run_duration_s'), run_info.get('duration_s')):
+        try:
+            if value is not None and float(value) > 0:
+                return float(value)
+        except (TypeError, ValueError):
+            pass
+    return None
+
+
+def _ends_early(stamps: list[int], start_ns: int, first_ns: int, requested_s: float | None) -> dict | None:
+    """{'data_ends_s', 'run_duration_s'} when the rows stop before the requested duration, else None.
+
+    The rows cover [start, last + one period). The missing tail is judged by the rule for a gap inside the
+    rows: simulated time is an exact grid, and the plant runs round(duration x rate) periods (up to half a
+    period less than the duration), so a missing period is lost data (as _missing_periods): 3/4 of a period
+    tells the two apart; wall-clock stamps jitter, so there it is GapFinder's rule, max(GAP_MIN_S,
+    GAP_PERIODS periods). t = 0 is the run's start (lock-step: 0; realtime: the first state, as the plant's
+    run.duration counts from it), and data_ends_s is given in the figures' t (from `first_ns`)."""
+    if requested_s is None or len(stamps) < 3:
+        return None
+    period = int(np.median(np.diff(np.asarray(stamps, dtype=np.int64))))
+    if period <= 0:
+        return None
+    tolerance = 3 * period // 4 if first_ns == 0 else max(int(GAP_MIN_S * 1e9), int(GAP_PERIODS * period))
+    covered = stamps[-1] + period - start_ns
+    if covered >= int(round(requested_s * 1e9)) - tolerance:
+        return None
+    return {'data_ends_s': round((stamps[-1] + period - first_ns) * 1e-9, 6),
+            'covered_s': round(covered * 1e-9, 6), 'run_duration_s': requested_s}
 
 
 def _missing_periods(sorted_stamps: list[int], topic: str) -> list[dict]:
@@ -282,13 +345,36 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
     if rate is not None and duration is None:   # with gaps, rows / rate would leave the missing spans out
         duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
     summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
-    if rows.gaps or rows.repaired or rows.restarts_s:   # said in the summary (a complete bag keeps the offline keys)
+    if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early:   # (a complete bag keeps the offline keys)
         summary['complete'] = False
-        summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds']}
-                           for g in rows.gaps]
+        summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds'],
+                            **({'cause': g['cause']} if g.get('cause') else {})} for g in rows.gaps]
         summary['repaired'] = rows.repaired or None
         summary['controller_restarts_s'] = rows.restarts_s
+        summary['data_ends_s'] = rows.ends_early['data_ends_s'] if rows.ends_early else None
+        summary['controller_inactive_s'] = [[span['start_s'], span['end_s']] for span in rows.inactive]
     return summary
+
+
+def incomplete_text(rows: BagRows) -> str:
+    """Why the rows are not the whole run, in one line: the controller's inactive spans first (the cause of the
+    gaps they coincide with), the data's early end, the other gaps, restarts of the controller, a repair."""
+    def t(value) -> str:
+        return 'the end' if value is None else f't = {value:.3f} s'
+    parts = [f'controller_node was inactive (deactivated during the run) from {t(span["start_s"])} to {t(span["end_s"])}'
+             for span in rows.inactive]
+    if rows.ends_early:
+        parts.append(f'data ends at t = {rows.ends_early["data_ends_s"]:.3f} s of the '
+                     f'{rows.ends_early["run_duration_s"]:g} s run')
+    spans = [f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps if not g.get('cause')]
+    if spans or not parts:
+        parts.append(f'no rows for {", ".join(spans)}' if spans else 'no gap in the rows')
+    if rows.restarts_s:
+        parts.append(f'the controller began again (re-activated or ~/reset) at {", ".join(t(v) for v in rows.restarts_s)}, '
+                     'so the rows are not one run of the law')
+    if rows.repaired:
+        parts.append(rows.repaired)
+    return '; '.join(parts)
 
 
 def _check_system(bags: list, all_rows: list, system: str | None, log) -> None:
@@ -324,13 +410,8 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
             log(f'[analyze] {bag}: topic missing: {topic}; its quantities are left out (NaN)')
         for note in rows.notes:
             log(f'[analyze] {bag}: {note}')
-        if rows.gaps or rows.repaired or rows.restarts_s:
-            spans = ', '.join(f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps)
-            restarts = ', '.join(f't = {t:.3f} s' for t in rows.restarts_s)
-            log(f'[analyze] warning: {bag} is incomplete: ' + (f'no rows for {spans}' if spans else 'no gap in the rows')
-                + (f'; the controller began again (re-activated or ~/reset) at {restarts}, so the rows are not one '
-                   'run of the law' if restarts else '')
-                + (f'; {rows.repaired}' if rows.repaired else '') + '; summary.json says "complete": false')
+        if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early:
+            log(f'[analyze] warning: {bag} is incomplete: {incomplete_text(rows)}; summary.json says "complete": false')
         all_rows.append(rows)
     first_info = all_rows[0].run_info
     if config_path is None and first_info.get('config'):  # the offline run's own configuration

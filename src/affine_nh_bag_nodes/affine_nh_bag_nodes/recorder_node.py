@@ -16,7 +16,8 @@ queue_size, qos_depth, chunk_size, compression, max_chunk_interval, status_perio
 gap_min (s; a topic silent for longer than max(gap_min, 10 of its intervals) is reported as a gap in
 RecorderStatus, the log and metadata.yaml), if_exists (fail: an existing output is an error; new:
 record to the first free <output>_2, <output>_3, ... instead, so that a restarted recorder makes a
-second bag and never touches the first).
+second bag and never touches the first), run_duration (s, the run's requested duration; run_sim.sh
+sets it; written to custom_data so that analysis can tell a run whose data ends early; 0: not known).
 """
 
 from __future__ import annotations
@@ -90,6 +91,7 @@ class RecorderNode(Node):
         max_chunk_interval = float(_declare(self, 'max_chunk_interval', 1.0).value)
         self.gaps = GapFinder(float(_declare(self, 'gap_min', GAP_MIN_S).value))
         self.output = free_output(self.output, str(_declare(self, 'if_exists', 'fail').value))
+        self.run_duration = float(_declare(self, 'run_duration', 0.0).value)
 
         self.writer = BagWriter(self.output, chunk_size=chunk_size, compression=compression,
                                 max_chunk_interval_s=max_chunk_interval)
@@ -271,6 +273,7 @@ class RecorderNode(Node):
             'affine_nh.first_take_ns': str(self.timing[0] or 0),
             'affine_nh.last_write_ns': str(self.timing[1] or 0),
             'affine_nh.gaps': json.dumps(self.gaps.as_list()),
+            **({'affine_nh.run_duration_s': repr(self.run_duration)} if self.run_duration > 0 else {}),
         }
 
     def finish(self) -> dict:
