@@ -132,3 +132,40 @@ def test_run_sim_mavlink_ctrl_c_leaves_the_vehicle_neutral_and_disarmed(tmp_path
     commands = [m for _, _, _, m in BagReader(out_dir / "bag").messages(topics=["/affine_nh/vehicle/command"],
                                                                         decode=True)]
     assert commands and list(commands[-1].axes) == [0.0, 0.0], "the bag's last vehicle/command is not neutral"
+
+
+def test_run_sim_mavlink_bridge_deactivated_mid_run_is_not_reported_complete(tmp_path):
+    """lifecycle.sh vehicle_bridge deactivate during a --plant mavlink run: the vehicle is stopped (neutral,
+    disarm) and the run ends at its duration, but its data end where the bridge stopped publishing: exit 1,
+    "data ends at t = ... s of the 12 s run", "complete": false. It exited 0 "run complete" with figures from
+    3.46 of 5 s before (issue 10 trial 2, item 18)."""
+    import json
+    marker = uuid.uuid4().hex
+    out_dir = tmp_path / "run"
+    stdout, stderr = tmp_path / "run.stdout", tmp_path / "run.stderr"
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    run = subprocess.Popen([str(RUN_SIM), "--plant", "mavlink", "--duration", "12", "--out", str(out_dir)],
+                           stdout=open(stdout, "wb"), stderr=open(stderr, "wb"), stdin=subprocess.DEVNULL, env=env,
+                           start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not re.search(r"bridge: t = [2-9] s", stdout.read_text()) and run.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert run.poll() is None, stdout.read_text() + stderr.read_text()
+        domain = stdout.read_text().split("ROS_DOMAIN_ID=", 1)[1].split(",", 1)[0]
+        res = subprocess.run([str(REPO / "scripts" / "lifecycle.sh"), "--domain", domain, "vehicle_bridge",
+                              "deactivate"], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stdout + res.stderr
+        rc = run.wait(timeout=120)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+    assert rc == 1, stdout.read_text() + stderr.read_text()
+    assert "run_sim.sh: the recorded data is incomplete (data ends at t = " in stderr.read_text(), stderr.read_text()
+    assert "s of the 12 s run" in stderr.read_text(), stderr.read_text()
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["complete"] is False and summary["data_ends_s"] < 11.0, summary
+    _neutral_then_disarm(read_record(out_dir / "vehicle_emulator.jsonl"))
+    assert_no_orphans(marker, stderr)

@@ -266,6 +266,77 @@ def test_a_controller_deactivated_and_activated_mid_run_is_not_reported_as_one_r
     run.assert_nothing_left()
 
 
+def _lifecycle(run: "Run", command: str, node: str = "controller_node") -> None:
+    domain = run.stdout.split("ROS_DOMAIN_ID=", 1)[1].split(",", 1)[0]
+    res = subprocess.run([str(REPO / "scripts" / "lifecycle.sh"), "--domain", domain, node, command],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+@pytest.mark.parametrize("args", [("--processes", "one"), ("--processes", "three"),
+                                  ("--mode", "realtime", "--processes", "three")])
+def test_a_controller_shut_down_mid_run_ends_the_run_at_once_naming_it(tmp_path, monkeypatch, args):
+    """lifecycle.sh controller_node shutdown (-> finalized) during a run: the controller ends its process
+    (status 1) and the run stops naming the cause. It waited for the 30 s lock-step answer timeout ("not
+    responding") or ~85 s in realtime ("exited with status 0") before (issue 10 trial 2, items 16, 17)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "60", *args)
+    run.wait_for("plant: t = 1.000 s")
+    _lifecycle(run, "shutdown")
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    assert "run_sim.sh: controller_node was shut down through its lifecycle (finalized) during the run" \
+        in run.stderr, run.stderr
+    assert "not responding" not in run.stderr and "lockstep_answer_timeout" not in run.stderr, run.stderr
+    assert "run complete" not in run.stdout, run.stdout
+    run.assert_nothing_left()
+
+
+def test_a_controller_deactivated_in_a_lockstep_run_is_named_at_once(tmp_path, monkeypatch):
+    """lifecycle.sh deactivate in a lock-step run: the plant says at once that the controller is inactive and
+    that it waits for activate up to lockstep_answer_timeout; at the timeout the cause is "left inactive",
+    not "not responding" (issue 10 trial 2, items 5 and 16)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "60", "--processes", "one", "--set", "lockstep_answer_timeout=3")
+    run.wait_for("plant: t = 1.000 s")
+    _lifecycle(run, "deactivate")
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    assert "plant: controller_node is inactive (deactivated during the run at t = " in run.stdout, run.stdout
+    assert "waiting for activate up to lockstep_answer_timeout (3 s)" in run.stdout, run.stdout
+    assert "the controller (controller_node) was left inactive (deactivated at t = " in run.stderr, run.stderr
+    assert "not responding" not in run.stderr, run.stderr
+    run.assert_nothing_left()
+
+
+def test_a_realtime_deactivation_is_named_as_the_cause_of_the_gap(tmp_path, monkeypatch):
+    """deactivate, then activate, in a realtime run: the rows' gap is the controller's inactive span, and the
+    message says so instead of pointing at the recorder (issue 10 trial 2, item 14)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "40", "--mode", "realtime")   # lifecycle.sh took up to 10 s under load
+    run.wait_for("plant: t = 1.000 s")
+    _lifecycle(run, "deactivate")
+    _lifecycle(run, "activate")
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    assert "the recorded data is incomplete (controller_node was inactive (deactivated during the run) from t = " \
+        in run.stderr, run.stderr
+    assert "controller_node.log" in run.stderr and "recorder_node.log" not in run.stderr, run.stderr
+    summary = json.loads((run.out / "summary.json").read_text())
+    assert summary["complete"] is False and len(summary["controller_inactive_s"]) == 1, summary
+    assert summary["gaps"] and all(g.get("cause") == "controller_node was inactive" for g in summary["gaps"]
+                                   if g["topic"].endswith("controller_status")), summary
+    run.assert_nothing_left()
+
+
+def test_the_escalation_names_the_node_still_running(tmp_path, monkeypatch):
+    """A node that does not stop on SIGINT (here: stopped with SIGSTOP) is named in the escalation line."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "3", "--mode", "realtime", "--no-record")
+    run.wait_for("plant: t = 1.000 s")
+    pid = run.kill_node("trajectory_node", signal.SIGSTOP)
+    run.wait(120)
+    assert f"nodes still running after SIGINT: trajectory_node (pid {pid}); escalating" in run.stdout, run.stdout
+    run.assert_nothing_left()
+
+
 # ---- the kill trial: run_sim.sh itself hung up on or killed ------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGKILL])
 def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, sig):

@@ -233,9 +233,11 @@ def read_rows(path) -> BagRows:
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
     start = min([rows[0][0]] + ([min(states)] if states else [])) if first else 0   # t = 0 (realtime: the first state)
     ends_early = _ends_early([stamp for stamp, _ in rows], start, first, _requested_duration(reader, run_info))
-    # the controller's stop at the end of a complete run (the safe stop on SIGINT) is no inactive span
+    # a stop after the last row (the safe stop on SIGINT at the end, the controller stopped after the bridge)
+    # is no inactive span; one where the rows end, with no row after it, is why the data ends early
+    last_s = (rows[-1][0] - first) * 1e-9
     inactive = [span for span in _inactive_spans([stamp for stamp, _ in rows], stopped_ns, first)
-                if span['end_s'] is not None or ends_early]
+                if span['end_s'] is not None or (ends_early and span['start_s'] <= last_s + GAP_MIN_S)]
     for g in spans:   # a gap that overlaps a span where the controller was inactive: that is its cause
         if any(span['start_s'] <= g['end_s'] and (span['end_s'] is None or g['start_s'] <= span['end_s'])
                for span in inactive):

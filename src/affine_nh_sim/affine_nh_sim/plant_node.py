@@ -30,10 +30,14 @@ from affine_nh_core.real_loop import build_actuation, build_noise
 from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
 from affine_nh_msgs.msg import ConstrainedState, ControlInput
 from geometry_msgs.msg import PoseStamped
+from lifecycle_msgs.msg import State, TransitionEvent
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
+
+
+CONTROLLER_NODE = "controller_node"
 
 
 class PlantNode(Node):
@@ -99,6 +103,9 @@ class PlantNode(Node):
         self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, output_qos(self.mode))
                           if self.mode == "lockstep" else None)
         self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, input_qos(self.mode))
+        # the controller's lifecycle (rcl publishes each transition): a cause named at once, not after a timeout
+        self.controller_inactive_since = None
+        self.create_subscription(TransitionEvent, f"{CONTROLLER_NODE}/transition_event", self.on_controller_transition, 10)
 
         self.t0_ns = 0                   # stamp of t = 0 (0 in lockstep, wall time in realtime)
         self.last_publish_wall = 0.0
@@ -197,6 +204,27 @@ class PlantNode(Node):
                                    f"({t / wall if wall > 0 else 0.0:.2f} simulated s per wall s)")
             self.next_progress = (int(t) + 1) if t < 10 else (int(t / 5) + 1) * 5.0
 
+    # ---- the controller's lifecycle ----------------------------------------------------------
+    def on_controller_transition(self, msg: TransitionEvent) -> None:
+        """Say at once that the controller was deactivated, re-activated or finalized during the run."""
+        if self.wall_start is None:      # before the run: run_sim.sh's configure and activate
+            return
+        goal, t = msg.goal_state.id, self.k * self.plant_period
+        if goal == State.PRIMARY_STATE_INACTIVE and msg.start_state.id == State.TRANSITION_STATE_DEACTIVATING:
+            self.controller_inactive_since = t
+            self.get_logger().warning(
+                f"{CONTROLLER_NODE} is inactive (deactivated during the run at t = {t:.3f} s); "
+                + (f"waiting for activate up to lockstep_answer_timeout ({self.answer_timeout:g} s)"
+                   if self.mode == "lockstep" else f"zero tau after command_timeout ({self.command_timeout:g} s)")
+                + f" (scripts/lifecycle.sh {CONTROLLER_NODE} activate)")
+        elif goal == State.PRIMARY_STATE_ACTIVE and self.controller_inactive_since is not None:
+            self.controller_inactive_since = None
+            self.get_logger().info(f"{CONTROLLER_NODE} is active again at t = {t:.3f} s (its integrators restart "
+                                   "from t = 0 of eq. (19))")
+        elif goal == State.PRIMARY_STATE_FINALIZED:
+            self.get_logger().error(f"{CONTROLLER_NODE} was shut down through its lifecycle (finalized) at t = "
+                                    f"{t:.3f} s: it can never command again")
+
     # ---- commands ---------------------------------------------------------------------------
     def on_control_input(self, msg: ControlInput) -> None:
         try:
@@ -250,10 +278,12 @@ class PlantNode(Node):
         after lockstep_answer_timeout without an answer the controller is gone or hung: end the run."""
         waited = time.monotonic() - self.last_answer_wall
         if self.answer_timeout > 0 and waited > self.answer_timeout:
+            why = ("is not responding (stopped, hung, or left inactive: scripts/lifecycle.sh controller_node get)"
+                   if self.controller_inactive_since is None else
+                   f"was left inactive (deactivated at t = {self.controller_inactive_since:.3f} s, never activated again)")
             self.get_logger().error(f"no control_input answered the state at t = {self.k * self.Ts:.6f} s for "
                                     f"{waited:.1f} s (lockstep_answer_timeout {self.answer_timeout:g} s): the "
-                                    "controller (controller_node) is not responding (stopped, hung, or left inactive: "
-                                    "scripts/lifecycle.sh controller_node get); stopping the run")
+                                    f"controller ({CONTROLLER_NODE}) {why}; stopping the run")
             self.exit_code = 1
             self.done.set_result(True)
             return
