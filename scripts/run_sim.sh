@@ -41,14 +41,17 @@
 # them through configure, then activate, and prints one line per node ("[run_sim] controller_node:
 # configure -> inactive, activate -> active"); a refused or failed transition fails the run (exit 1).
 # During the run: scripts/lifecycle.sh --domain <the ROS_DOMAIN_ID printed below> controller_node
-# deactivate|activate|get (docs/interfaces.md, "Lifecycle").
+# deactivate|activate|get (docs/interfaces.md, "Lifecycle"); a node shut down (finalized) ends its process and the
+# run (exit 1, "was shut down through its lifecycle (finalized) during the run"); rows that stop before
+# the duration, or a controller deactivated mid-run, make the data incomplete (exit 1, docs/bags.md).
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
 # 1-49 (flock under /tmp/affine_nh_domains), and refuses a domain another run holds (exit 2); a node of
 # another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
 # node it started is stopped on exit, Ctrl-C or SIGTERM, and gets SIGTERM if the script itself is killed
-# (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it.
+# (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it. A node that
+# does not stop on SIGINT gets SIGTERM, then SIGKILL, 5 s apart ("nodes still running after SIGINT: NAME (pid N)").
 # Exit status: 0 run complete, 1 a node failed or the recorded data is incomplete, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
 # Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
