@@ -272,7 +272,7 @@ stop_nodes() {  # the nodes, then the vehicle emulator (it must still get the br
     for i in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$i" 2>/dev/null; done
 }
 stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown), then SIGTERM, then SIGKILL
-    local sig pid i alive
+    local sig pid i alive running
     for sig in INT TERM KILL; do
         alive=0
         for pid in "$@"; do
@@ -280,13 +280,13 @@ stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown),
         done
         [ "$alive" = 1 ] || break
         for i in $(seq 1 50); do   # up to 5 s per signal
-            alive=0
-            for pid in "$@"; do group_alive "$pid" && alive=1; done
+            alive=0; running=""   # the nodes found running at the last look: named when escalating
+            for pid in "$@"; do group_alive "$pid" && { alive=1; running+="${running:+, }$(label_of "$pid") (pid $pid)"; }; done
             [ "$alive" = 1 ] || break
             sleep 0.1
         done
         [ "$alive" = 1 ] || break
-        [ "$sig" = KILL ] || say "nodes still running after SIG$sig: $(for pid in "$@"; do group_alive "$pid" && echo "$(label_of "$pid") (pid $pid)"; done | paste -sd, - | sed 's/,/, /g'); escalating"
+        [ "$sig" = KILL ] || say "nodes still running after SIG$sig: $running; escalating"
     done
 }
 
