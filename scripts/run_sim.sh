@@ -162,7 +162,9 @@ fi
 # against parameters.yaml's sections (the vehicle bridge's; it checks their values at start-up).
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
-RUN_DURATION="$(RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF'
+# (its one output line, the run's duration, goes to a file: python stays a direct child, so Ctrl-C ends the script)
+RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+    >"$LOG_DIR/.run_duration" || { rm -f "$LOG_DIR/.run_duration"; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
 from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
@@ -195,7 +197,7 @@ except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
 print(cfg.run.duration)   # the recorder writes it into the bag (analysis: does the data cover the run?)
 PYEOF
-)" || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
+RUN_DURATION="$(tail -n 1 "$LOG_DIR/.run_duration")"; rm -f "$LOG_DIR/.run_duration"
 if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
     python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
 try: BridgeSettings(url=sys.argv[1]).validate()
