@@ -645,7 +645,7 @@ if [ "$RECORD" = 1 ]; then
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
              | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
-             "are from what was recorded; see $LOG_DIR/$(grep -q 'controller_node was inactive' "$LOG_DIR/analyze.log" && echo controller_node || echo recorder_node).log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+             "are from what was recorded; see $LOG_DIR/$(grep -oE '(controller_node|vehicle_bridge) was inactive' "$LOG_DIR/analyze.log" | head -n 1 | grep -oE '^[a-z_]+' || echo recorder_node).log and scripts/bag.sh info $OUT/bag" >&"$ERR"
         exit 1
     fi
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"

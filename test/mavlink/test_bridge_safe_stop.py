@@ -163,9 +163,12 @@ def test_run_sim_mavlink_bridge_deactivated_mid_run_is_not_reported_complete(tmp
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
     assert rc == 1, stdout.read_text() + stderr.read_text()
-    assert "run_sim.sh: the recorded data is incomplete (data ends at t = " in stderr.read_text(), stderr.read_text()
-    assert "s of the 12 s run" in stderr.read_text(), stderr.read_text()
+    err = stderr.read_text()
+    assert "run_sim.sh: the recorded data is incomplete (vehicle_bridge was inactive (deactivated during the run) " \
+        "from t = " in err and " s to the end; data ends at t = " in err and " s of the 12 s run" in err, err
+    assert "vehicle_bridge.log" in err and "recorder_node.log" not in err, err
     summary = json.loads((out_dir / "summary.json").read_text())
     assert summary["complete"] is False and summary["data_ends_s"] < 11.0, summary
+    assert len(summary["bridge_inactive_s"]) == 1 and summary["controller_inactive_s"] == [], summary
     _neutral_then_disarm(read_record(out_dir / "vehicle_emulator.jsonl"))
     assert_no_orphans(marker, stderr)

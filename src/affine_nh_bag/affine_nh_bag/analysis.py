@@ -26,8 +26,10 @@ STATE = 'affine_nh_msgs/msg/ConstrainedState'
 REFERENCE = 'affine_nh_msgs/msg/Reference'
 STATUS = 'affine_nh_msgs/msg/ControllerStatus'
 CONTROL = 'affine_nh_msgs/msg/ControlInput'
+BRIDGE_STATUS = 'affine_nh_msgs/msg/BridgeStatus'
 STATUS_OK = 0
 INACTIVE_DETAIL = 'no command until activated'   # controller_node._stop_commanding's status detail
+BRIDGE_INACTIVE_DETAIL = 'inactive: '             # vehicle_bridge's bridge_status while inactive (10 Hz)
 
 
 @dataclass
@@ -74,7 +76,7 @@ def read_rows(path) -> BagRows:
     require_intact(reader, path)    # a damaged chunk: what bag.sh info says (repair advice), not a ZstdError
     topics = {kind: pick_topic(reader, type_name) for kind, type_name in
               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),
-               ('control_input', CONTROL))}
+               ('control_input', CONTROL), ('bridge_status', BRIDGE_STATUS))}
     missing = [f'{kind} ({type_name})' for (kind, type_name) in
                (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS))
                if topics[kind] is None]
@@ -84,7 +86,8 @@ def read_rows(path) -> BagRows:
     references: dict[int, object] = {}
     statuses: list[object] = []
     controls: dict[int, object] = {}
-    stopped_ns: list[int] = []
+    stopped_ns: list[int] = []          # controller_node said it stopped commanding (realtime)
+    bridge_stopped_ns: list[int] = []   # vehicle_bridge was inactive
     skipped = 0
     for topic, _, _, msg in reader.messages(topics=wanted, decode=True):
         if topic == topics['state']:
@@ -100,6 +103,8 @@ def read_rows(path) -> BagRows:
                     stopped_ns.append(_ns(msg.header.stamp))
         elif topic == topics['control_input']:
             controls.setdefault(_ns(msg.state_stamp), msg)
+        elif topic == topics['bridge_status'] and msg.detail.startswith(BRIDGE_INACTIVE_DETAIL):
+            bridge_stopped_ns.append(_ns(msg.header.stamp))
     if skipped:
         notes.append(f'{skipped} controller_status messages with status != OK are not rows')
 
@@ -236,19 +241,21 @@ def read_rows(path) -> BagRows:
     # a stop after the last row (the safe stop on SIGINT at the end, the controller stopped after the bridge)
     # is no inactive span; one where the rows end, with no row after it, is why the data ends early
     last_s = (rows[-1][0] - first) * 1e-9
-    inactive = [span for span in _inactive_spans([stamp for stamp, _ in rows], stopped_ns, first)
+    row_stamps = [stamp for stamp, _ in rows]
+    inactive = [dict(span, node=node) for node, stops in (('controller_node', stopped_ns), ('vehicle_bridge', bridge_stopped_ns))
+                for span in _inactive_spans(row_stamps, [t for t in stops if t > row_stamps[0]], first)
                 if span['end_s'] is not None or (ends_early and span['start_s'] <= last_s + GAP_MIN_S)]
-    for g in spans:   # a gap that overlaps a span where the controller was inactive: that is its cause
-        if any(span['start_s'] <= g['end_s'] and (span['end_s'] is None or g['start_s'] <= span['end_s'])
-               for span in inactive):
-            g['cause'] = 'controller_node was inactive'
+    for g in spans:   # a gap that overlaps a span where a managed node was inactive: that is its cause
+        g['cause'] = next((f'{span["node"]} was inactive' for span in inactive if span['start_s'] <= g['end_s']
+                           and (span['end_s'] is None or g['start_s'] <= span['end_s'])), None)
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
                    reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive)
 
 
 def _inactive_spans(row_stamps: list[int], stopped_ns: list[int], first_ns: int) -> list[dict]:
-    """Where the controller was deactivated (or shut down) during the run: from its status saying so (realtime:
-    `deactivated: tau = 0, no command until activated`) to its next row (re-activated), or to the end (None)."""
+    """Where a managed node was deactivated (or shut down) during the run: from its status saying so (controller,
+    realtime: `deactivated: tau = 0, no command until activated`; bridge: `inactive: ...`) to the next row
+    (re-activated), or to the end (None)."""
     spans = []
     for stopped in sorted(set(stopped_ns)):
         if spans and spans[-1]['end_ns'] is None:
@@ -354,7 +361,8 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
         summary['repaired'] = rows.repaired or None
         summary['controller_restarts_s'] = rows.restarts_s
         summary['data_ends_s'] = rows.ends_early['data_ends_s'] if rows.ends_early else None
-        summary['controller_inactive_s'] = [[span['start_s'], span['end_s']] for span in rows.inactive]
+        for node, key in (('controller_node', 'controller_inactive_s'), ('vehicle_bridge', 'bridge_inactive_s')):
+            summary[key] = [[span['start_s'], span['end_s']] for span in rows.inactive if span['node'] == node]
     return summary
 
 
@@ -363,7 +371,7 @@ def incomplete_text(rows: BagRows) -> str:
     gaps they coincide with), the data's early end, the other gaps, restarts of the controller, a repair."""
     def t(value) -> str:
         return 'the end' if value is None else f't = {value:.3f} s'
-    parts = [f'controller_node was inactive (deactivated during the run) from {t(span["start_s"])} to {t(span["end_s"])}'
+    parts = [f'{span["node"]} was inactive (deactivated during the run) from {t(span["start_s"])} to {t(span["end_s"])}'
              for span in rows.inactive]
     if rows.ends_early:
         parts.append(f'data ends at t = {rows.ends_early["data_ends_s"]:.3f} s of the '
