@@ -8,6 +8,7 @@ no ROS_DOMAIN_ID set unless the test is about it, stderr read, nothing left behi
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -74,8 +75,8 @@ def test_ctrl_c_with_a_node_that_ignores_it_names_the_node(tmp_path, monkeypatch
             os.kill(pid, signal.SIGKILL)
     out = stdout.read_text()
     assert rc == 130, out + stderr.read_text()
-    assert "nodes still running after SIGINT (controller_node); escalating" in out, out
-    assert "nodes still running after SIGTERM (controller_node); escalating" in out, out
+    for sig in ("SIGINT", "SIGTERM"):
+        assert re.search(rf"nodes still running after {sig}: controller_node \(pid \d+\); escalating", out), out
     assert "Traceback" not in (tmp_path / "run" / "logs" / "lifecycle.err").read_text()
     assert_no_orphans(marker, stderr)
 
