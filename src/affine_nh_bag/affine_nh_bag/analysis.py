@@ -88,6 +88,7 @@ def read_rows(path) -> BagRows:
     controls: dict[int, object] = {}
     stopped_ns: list[int] = []          # controller_node said it stopped commanding (realtime)
     bridge_stopped_ns: list[int] = []   # vehicle_bridge was inactive
+    control_ns: list[int] = []          # control_input header stamps (when the controller commanded)
     skipped = 0
     for topic, _, _, msg in reader.messages(topics=wanted, decode=True):
         if topic == topics['state']:
@@ -103,6 +104,7 @@ def read_rows(path) -> BagRows:
                     stopped_ns.append(_ns(msg.header.stamp))
         elif topic == topics['control_input']:
             controls.setdefault(_ns(msg.state_stamp), msg)
+            control_ns.append(_ns(msg.header.stamp))
         elif topic == topics['bridge_status'] and msg.detail.startswith(BRIDGE_INACTIVE_DETAIL):
             bridge_stopped_ns.append(_ns(msg.header.stamp))
     if skipped:
@@ -204,9 +206,12 @@ def read_rows(path) -> BagRows:
         if arrays[name] is None:
             arrays[name] = np.full((K, w), np.nan)
     t = np.array(cols['t'])
-    if rows and rows[0][0] > 100_000_000 * 1_000_000_000:  # wall-clock stamps (a realtime run)
-        t = np.array([(stamp - rows[0][0]) * 1e-9 for stamp, _ in rows])
-        notes.append('stamps are wall-clock time: t is measured from the first row')
+    realtime = bool(rows) and rows[0][0] > 100_000_000 * 1_000_000_000   # wall-clock stamps
+    # realtime: t = 0 is the run's start, the first state (the plant's run.duration and the reference count from it)
+    first = min([rows[0][0]] + ([min(states)] if states else [])) if realtime else 0
+    if realtime:
+        t = np.array([(stamp - first) * 1e-9 for stamp, _ in rows])
+        notes.append('stamps are wall-clock time: t is measured from the first state (the run\'s t = 0)')
     ts = Timeseries(t=t, theta_hat=np.array(cols['theta_hat'], dtype=float),
                     meta=meta, **{k: v for k, v in arrays.items()},
                     **{name: np.array(cols[name], dtype=float) for name in flags})
@@ -219,24 +224,24 @@ def read_rows(path) -> BagRows:
     row_topic = topics['controller_status'] if statuses else topics['state']
     for stamp, _ in rows:
         gaps.add(row_topic, stamp)
-    if rows and rows[0][0] > 100_000_000 * 1_000_000_000:
-        found = gaps.as_list()
+    if realtime:   # and the inputs must cover the run: a topic silent from the start, or for a span, is no data
+        found = gaps.as_list() + _input_gaps(rows, first, topics, states, references, control_ns, row_topic)
     else:   # simulated time: each of the row topic, state and control_input must hold every period
         found = _missing_periods([stamp for stamp, _ in rows], row_topic)
         for kind, by_stamp in (('state', states), ('control_input', controls)):
             if topics[kind] is not None and topics[kind] != row_topic:
                 found += [g for g in _missing_periods(sorted(by_stamp), topics[kind])   # one entry a span
                           if not any(g['start_ns'] <= f['end_ns'] and f['start_ns'] <= g['end_ns'] for f in found)]
+    judged = {row_topic} | ({topics[k] for k in ('state', 'reference', 'control_input')} if realtime else set())
     try:  # what recorder_node found while recording (same rule, by publish stamp), for the other topics
         recorded = [g for g in json.loads(reader.custom_data.get('affine_nh.gaps', '[]'))
-                    if isinstance(g, dict) and g.get('topic') != row_topic and 'start_ns' in g and 'end_ns' in g]
+                    if isinstance(g, dict) and g.get('topic') not in judged and 'start_ns' in g and 'end_ns' in g]
     except ValueError:
         recorded = []
-    first = rows[0][0] if rows and rows[0][0] > 100_000_000 * 1_000_000_000 else 0   # the figures' t (see above)
     spans = [dict(g, start_s=(g['start_ns'] - first) * 1e-9, end_s=(g['end_ns'] - first) * 1e-9,
                   seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
-    start = min([rows[0][0]] + ([min(states)] if states else [])) if first else 0   # t = 0 (realtime: the first state)
+    start = first   # t = 0 (realtime: the first state)
     ends_early = _ends_early([stamp for stamp, _ in rows], start, first, _requested_duration(reader, run_info))
     # a stop after the last row (the safe stop on SIGINT at the end, the controller stopped after the bridge)
     # is no inactive span; one where the rows end, with no row after it, is why the data ends early
@@ -245,11 +250,84 @@ def read_rows(path) -> BagRows:
     inactive = [dict(span, node=node) for node, stops in (('controller_node', stopped_ns), ('vehicle_bridge', bridge_stopped_ns))
                 for span in _inactive_spans(row_stamps, [t for t in stops if t > row_stamps[0]], first)
                 if span['end_s'] is not None or (ends_early and span['start_s'] <= last_s + GAP_MIN_S)]
+    spans = _one_entry_a_span(spans, row_topic, first)
+    plant = 'vehicle_bridge' if topics['bridge_status'] is not None else 'plant_node'
     for g in spans:   # a gap that overlaps a span where a managed node was inactive: that is its cause
         g['cause'] = next((f'{span["node"]} was inactive' for span in inactive if span['start_s'] <= g['end_s']
                            and (span['end_s'] is None or g['start_s'] <= span['end_s'])), None)
+        if g['cause']:
+            g['node'] = g['cause'].split(' ', 1)[0]
+        else:
+            g.update(_culprit(g, topics, plant))
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
                    reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive)
+
+
+def _input_gaps(rows: list, first_ns: int, topics: dict, states: dict, references: dict, control_ns: list[int],
+                row_topic: str) -> list[dict]:
+    """Realtime: spans of the run [first state, last state or row] that a topic does not cover: silent from the
+    start, between two messages or at the end for longer than the gap rule allows (max(GAP_MIN_S, GAP_PERIODS
+    control periods): the start-up allowance too, since the reference starts at the first state's stamp and the
+    controller's first output follows it by a few deliveries). Rows that begin late count as a row gap."""
+    stamps = [stamp for stamp, _ in rows]
+    period = int(np.median(np.diff(np.asarray(stamps, dtype=np.int64)))) if len(stamps) > 2 else 0
+    allowance = max(int(GAP_MIN_S * 1e9), int(GAP_PERIODS * max(period, 0)))
+    end = max(stamps[-1], max(states) if states else 0)
+    found = []
+    if stamps[0] - first_ns > allowance:    # inner row gaps: GapFinder's (the caller's)
+        found.append({'topic': row_topic, 'start_ns': first_ns, 'end_ns': stamps[0],
+                      'seconds': (stamps[0] - first_ns) * 1e-9})
+    for kind, times in (('state', sorted(states)), ('reference', sorted(references)),
+                        ('control_input', sorted(control_ns))):
+        if topics[kind] is None and (kind == 'state' or topics['controller_status'] is None):
+            continue    # (a suite bag has a topic from its first message on: none at all, with a controller, is none sent)
+        topic = topics[kind] or f'(no {kind} topic)'
+        points = [first_ns] + [t for t in times if first_ns < t < end] + [end]
+        for a, b in zip(points, points[1:]):
+            if b - a > allowance:
+                found.append({'topic': topic, 'start_ns': a, 'end_ns': b, 'seconds': (b - a) * 1e-9, 'kind': kind})
+    return found
+
+
+def _one_entry_a_span(spans: list[dict], row_topic: str, first_ns: int) -> list[dict]:
+    """Overlapping gaps of several topics are one span of missing data, listed once: its entry is the rows'
+    (else the earliest topic's), with every topic silent in it ('topics') and each one's own span kept for the
+    cause ('members')."""
+    merged: list[dict] = []
+    for g in spans:
+        if merged and g['start_ns'] <= merged[-1]['end_ns']:
+            m = merged[-1]
+            m['members'].append(g)
+            m['end_ns'] = max(m['end_ns'], g['end_ns'])
+        else:
+            merged.append({'members': [g], 'start_ns': g['start_ns'], 'end_ns': g['end_ns']})
+    out = []
+    for m in merged:
+        members = m['members']
+        lead = next((g for g in members if g['topic'] == row_topic), members[0])
+        entry = {k: v for k, v in lead.items() if k != 'kind'}
+        entry.update(start_ns=m['start_ns'], end_ns=m['end_ns'], start_s=(m['start_ns'] - first_ns) * 1e-9,
+                     end_s=(m['end_ns'] - first_ns) * 1e-9, seconds=(m['end_ns'] - m['start_ns']) * 1e-9,
+                     topics=list(dict.fromkeys(g['topic'] for g in members)), members=members)
+        out.append(entry)
+    return out
+
+
+def _culprit(gap: dict, topics: dict, plant: str) -> dict:
+    """Who stopped the data of this span. A node that stops silences only its own topics (realtime: the others
+    publish on; the controller answers a missing input with tau = 0): the state alone missing is the plant's,
+    the reference alone trajectory_node's, the controller's output alone (its inputs there) controller_node's.
+    Both inputs missing at once is the recording's loss (or every node stalled): no culprit node."""
+    kinds = {g.get('kind'): g for g in gap['members'] if g.get('kind')}
+    roots = [k for k in ('state', 'reference') if k in kinds]
+    if len(roots) == 1:
+        root = kinds[roots[0]]
+        return {'node': plant if roots[0] == 'state' else 'trajectory_node', 'missing': roots[0],
+                'missing_s': [root['start_s'], root['end_s']]}
+    if not roots and 'control_input' in kinds:
+        own = kinds['control_input']
+        return {'node': 'controller_node', 'missing': 'control_input', 'missing_s': [own['start_s'], own['end_s']]}
+    return {'node': None}
 
 
 def _inactive_spans(row_stamps: list[int], stopped_ns: list[int], first_ns: int) -> list[dict]:
@@ -357,7 +435,9 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
     if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early:   # (a complete bag keeps the offline keys)
         summary['complete'] = False
         summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds'],
-                            **({'cause': g['cause']} if g.get('cause') else {})} for g in rows.gaps]
+                            **({'topics': g['topics']} if len(g.get('topics', ())) > 1 else {}),
+                            **({'cause': g['cause']} if g.get('cause') else {}),
+                            **({'node': g['node']} if g.get('node') else {})} for g in rows.gaps]
         summary['repaired'] = rows.repaired or None
         summary['controller_restarts_s'] = rows.restarts_s
         summary['data_ends_s'] = rows.ends_early['data_ends_s'] if rows.ends_early else None
@@ -376,7 +456,14 @@ def incomplete_text(rows: BagRows) -> str:
     if rows.ends_early:
         parts.append(f'data ends at t = {rows.ends_early["data_ends_s"]:.3f} s of the '
                      f'{rows.ends_early["run_duration_s"]:g} s run')
-    spans = [f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps if not g.get('cause')]
+    for g in rows.gaps:   # a span a node left without data: what was missing, and who published none
+        if g.get('node') and not g.get('cause'):
+            start, end = g['missing_s']
+            what = {'state': 'state', 'reference': 'reference', 'control_input': 'controller output (control_input)'}
+            parts.append(f'no {what[g["missing"]]} for t = {start:.3f} to {end:.3f} s ({end - start:.3f} s): '
+                         f'{g["node"]} published none (see its log)')
+    spans = [f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps
+             if not g.get('cause') and not g.get('node')]
     if spans or not parts:
         parts.append(f'no rows for {", ".join(spans)}' if spans else 'no gap in the rows')
     if rows.restarts_s:
