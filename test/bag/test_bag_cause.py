@@ -118,3 +118,15 @@ def test_every_topic_silent_at_once_is_the_recordings_loss(tmp_path):
     assert text.startswith('no rows for t = 1.999 to 4.000 s') and text.count(' to ') == 1, text
     assert 'node' not in summary['gaps'][0], summary['gaps']
     json.dumps(summary)
+
+
+def test_the_input_that_stays_silent_after_the_others_came_back_is_the_culprit(tmp_path):
+    """Seen in a realtime run: plant_node SIGSTOPped for 2 s, and every other topic silent for the first second of
+    it too: the others came back, so the recording worked, and the state's publisher is named."""
+    from affine_nh_bag.analysis import incomplete_text, read_rows
+    bag = tmp_path / 'bag'
+    _write(bag, {'all': (2.0, 3.0), 'state': (2.0, 4.0)})
+    rows = read_rows(bag)
+    text = incomplete_text(rows)
+    assert text.startswith('no state for t = 1.999 to 4.000 s') and 'plant_node published none' in text, text
+    assert text.count(' to ') == 1, text

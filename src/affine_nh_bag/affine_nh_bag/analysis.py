@@ -317,9 +317,15 @@ def _culprit(gap: dict, topics: dict, plant: str) -> dict:
     """Who stopped the data of this span. A node that stops silences only its own topics (realtime: the others
     publish on; the controller answers a missing input with tau = 0): the state alone missing is the plant's,
     the reference alone trajectory_node's, the controller's output alone (its inputs there) controller_node's.
-    Both inputs missing at once is the recording's loss (or every node stalled): no culprit node."""
+    Both inputs missing at once is the recording's loss (or every node stalled): no culprit node, unless one came
+    back while the other stayed silent for longer than the gap rule's GAP_MIN_S (seen: a plant SIGSTOPped for 2 s,
+    and every other topic silent for its first second)."""
     kinds = {g.get('kind'): g for g in gap['members'] if g.get('kind')}
     roots = [k for k in ('state', 'reference') if k in kinds]
+    if len(roots) == 2:   # one input back while the other stays silent (beyond the gap rule): the recording works
+        (a, b) = sorted(roots, key=lambda k: kinds[k]['end_ns'])
+        if kinds[b]['end_ns'] - kinds[a]['end_ns'] > GAP_MIN_S * 1e9:
+            roots = [b]
     if len(roots) == 1:
         root = kinds[roots[0]]
         return {'node': plant if roots[0] == 'state' else 'trajectory_node', 'missing': roots[0],
