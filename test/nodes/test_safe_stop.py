@@ -121,3 +121,43 @@ def test_a_hanging_deactivate_does_not_hang_the_exit(tmp_path, ros_domain):
     assert ("SIGTERM: the deactivate transition did not end within 3 s; exiting anyway "
             "(a vehicle's own failsafe must act)") in err, err
     assert "Traceback" not in err
+
+
+READER = '''
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node("safe_stop_stalled_reader")
+node.create_subscription(String, "safe_stop_last", lambda m: None,
+                         QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+print("subscribed", flush=True)
+rclpy.spin(node)
+'''
+
+
+def test_a_stalled_reader_holds_the_safe_stop_at_most_the_ack_timeout(tmp_path, ros_domain):
+    """A reader that never acknowledges (an overloaded recorder; here SIGSTOPped) once held the safe stop for the
+    whole SAFE_STOP_TIMEOUT ("not acknowledged after 2.99858 s"), and with the teardown a controller went past
+    run_sim.sh's 5 s to SIGTERM (issue 10 trial 2, item 14): the wait for acknowledgements is bounded by
+    SAFE_STOP_ACK_TIMEOUT, the deactivate itself still runs (its sample is published)."""
+    from affine_nh_ros.executor import SAFE_STOP_ACK_TIMEOUT, SAFE_STOP_TIMEOUT
+    assert SAFE_STOP_ACK_TIMEOUT < SAFE_STOP_TIMEOUT
+    script = tmp_path / "reader.py"
+    script.write_text(READER)
+    reader = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, stdin=subprocess.DEVNULL)
+    try:
+        assert reader.stdout.readline() == "subscribed\n", reader.stderr.read()
+        proc = _start(tmp_path, hang=0.0)
+        assert proc.stdout.readline() == "matched\n"
+        reader.send_signal(signal.SIGSTOP)
+        rc, out, err = _stop(proc, signal.SIGINT)
+    finally:
+        reader.send_signal(signal.SIGCONT)
+        reader.kill()
+        reader.communicate()
+    assert rc == 0, out + err
+    assert "on_deactivate ran" in out
+    assert f"exiting with samples not acknowledged after {SAFE_STOP_ACK_TIMEOUT:g} s on /safe_stop_last" in err, err
+    assert "not acknowledged after 2." not in err and "Traceback" not in err, err

@@ -163,6 +163,12 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: acknowledgements); a vehicle link that is gone must not hang the exit. Below run_sim.sh's 5 s from
 #: SIGINT to SIGTERM.
 SAFE_STOP_TIMEOUT = 3.0
+#: s of it the safe stop waits for the readers' acknowledgements of the deactivate's last samples (tau = 0):
+#: a live reader acknowledges within milliseconds, a stalled one (an overloaded recorder) not in seconds, and
+#: the safety acts without them (the bridge's neutral thrust and disarm go over MAVLink inside the transition;
+#: the plant's zero-order hold ends at its command_timeout). Waiting the whole SAFE_STOP_TIMEOUT for a stalled
+#: recorder pushed a controller past run_sim.sh's 5 s from SIGINT to SIGTERM (issue 10 trial 2, item 14).
+SAFE_STOP_ACK_TIMEOUT = 1.0
 
 
 class StopSignals:
@@ -233,8 +239,9 @@ def _deactivate(node: LifecycleNode, why: str) -> None:
 
 def stop_managed_nodes(nodes: Sequence[Node], why: str, timeout: float = SAFE_STOP_TIMEOUT) -> list[Node]:
     """Deactivate every active managed node (the bridge: neutral thrust, disarm; the controller: tau = 0
-    in realtime), each in its own thread, and wait for the readers of what they published, within
-    `timeout` s: then the process exits anyway, saying so. Returns the nodes deactivated (or tried)."""
+    in realtime), each in its own thread, within `timeout` s, and wait for the readers of what they published,
+    at most SAFE_STOP_ACK_TIMEOUT of it: then the process exits anyway, saying so. Returns the nodes
+    deactivated (or tried)."""
     active = [node for node in nodes if _is_active(node)]
     deadline = time.monotonic() + timeout
     workers = [threading.Thread(target=_deactivate, args=(node, why), name="safe_stop", daemon=True)
@@ -248,7 +255,7 @@ def stop_managed_nodes(nodes: Sequence[Node], why: str, timeout: float = SAFE_ST
                                     "exiting anyway (a vehicle's own failsafe must act)")
     for node, worker in zip(active, workers):
         if not worker.is_alive():
-            flush_publishers(node, max(0.0, deadline - time.monotonic()))
+            flush_publishers(node, min(SAFE_STOP_ACK_TIMEOUT, max(0.0, deadline - time.monotonic())))
     return active
 
 
