@@ -43,7 +43,9 @@
 # During the run: scripts/lifecycle.sh --domain <the ROS_DOMAIN_ID printed below> controller_node
 # deactivate|activate|get (docs/interfaces.md, "Lifecycle"); a node shut down (finalized) ends its process and the
 # run (exit 1, "was shut down through its lifecycle (finalized) during the run"); rows that stop before
-# the duration, or a controller deactivated mid-run, make the data incomplete (exit 1, docs/bags.md).
+# the duration, or a controller deactivated mid-run, make the data incomplete (exit 1, docs/bags.md), and so does
+# a span with no state, reference or control_input: the line names what was missing and the node that published
+# none, and points at its log ("run complete" is printed only once the recorded data is found complete).
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
@@ -392,7 +394,9 @@ report_exit() {  # report_exit LABEL PID RC: which node ended, with what status,
         echo "run_sim.sh: $who was shut down through its lifecycle (finalized) during the run; it can never act" \
              "again, so its process ended (pid ${2:-?}$where, $(status_text "$3")); last lines of $LOG_DIR/$1.log:" >&"$ERR"
     else
-    echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    local cause   # the plant's lock-step answer timeout, when the controller said it waits for a reference
+    cause="$(grep -m1 -oE 'no reference from trajectory_node for t = [0-9.]+ s' "$LOG_DIR/$1.log" 2>/dev/null)"
+    echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3")${cause:+: $cause, so controller_node could not answer (see $LOG_DIR/trajectory_node.log)}; last lines of $LOG_DIR/$1.log:" >&"$ERR"
     fi
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
@@ -566,6 +570,13 @@ if [ "$RECORD" = 1 ]; then  # the plant starts time only once the recorder has e
     [ "$i" = 600 ] && say "recorder has not matched the controller and trajectory after 60 s; starting anyway"
     PARAMS+=(-p wait_for_recorder:=true)
 fi
+if [ "$MODE" = realtime ] && [ "$PLANT" = sim ]; then
+    # realtime t = 0 only once trajectory_node is built (its last start-up line): the plant does not wait for a
+    # reference itself, and one delayed at its start (SIGSTOP, a loaded machine) gave a run with no reference
+    for i in $(seq 1 600); do grep -q "samples over" "$LOG_DIR/trajectory_node.log" 2>/dev/null && break
+        fail_if_a_node_died; check_lifecycle; sleep 0.1; done
+    [ "$i" = 600 ] && say "trajectory_node has not started after 60 s (see $LOG_DIR/trajectory_node.log); starting anyway"
+fi
 if [ "$PLANT" = mavlink ]; then
     start_emulator || exit 1
 else
@@ -638,7 +649,8 @@ if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ]; then
          "the bag may be incomplete (scripts/bag.sh repair $OUT/bag recovers the complete chunks); see $LOG_DIR/recorder_node.log" >&"$ERR"
     exit 1
 fi
-say "run complete; logs in $LOG_DIR"
+# "run complete" only once the bag says so: a run whose data is incomplete ends with exit 1 before it
+if [ "$RECORD" = 1 ]; then say "the plant finished the run; logs in $LOG_DIR"; else say "run complete; logs in $LOG_DIR"; fi
 if [ "$RECORD" = 1 ]; then
     grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
     say "analysing the bag (scripts/analyze.sh)"
@@ -646,12 +658,18 @@ if [ "$RECORD" = 1 ]; then
     "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
         || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
+    culprit_log() {  # culprit_log SUMMARY: the node the analysis found silent first (a gap's node), else the recorder
+        python -c 'import json, sys
+gaps = json.load(open(sys.argv[1])).get("gaps") or []
+print(next((g["node"] for g in gaps if g.get("node")), "recorder_node"))' "$1" 2>/dev/null || echo recorder_node
+    }
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
              | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
-             "are from what was recorded; see $LOG_DIR/$(grep -oE '(controller_node|vehicle_bridge) was inactive' "$LOG_DIR/analyze.log" | head -n 1 | grep -oE '^[a-z_]+' || echo recorder_node).log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+             "are from what was recorded; see $LOG_DIR/$(culprit_log "$OUT/summary.json").log and scripts/bag.sh info $OUT/bag" >&"$ERR"
         exit 1
     fi
+    say "run complete"
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"
     say "figures: $OUT/fig2_e1.png $OUT/fig3_e1_dot.png $OUT/fig4_theta_hat_e_lambda.png $OUT/fig5_tau.png $OUT/trajectory.png"
     say "summary: $OUT/summary.json"

@@ -499,3 +499,55 @@ def test_a_full_disk_fails_the_run_naming_the_recorder_and_the_cause(tmp_path, m
         run.assert_nothing_left()
     finally:
         subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+# ---- trial 3: a failure names the node that sent nothing -------------------------------------------
+def test_a_realtime_run_without_any_reference_fails_naming_trajectory_node(tmp_path, monkeypatch):
+    """trajectory_node stopped before it sent its first reference (the plant then starts the run): the bag holds no
+    reference and no control_input. It exited 0 "run complete" with all-null results (issue 10 trial 3, item 24)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--mode", "realtime", "--duration", "3")
+    run.wait_for("started plant_node")
+    run.kill_node("trajectory_node", signal.SIGSTOP)   # (it publishes from the plant's first state on)
+    assert run.wait(240) == 1, run.stdout + run.stderr
+    assert "run_sim.sh: the recorded data is incomplete (no reference for t = 0.000 to " in run.stderr, run.stderr
+    assert "trajectory_node published none (see its log)" in run.stderr, run.stderr
+    assert f"see {run.out / 'logs' / 'trajectory_node.log'}" in run.stderr, run.stderr
+    assert "[run_sim] run complete" not in run.stdout, run.stdout
+    summary = json.loads((run.out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["gaps"][0]["node"] == "trajectory_node", summary
+    run.assert_nothing_left()
+
+
+@pytest.mark.parametrize("node, missing", [("trajectory_node", "no reference"), ("plant_node", "no state")])
+def test_a_node_stalled_mid_run_is_named_not_the_recording(tmp_path, monkeypatch, node, missing):
+    """SIGSTOP of trajectory_node (or plant_node) for 2 s of a realtime run: exit 1 naming what stopped and who
+    publishes it, the span once; it blamed the recording ("see recorder_node.log"), listed the gap once per topic,
+    and printed "[run_sim] run complete" before the failure (issue 10 trial 3, items 25, 46)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--mode", "realtime", "--duration", "6")
+    run.wait_for("plant: t = 2.000 s")
+    run.kill_node(node, signal.SIGSTOP)
+    time.sleep(2)
+    run.kill_node(node, signal.SIGCONT)
+    assert run.wait(240) == 1, run.stdout + run.stderr
+    line = next(x for x in run.stderr.splitlines() if x.startswith("run_sim.sh: the recorded data is incomplete"))
+    assert f"{missing} for t = " in line and f"{node} published none (see its log)" in line, line
+    assert f"see {run.out / 'logs' / node}.log" in line and "recorder_node.log" not in line, line
+    assert "[run_sim] run complete" not in run.stdout, run.stdout
+    run.assert_nothing_left()
+
+
+def test_a_stopped_trajectory_in_lockstep_is_named_not_the_controller(tmp_path, monkeypatch):
+    """SIGSTOP of trajectory_node in a lock-step run: the controller waits for the reference, and the plant's answer
+    timeout named the controller "not responding" (issue 10 trial 3, item 33)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "30", "--set", "lockstep_answer_timeout=3")
+    run.wait_for("plant: t = 1.000 s")
+    run.kill_node("trajectory_node", signal.SIGSTOP)
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    first = run.stderr.splitlines()[0]
+    assert first.startswith("run_sim.sh: plant_node (pid ") and "no reference from trajectory_node for t = " in first, \
+        run.stderr
+    assert "trajectory_node.log" in first and "not responding" not in run.stderr, run.stderr
+    run.assert_nothing_left()

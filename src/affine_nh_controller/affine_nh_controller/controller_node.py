@@ -100,6 +100,7 @@ class ControllerNode(LifecycleNode):
         self.status_msg = ControllerStatus()
         self.zero_tau = np.zeros(self.r)
         self.last_waiting_status = 0.0
+        self.answered_ns = None           # lockstep: the last state stamp answered
 
         # when update runs (mode x trigger): affine_nh_ros.pacer
         self.pacer = make_controller_pacer(self, self.mode, self.trigger, self.control_rate_hz, self.timer_phase)
@@ -192,8 +193,19 @@ class ControllerNode(LifecycleNode):
                                     stamp_ns=self._stamp_of(msg), state_stamp_ns=self.state_ns or 0)
             return
         self.invalid.pop("state", None)
+        repeated = stamp_ns == self.state_ns
         self.state, self.state_ns = state, stamp_ns
         self.pacer.on_state(stamp_ns)
+        if repeated and self.mode == "lockstep" and self.pacer.running and self.answered_ns != stamp_ns:
+            self._waiting_for_reference(stamp_ns)
+
+    def _waiting_for_reference(self, stamp_ns: int) -> None:
+        """Lockstep: the plant re-published a state this controller cannot answer, since the reference of its
+        stamp never came: say so on controller_status (the plant names the cause at its answer timeout)."""
+        detail = (f"no reference for t = {stamp_ns / NS_PER_S:.6f} s (the state's stamp): waiting for "
+                  "trajectory_node")
+        self.get_logger().warning(detail, throttle_duration_sec=5.0)
+        self.publish_status(ControllerStatus.STATUS_WAITING, detail, stamp_ns, stamp_ns)
 
     def on_reference(self, msg: Reference) -> None:
         try:
@@ -222,6 +234,7 @@ class ControllerNode(LifecycleNode):
             if reference is None:
                 return False
             self.compute(self.state, reference, now_ns=time_ns, reference_ns=time_ns)
+            self.answered_ns = time_ns
             return True
         return self.realtime_step(time_ns, compute=True)
 

@@ -22,13 +22,13 @@ from affine_nh_ros.executor import run_node
 from affine_nh_ros.pacer import make_plant_pacer
 from affine_nh_ros.parameters import ConfigParameters, StartupError, declare_node_parameter
 from affine_nh_ros.scheduling import apply_scheduling
-from affine_nh_ros.topics import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, DEFAULT_NAMESPACE, MODES, ODOM_TOPIC,
-                                  POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
+from affine_nh_ros.topics import (CLOCK_TOPIC, CONTROL_INPUT_TOPIC, CONTROLLER_STATUS_TOPIC, DEFAULT_NAMESPACE,
+                                  MODES, ODOM_TOPIC, POSE_TOPIC, REFERENCE_TOPIC, STATE_TOPIC, input_qos, output_qos)
 from affine_nh_core.config import build_model, build_plant
 from affine_nh_core.plant import PlantState
 from affine_nh_core.real_loop import build_actuation, build_noise
 from affine_nh_core.errors import AffineNHError, InvalidInputError, SimulationDivergedError
-from affine_nh_msgs.msg import ConstrainedState, ControlInput
+from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus
 from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.msg import State, TransitionEvent
 from nav_msgs.msg import Odometry
@@ -105,6 +105,8 @@ class PlantNode(Node):
         self.create_subscription(ControlInput, CONTROL_INPUT_TOPIC, self.on_control_input, input_qos(self.mode))
         # the controller's lifecycle (rcl publishes each transition): a cause named at once, not after a timeout
         self.controller_inactive_since = None
+        self.status_sub = None           # lockstep, while no answer comes: the controller's status says why
+        self.controller_waiting = ""
         self.create_subscription(TransitionEvent, f"{CONTROLLER_NODE}/transition_event", self.on_controller_transition, 10)
 
         self.t0_ns = 0                   # stamp of t = 0 (0 in lockstep, wall time in realtime)
@@ -255,6 +257,9 @@ class PlantNode(Node):
             return
         self.k += 1
         self.last_answer_wall = time.monotonic()
+        if self.status_sub is not None:  # answered again: the stall is over
+            self.destroy_subscription(self.status_sub)
+            self.status_sub, self.controller_waiting = None, ""
         self.publish_state()
         self.log_progress()
 
@@ -277,10 +282,16 @@ class PlantNode(Node):
         """Lockstep: re-publish the current state when nobody answered (a message lost at start-up);
         after lockstep_answer_timeout without an answer the controller is gone or hung: end the run."""
         waited = time.monotonic() - self.last_answer_wall
+        if self.status_sub is None:      # only while stalled: no cost per period
+            self.status_sub = self.create_subscription(ControllerStatus, CONTROLLER_STATUS_TOPIC,
+                                                       self.on_controller_status, input_qos(self.mode))
         if self.answer_timeout > 0 and waited > self.answer_timeout:
             why = ("is not responding (stopped, hung, or left inactive: scripts/lifecycle.sh controller_node get)"
                    if self.controller_inactive_since is None else
                    f"was left inactive (deactivated at t = {self.controller_inactive_since:.3f} s, never activated again)")
+            if self.controller_waiting and self.controller_inactive_since is None:
+                why = (f"waits for its reference: no reference from trajectory_node for t = {self.k * self.Ts:.6f} s "
+                       "(trajectory_node stopped or hung? see its log)")
             self.get_logger().error(f"no control_input answered the state at t = {self.k * self.Ts:.6f} s for "
                                     f"{waited:.1f} s (lockstep_answer_timeout {self.answer_timeout:g} s): the "
                                     f"controller ({CONTROLLER_NODE}) {why}; stopping the run")
@@ -291,6 +302,11 @@ class PlantNode(Node):
                                   f"{self.retry_period:g} s; re-publishing /clock and the state",
                                   throttle_duration_sec=5.0)
         self.publish_state()
+
+    def on_controller_status(self, msg: ControllerStatus) -> None:
+        """Lockstep, stalled: the controller's own word on why it does not answer (it lacks the reference)."""
+        if msg.status == ControllerStatus.STATUS_WAITING and msg.detail.startswith("no reference"):
+            self.controller_waiting = msg.detail
 
     # ---- realtime ---------------------------------------------------------------------------
     def advance_periods(self, steps: int, t0_ns: int) -> None:
