@@ -658,10 +658,12 @@ if [ "$RECORD" = 1 ]; then
     "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
         || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
-    culprit_log() {  # culprit_log SUMMARY: the node the analysis found silent first (a gap's node), else the recorder
+    culprit_log() {  # culprit_log SUMMARY: a managed node inactive in the run, else the node a gap is blamed on, else the recorder
         python -c 'import json, sys
-gaps = json.load(open(sys.argv[1])).get("gaps") or []
-print(next((g["node"] for g in gaps if g.get("node")), "recorder_node"))' "$1" 2>/dev/null || echo recorder_node
+s = json.load(open(sys.argv[1]))
+inactive = [n for n, k in (("controller_node", "controller_inactive_s"), ("vehicle_bridge", "bridge_inactive_s")) if s.get(k)]
+print((inactive + [g["node"] for g in s.get("gaps") or [] if g.get("node")] + ["recorder_node"])[0])' "$1" 2>/dev/null \
+            || echo recorder_node
     }
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
