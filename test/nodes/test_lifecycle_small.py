@@ -143,21 +143,27 @@ def test_lifecycle_sh_bad_option_values_get_the_shells_usage(args, said):
 
 # ---- item 13: no Fast DDS noise from the lifecycle client ------------------------------------------
 def _client_with_a_dead_shm_port(ros_domain: int, env: dict) -> subprocess.CompletedProcess:
-    """The client started while the lowest free Fast DDS shared-memory port (/dev/shm/fastrtps_portN, one pool
-    for the machine) has its lock held but no segment: the state a live participant is left in when another
+    """The client started while the lowest unheld Fast DDS shared-memory ports (/dev/shm/fastrtps_portN, one pool
+    for the machine) have their lock held but no segment: the state a live participant is left in when another
     one removed its segment after a failed health check. (For the ~2 s of the call, other participants that
     start on this machine print that line once too.)"""
     import fcntl
-    n = 7000
-    while Path(f"/dev/shm/fastrtps_port{n}").exists():
+    fds, n = [], 7000
+    while len(fds) < 16:   # the 16 lowest ports nobody holds (free or stale): the first ones the client tries
+        fd = os.open(f"/dev/shm/fastrtps_port{n}_el", os.O_RDONLY | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fds.append(fd)
+            Path(f"/dev/shm/fastrtps_port{n}").unlink(missing_ok=True)   # a stale segment: its owner is gone
+        except BlockingIOError:
+            os.close(fd)
         n += 1
-    fd = os.open(f"/dev/shm/fastrtps_port{n}_el", os.O_RDONLY | os.O_CREAT, 0o666)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         return subprocess.run(["bash", str(LIFECYCLE_SH), "--domain", str(ros_domain), "--timeout", "1",
                                "controller_node", "get"], env=env, capture_output=True, text=True, timeout=60)
     finally:
-        os.close(fd)
+        for fd in fds:
+            os.close(fd)
 
 
 def test_lifecycle_sh_prints_no_fast_dds_shared_memory_error(ros_domain, tmp_path):
