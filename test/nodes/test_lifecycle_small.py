@@ -24,10 +24,14 @@ pytestmark = pytest.mark.ros
 LIFECYCLE_SH = REPO / "scripts" / "lifecycle.sh"
 
 
-def _loaded_rclpy(pid: int, timeout: float = 60) -> None:
+def _catches_sigterm(pid: int, timeout: float = 60) -> None:
+    """Until the process has its own SIGTERM handler (SigCgt in /proc): before it, SIGTERM just kills it."""
     deadline = time.monotonic() + timeout
-    while b"_rclpy_pybind11" not in Path(f"/proc/{pid}/maps").read_bytes():
-        assert time.monotonic() < deadline, f"pid {pid} never loaded rclpy"
+    while True:
+        caught = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("SigCgt"))
+        if int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1:
+            return
+        assert time.monotonic() < deadline, f"pid {pid} never installed a SIGTERM handler"
         time.sleep(0.01)
 
 
@@ -37,7 +41,7 @@ def test_sigint_then_sigterm_while_waiting_exits_130_without_a_traceback(ros_dom
     proc = lifecycle_process("/affine_nh/controller_node", "configure", "activate", domain_id=ros_domain,
                              timeout=30, log_path=tmp_path / "lifecycle.log")
     try:
-        _loaded_rclpy(proc.pid)
+        _catches_sigterm(proc.pid)
         time.sleep(1.5)                       # waiting for the (absent) node's services
         os.kill(proc.pid, signal.SIGINT)
         os.kill(proc.pid, signal.SIGTERM)
