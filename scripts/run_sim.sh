@@ -630,10 +630,24 @@ if [ "$RECORD" = 1 ]; then
     "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
         || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
+    recorder_losses() {  # recorder_losses BAG: "the recorder lost N messages on TOPIC (n), ...: " (metadata.yaml), or nothing
+        python - "$1/metadata.yaml" <<'PY' 2>/dev/null
+import json, sys, yaml
+custom = yaml.safe_load(open(sys.argv[1]))["rosbag2_bagfile_information"].get("custom_data") or {}
+lost = {t: n for t, n in json.loads(custom.get("affine_nh.lost", "{}")).items() if n}
+if lost:
+    total = sum(lost.values())
+    print(f"the recorder lost {total} message{'s' if total != 1 else ''} on " + ", ".join(f"{t} ({n})" for t, n in lost.items())
+          + " (the machine was loaded? it fell behind the publishers by more than the samples they keep for a reader,"
+          " the last 100 in realtime (0.1 s at 1 kHz), 5000 in lock-step: run again on a less busy machine, see"
+          " uptime and other runs with pgrep -af run_sim): ")
+PY
+    }
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
-             | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
-             "are from what was recorded; see $LOG_DIR/recorder_node.log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+             | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): $(recorder_losses "$OUT/bag")figures and" \
+             "$OUT/summary.json (\"complete\": false) are from what was recorded; see $LOG_DIR/recorder_node.log and" \
+             "scripts/bag.sh info $OUT/bag" >&"$ERR"
         exit 1
     fi
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"

@@ -232,6 +232,29 @@ def test_a_stalled_recorder_that_lost_messages_fails_the_run(tmp_path, monkeypat
     run.assert_nothing_left()
 
 
+def test_a_realtime_recorder_stalled_past_the_publishers_history_names_what_it_lost(tmp_path, monkeypatch):
+    """A recorder stopped (SIGSTOP) for 2 s of a realtime run loses what the publishers' last 100 samples
+    (0.1 s at 1 kHz) could not hold; the exit-1 line says how many messages it lost and on which topics (it
+    pointed at the recorder's log: issue 10 trial 2, item 15)."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--mode", "realtime", "--duration", "8")
+    run.wait_for("plant: t = 2.000 s")
+    run.kill_node("recorder_node", signal.SIGSTOP)
+    run.wait_for("plant: t = 4.000 s")
+    run.kill_node("recorder_node", signal.SIGCONT)
+    assert run.wait(240) == 1, run.stdout + run.stderr
+    info = subprocess.run([str(REPO / "scripts" / "bag.sh"), "info", str(run.out / "bag"), "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert info.returncode == 0, info.stderr
+    lost = json.loads(info.stdout)["lost_total"]
+    assert lost > 0, info.stdout
+    assert "run_sim.sh: the recorded data is incomplete (no rows for t = " in run.stderr, run.stderr
+    assert f"the recorder lost {lost} messages on /affine_nh/" in run.stderr, run.stderr
+    assert "the machine was loaded?" in run.stderr, run.stderr
+    assert json.loads((run.out / "summary.json").read_text())["complete"] is False
+    run.assert_nothing_left()
+
+
 def test_a_frozen_controller_ends_a_lockstep_run_after_the_answer_timeout(tmp_path, monkeypatch):
     """SIGSTOP of controller_node in a lock-step run: the plant re-publishes, then after
     lockstep_answer_timeout ends the run (exit 1) naming the unresponsive controller; nothing is left
