@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 from typing import Callable
 
@@ -15,12 +16,15 @@ from .parameters import StartupError, declare_node_parameter, require_registered
 def apply_scheduling(node: Node) -> None:
     """Optional real-time scheduling of the node's process: parameters realtime_priority and cpu_affinity.
 
-    realtime_priority > 0 puts every thread of the process (the executor's and the DDS threads)
-    under SCHED_FIFO at that priority, so the control loop preempts ordinary processes on a busy
-    machine (the kernel still leaves them 5% of each CPU, sched_rt_runtime_us). cpu_affinity
-    ("1", "0,1") pins the threads to those CPUs. Both need the permission (root or CAP_SYS_NICE);
-    without it the node says so once and runs with normal scheduling. 0 and "" (the defaults)
-    change nothing.
+    realtime_priority > 0 puts every thread of the process under SCHED_FIFO, so the control loop
+    preempts ordinary processes on a busy machine (the kernel still leaves them 5% of each CPU,
+    sched_rt_runtime_us): the Python threads (the executor's, the signal thread) at that priority,
+    the DDS middleware's own threads one below (dds_priority). A SCHED_FIFO thread runs until it
+    blocks, and a DDS thread can busy-loop (Fast DDS's writer thread re-sending to a reader that fell
+    behind): at the executor's priority on the same CPU it starved the executor for good, the node
+    stopped publishing and ignored SIGTERM. cpu_affinity ("1", "0,1") pins the threads to those
+    CPUs. Both need the permission (root or CAP_SYS_NICE); without it the node says so once and runs
+    with normal scheduling. 0 and "" (the defaults) change nothing.
     """
     priority = declare_node_parameter(node, "realtime_priority")   # default, range: affine_nh_core/parameters.yaml
     # dynamically typed: -p cpu_affinity:=1 arrives as an integer, -p cpu_affinity:=0,1 as a string
@@ -35,21 +39,28 @@ def apply_scheduling(node: Node) -> None:
     if not priority and not cpus:
         return
     done = []
+    python_threads = {t.native_id for t in threading.enumerate()} | {threading.get_native_id()}
     try:
         for tid in (int(t) for t in os.listdir("/proc/self/task")):
             if cpus:
                 os.sched_setaffinity(tid, cpus)
             if priority:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                own = priority if tid in python_threads else dds_priority(priority)
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(own))
     except (OSError, AttributeError) as exc:
         node.get_logger().warning(f"realtime_priority={priority} cpu_affinity={affinity!r} not applied "
                                   f"({exc}): running with normal scheduling")
         return
     if priority:
-        done.append(f"SCHED_FIFO priority {priority}")
+        done.append(f"SCHED_FIFO priority {priority} (DDS threads {dds_priority(priority)})")
     if cpus:
         done.append(f"CPUs {sorted(cpus)}")
     node.get_logger().info(f"scheduling: {', '.join(done)}")
+
+
+def dds_priority(priority: int) -> int:
+    """The SCHED_FIFO priority of the middleware's threads under realtime_priority: one below (at least 1)."""
+    return max(1, priority - 1)
 
 
 def sleep_until_phase(period_ns: int, phase_ns: int, clock_ns: Callable[[], int] = time.time_ns,
