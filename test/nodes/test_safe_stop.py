@@ -121,3 +121,49 @@ def test_a_hanging_deactivate_does_not_hang_the_exit(tmp_path, ros_domain):
     assert ("SIGTERM: the deactivate transition did not end within 3 s; exiting anyway "
             "(a vehicle's own failsafe must act)") in err, err
     assert "Traceback" not in err
+
+
+HUNG_DESTROY = '''
+import sys, time
+from rclpy.node import Node
+from affine_nh_ros.executor import run_node
+
+class HungExit(Node):
+    def __init__(self):
+        super().__init__("hung_exit_probe")
+        self.create_timer(0.05, self.on_timer)
+        self.spinning = False
+
+    def on_timer(self):
+        if not self.spinning:
+            self.spinning = True
+            print("spinning", flush=True)
+
+    def destroy_node(self):                    # a shutdown that never ends (a hung middleware)
+        time.sleep(1000)
+
+sys.exit(run_node(HungExit))
+'''
+
+
+def test_a_shutdown_that_hangs_ends_at_the_exit_deadline_naming_the_node(tmp_path, ros_domain):
+    """Past the safe stop, each node's flush and EXIT_MARGIN after the stop signal, a process whose shutdown
+    hangs exits with status 1 saying so: a node of a killed run_sim.sh (SIGTERM from PR_SET_PDEATHSIG,
+    nobody left to SIGKILL it) was left running in a fresh-clone CI run."""
+    from affine_nh_ros.executor import EXIT_MARGIN, FLUSH_TIMEOUT, SAFE_STOP_TIMEOUT
+    script = tmp_path / "hung.py"
+    script.write_text(HUNG_DESTROY)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL)
+    assert proc.stdout.readline() == "spinning\n", proc.stderr.read()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"still running 120 s after SIGTERM:\n{out}{err}") from None
+    deadline = SAFE_STOP_TIMEOUT + FLUSH_TIMEOUT + EXIT_MARGIN
+    assert proc.returncode == 1, out + err
+    assert (f"hung_exit_probe: still not exited {deadline:g} s after the stop began (a hung shutdown); "
+            "exiting now with status 1") in err, err

@@ -2,6 +2,7 @@
 flushing publishers at the end."""
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -165,6 +166,26 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 SAFE_STOP_TIMEOUT = 3.0
 
 
+#: s a node process has to exit once a stop signal came or its run ended, beyond the safe stop; past it
+#: the process exits at once with status 1, saying so: a shutdown hung in the middleware must not leave
+#: the process behind when nobody is left to SIGKILL it (the nodes of a killed run_sim.sh get SIGTERM).
+EXIT_MARGIN = 10.0
+
+
+def exit_deadline(name: str, seconds: float) -> None:
+    """From now the process has `seconds` to exit: then it says so on stderr, naming `name`, and exits
+    with status 1 (os._exit). faulthandler's own thread, which needs no GIL, dumps every thread's stack
+    and exits 2 s later should the Python thread not get to run (a call into C that holds the GIL)."""
+    def expire() -> None:
+        print(f"{name}: still not exited {seconds:g} s after the stop began (a hung shutdown); exiting now "
+              "with status 1", file=sys.stderr, flush=True)
+        os._exit(1)
+    timer = threading.Timer(seconds, expire)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(seconds + 2.0, exit=True)
+
+
 class StopSignals:
     """SIGINT, SIGTERM and SIGHUP complete `stopped` with the ROS context still up, so that the active
     managed nodes can still publish while they deactivate (rclpy's own handlers shut the context down).
@@ -178,6 +199,8 @@ class StopSignals:
     def __init__(self) -> None:
         self.stopped = Future()
         self.phase = "starting"               # starting -> spinning -> stopping
+        self.name, self.nodes = "node", 1     # the process's nodes: what the exit deadline names, and counts
+        self._deadline = threading.Lock()     # held once the exit deadline runs
         self._read_fd, self._write_fd = os.pipe()
         os.set_blocking(self._write_fd, False)
         self._previous = {sig: signal.signal(sig, self._on_signal) for sig in STOP_SIGNALS}
@@ -195,7 +218,14 @@ class StopSignals:
             if byte in (b"", b"\0"):          # closed, or close() asks the thread to end
                 return
             if byte[0] in STOP_SIGNALS and not self.stopped.done():   # (another handler's signal: not ours)
+                self.arm_exit_deadline()      # from this thread: it runs even if the main thread does not
                 self.stopped.set_result(signal.Signals(byte[0]).name)
+
+    def arm_exit_deadline(self) -> None:
+        """Once: the process has its bounded steps (the safe stop, each node's flush) and EXIT_MARGIN s from
+        now to exit (exit_deadline)."""
+        if self._deadline.acquire(blocking=False):
+            exit_deadline(self.name, SAFE_STOP_TIMEOUT + FLUSH_TIMEOUT * self.nodes + EXIT_MARGIN)
 
     def spin_ended(self) -> str:
         """From here (the safe stop) a signal no longer interrupts; the signal that ended the spin, or ''."""
@@ -289,6 +319,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
     try:
         for factory in factories:
             nodes.append(factory())
+        stop.name, stop.nodes = ", ".join(node.get_name() for node in nodes), len(nodes)
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
@@ -323,6 +354,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args=None) -> int:
         exit_code = 1
     finally:
         stop.spin_ended()
+        stop.arm_exit_deadline()          # (once: a stop signal armed it already)
         if rclpy.ok():
             stop_managed_nodes(nodes, "stopping")   # after an exception; nothing left to do when the stop above ran
         stop.close()
