@@ -3,7 +3,8 @@
 Under SCHED_FIFO a thread runs until it blocks. Fast DDS's writer thread busy-looped re-sending to a
 recorder that fell behind; at the executor's priority, pinned to the executor's CPU, it starved the
 executor for good (the node stopped publishing and ignored SIGTERM: a fresh-clone CI run left a node
-behind). The Python threads (executor, signal thread) therefore run one priority above the DDS threads.
+behind). The executor's thread therefore runs one priority above the DDS threads, and the signal thread
+(it arms the exit deadline) one above the executor's.
 """
 from __future__ import annotations
 
@@ -42,12 +43,13 @@ def test_the_python_threads_run_above_the_dds_threads(ros_domain, tmp_path):
                               "-p", "realtime_priority:=30", "-p", "cpu_affinity:=0", domain_id=ros_domain,
                               log_path=tmp_path / "trajectory_node.log")
     with node:
-        node.wait_for_output(r"scheduling: SCHED_FIFO priority 30 \(DDS threads 29\), CPUs \[0\]", 60)
+        node.wait_for_output(r"scheduling: SCHED_FIFO priority 30 \(DDS threads 29, signal thread 31\), "
+                             r"CPUs \[0\]", 60)
         threads = _threads(node.pid)
         main, dds = threads[node.pid], [t for t in threads.values() if t[0].startswith("dds.")]
         assert main[1:] == (os.SCHED_FIFO, 30, {0}), threads
         assert dds and all(t[1:] == (os.SCHED_FIFO, 29, {0}) for t in dds), threads
-        python_threads = [t for tid, t in threads.items() if t[2] == 30]   # the executor's, the signal thread
-        assert len(python_threads) >= 2, threads
+        assert [t[1:] for t in threads.values() if t[2] == 31] == [(os.SCHED_FIFO, 31, {0})], threads   # signals'
+        assert all(t[1] == os.SCHED_FIFO and t[2] in (29, 30, 31) for t in threads.values()), threads
         os.kill(node.pid, signal.SIGTERM)
         assert node.wait(30) == 0, node.output()

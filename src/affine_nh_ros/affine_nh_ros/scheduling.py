@@ -18,11 +18,11 @@ def apply_scheduling(node: Node) -> None:
 
     realtime_priority > 0 puts every thread of the process under SCHED_FIFO, so the control loop
     preempts ordinary processes on a busy machine (the kernel still leaves them 5% of each CPU,
-    sched_rt_runtime_us): the Python threads (the executor's, the signal thread) at that priority,
-    the DDS middleware's own threads one below (dds_priority). A SCHED_FIFO thread runs until it
-    blocks, and a DDS thread can busy-loop (Fast DDS's writer thread re-sending to a reader that fell
-    behind): at the executor's priority on the same CPU it starved the executor for good, the node
-    stopped publishing and ignored SIGTERM. cpu_affinity ("1", "0,1") pins the threads to those
+    sched_rt_runtime_us): the calling (executor's) thread at that priority, the DDS middleware's own
+    threads one below (dds_priority), the other Python threads (the signal thread, which arms the exit
+    deadline) one above. A SCHED_FIFO thread runs until it blocks, and a DDS thread can busy-loop
+    (Fast DDS's writer thread re-sending to a reader that fell behind): at the executor's priority on
+    the same CPU it starved the executor for good, the node stopped publishing and ignored SIGTERM. cpu_affinity ("1", "0,1") pins the threads to those
     CPUs. Both need the permission (root or CAP_SYS_NICE); without it the node says so once and runs
     with normal scheduling. 0 and "" (the defaults) change nothing.
     """
@@ -39,20 +39,23 @@ def apply_scheduling(node: Node) -> None:
     if not priority and not cpus:
         return
     done = []
-    python_threads = {t.native_id for t in threading.enumerate()} | {threading.get_native_id()}
+    executor = threading.get_native_id()
+    python_threads = {t.native_id for t in threading.enumerate()}
     try:
         for tid in (int(t) for t in os.listdir("/proc/self/task")):
             if cpus:
                 os.sched_setaffinity(tid, cpus)
             if priority:
-                own = priority if tid in python_threads else dds_priority(priority)
+                own = priority if tid == executor else min(99, priority + 1) if tid in python_threads \
+                    else dds_priority(priority)
                 os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(own))
     except (OSError, AttributeError) as exc:
         node.get_logger().warning(f"realtime_priority={priority} cpu_affinity={affinity!r} not applied "
                                   f"({exc}): running with normal scheduling")
         return
     if priority:
-        done.append(f"SCHED_FIFO priority {priority} (DDS threads {dds_priority(priority)})")
+        done.append(f"SCHED_FIFO priority {priority} (DDS threads {dds_priority(priority)}, signal thread "
+                    f"{min(99, priority + 1)})")
     if cpus:
         done.append(f"CPUs {sorted(cpus)}")
     node.get_logger().info(f"scheduling: {', '.join(done)}")
