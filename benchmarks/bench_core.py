@@ -27,7 +27,10 @@ sys.path.insert(0, os.path.join(HERE, "..", "src", "affine_nh_core"))
 
 from affine_nh_core.batch import run_batch, sample_parameters  # noqa: E402
 from affine_nh_core.closed_loop import run_closed_loop, summarize  # noqa: E402
+from affine_nh_core.commands import interrupted, raise_on_sigterm, require_count, require_seconds  # noqa: E402
 from affine_nh_core.config import build_model, build_nominal_model, build_reference, load_config  # noqa: E402
+from affine_nh_core.errors import ConfigError  # noqa: E402
+from affine_nh_core.resources import check_run_size  # noqa: E402
 
 
 def baseline_run(cfg):
@@ -161,13 +164,37 @@ def bench_system_file(repeat: int) -> float:
     return ratio
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parse_args(argv=None) -> argparse.Namespace:
+    """The options, each checked up front (exit 2 naming it): counts >= 1, a finite positive duration
+    whose batch fits in memory."""
+    ap = argparse.ArgumentParser(prog="bench_core.sh", description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2, help="timed repetitions of each single run (best is kept)")
     ap.add_argument("--batch-runs", type=int, default=1000)
     ap.add_argument("--batch-duration", type=float, default=20.0, help="s simulated per batch run")
     ap.add_argument("--strict", action="store_true", help="exit 1 when a target ratio is missed")
     args = ap.parse_args(argv)
+    require_count(ap, "--repeat", args.repeat)
+    require_count(ap, "--batch-runs", args.batch_runs)
+    require_seconds(ap, "--batch-duration", args.batch_duration)
+    try:
+        check_run_size(load_config(scenario="paper", overrides={"run.duration": args.batch_duration}),
+                       holds="batch", runs=args.batch_runs)
+    except ConfigError as exc:
+        ap.error(f"--batch-runs {args.batch_runs} --batch-duration {args.batch_duration:g}: {exc}")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    raise_on_sigterm()
+    try:
+        return _benchmark(args)
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: one line, no traceback (nothing was started)
+        return interrupted("bench_core", exc)
+
+
+def _benchmark(args) -> int:
+    """The single run, the batch, the robust options and the system file, printed as they come."""
     cfg = load_config(scenario="paper")
     K = cfg.samples
     print(f"[bench_core] paper scenario: {cfg.run.duration:g} s at {cfg.run.control_rate_hz:g} Hz = {K} steps, "
