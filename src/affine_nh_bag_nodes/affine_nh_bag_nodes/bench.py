@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from affine_nh_core.commands import interrupted, raise_on_sigterm, require_count
+
 TOPIC = '/bench/state'
 REPO = Path(__file__).resolve().parents[3]
 
@@ -138,17 +140,22 @@ def _wait_for(proc, log: Path, pattern: str, timeout: float) -> None:
     raise RuntimeError(f'{log.name}: no "{pattern}" within {timeout} s:\n{log.read_text()[-3000:]}')
 
 
-def _start(argv, log: Path):
-    return subprocess.Popen(argv, stdout=open(log, 'wb'), stderr=subprocess.STDOUT, start_new_session=True)
+def _start(argv, log: Path, started: list):
+    """A process in its own session, output to log; appended to `started` (whose finally stops it)."""
+    started.append(subprocess.Popen(argv, stdout=open(log, 'wb'), stderr=subprocess.STDOUT, start_new_session=True))
+    return started[-1]
 
 
-def _stop(proc) -> None:
+def _stop(proc, sig: int = signal.SIGINT) -> None:
+    """`sig` to the process's group, SIGKILL after 30 s."""
     if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
         try:
+            os.killpg(proc.pid, sig)
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        except ProcessLookupError:
             proc.wait()
 
 
@@ -159,16 +166,18 @@ def measure(kind: str, n: int, work: Path) -> dict:
 
     bag = work / f'{kind}_bag'
     rec_log, pub_log = work / f'{kind}_recorder.log', work / f'{kind}_publisher.log'
-    if kind == 'ours':
-        exe = Path(get_package_prefix('affine_nh_bag_nodes')) / 'lib' / 'affine_nh_bag_nodes' / 'recorder_node'
-        rec = _start([str(exe), '--ros-args', '-p', f'output:={bag}', '-p', f"topics:=['{TOPIC}']",
-                      '-p', f'qos_depth:={n}', '-p', 'status_period:=0.2'], rec_log)
-        _wait_for(rec, rec_log, 'recording to', 60)
-    else:
-        rec = _start([sys.executable, '-m', 'affine_nh_bag_nodes.bench', '--baseline-recorder', str(bag), str(n)], rec_log)
-        _wait_for(rec, rec_log, 'baseline ready', 60)
-    pub = _start([sys.executable, '-m', 'affine_nh_bag_nodes.bench', '--publish', str(n)], pub_log)
+    started = []   # stopped in the finally, a signal included (each process is in it from its start)
     try:
+        if kind == 'ours':
+            exe = Path(get_package_prefix('affine_nh_bag_nodes')) / 'lib' / 'affine_nh_bag_nodes' / 'recorder_node'
+            rec = _start([str(exe), '--ros-args', '-p', f'output:={bag}', '-p', f"topics:=['{TOPIC}']",
+                          '-p', f'qos_depth:={n}', '-p', 'status_period:=0.2'], rec_log, started)
+            _wait_for(rec, rec_log, 'recording to', 60)
+        else:
+            rec = _start([sys.executable, '-m', 'affine_nh_bag_nodes.bench', '--baseline-recorder', str(bag), str(n)],
+                         rec_log, started)
+            _wait_for(rec, rec_log, 'baseline ready', 60)
+        pub = _start([sys.executable, '-m', 'affine_nh_bag_nodes.bench', '--publish', str(n)], pub_log, started)
         _wait_for(pub, pub_log, 'published', 600)
         if kind == 'ours':
             deadline = time.monotonic() + 600
@@ -182,8 +191,8 @@ def measure(kind: str, n: int, work: Path) -> dict:
         else:
             _wait_for(rec, rec_log, f'baseline wrote {n}', 600)
     finally:
-        _stop(rec)
-        _stop(pub)
+        for proc in started:
+            _stop(proc)
     reader = BagReader(bag)
     custom = reader.custom_data
     count = reader.topics[TOPIC].message_count
@@ -201,8 +210,9 @@ def _settle(bag: Path, rec, log: Path, n: int) -> None:
     """Wait until recorder_node's status says it wrote n messages (it publishes status every 0.2 s)."""
     import rclpy
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
     from affine_nh_msgs.msg import RecorderStatus
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # rclpy's would shut the context down under it
     node = Node('bench_watch')
     written = [0]
 
@@ -225,7 +235,13 @@ def bag_size_of_paper_run(short: bool, work: Path) -> dict:
     if short:
         argv += ['--duration', '2']
     t0 = time.monotonic()
-    result = subprocess.run(argv, capture_output=True, text=True)
+    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          start_new_session=True) as proc:
+        try:
+            stdout, stderr = proc.communicate()
+        finally:   # a signal: SIGTERM lets run_sim.sh stop its nodes and finish the bag
+            _stop(proc, signal.SIGTERM)
+    result = subprocess.CompletedProcess(argv, proc.returncode, stdout, stderr)
     wall = time.monotonic() - t0
     if result.returncode != 0:
         raise RuntimeError(f'run_sim.sh failed ({result.returncode}):\n{result.stdout[-2000:]}\n{result.stderr[-2000:]}')
@@ -254,11 +270,27 @@ def main(argv=None) -> int:
     if a.baseline_recorder:
         run_baseline_recorder(a.baseline_recorder[0], int(a.baseline_recorder[1]))
         return 0
-    n = a.messages or (2000 if a.short else 20000)
-    work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix='affine_nh_bench_bag_'))
-    work.mkdir(parents=True, exist_ok=True)
+    require_count(p, '--messages', a.messages)
+    n = a.messages if a.messages is not None else (2000 if a.short else 20000)
+    try:
+        work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix='affine_nh_bench_bag_'))
+        work.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        p.error(f'--work {a.work}: cannot create the directory ({exc.strerror})')
+    raise_on_sigterm()
+    try:
+        return _benchmark(a.short, n, work)
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the finally blocks have stopped every process started
+        return interrupted('bench_bag', exc, f'nothing measured is reported, logs in {work}')
+    except RuntimeError as exc:        # a process of the benchmark failed: its log tail is in the message
+        print(f'bench_bag: failed: {exc}', file=sys.stderr)
+        return 1
+
+
+def _benchmark(short: bool, n: int, work: Path) -> int:
+    """Both throughput trials, then the bag size of the paper run, printed as they come."""
     print(f'[bench_bag] {n} ConstrainedState messages per trial, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}, '
-          f'work dir {work}')
+          f'work dir {work}', flush=True)
     results = [measure('ours', n, work), measure('baseline', n, work)]
     for r in results:
         print(f'[bench_bag] {r["recorder"]:>8}: {r["recorded"]}/{r["published"]} recorded, lost {r["lost"]}, '
@@ -272,7 +304,7 @@ def main(argv=None) -> int:
     if ours['msgs_per_s'] > 0.8 * ours['publisher_msgs_per_s']:
         print('[bench_bag] note: recorder_node kept up with the publisher; its throughput (and the ratio) '
               'is a lower bound')
-    size = bag_size_of_paper_run(a.short, work)
+    size = bag_size_of_paper_run(short, work)
     print(f'[bench_bag] paper run ({size["simulated_s"]:g} s simulated, lock-step, {size["recorded_wall_s"]:.1f} s '
           f'recorded): bag {size["bag_bytes"] / 1024:.1f} KiB, {size["messages"]} messages, lost {size["lost"]}: '
           f'{size["bytes_per_simulated_s"] / 1024:.1f} KiB per simulated s, '
