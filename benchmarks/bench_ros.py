@@ -21,7 +21,6 @@ Every process is started the way `ros2 run` resolves it, in the ROS_DOMAIN_ID of
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 import signal
@@ -40,6 +39,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
+from affine_nh_core.commands import interrupted, raise_on_sigterm, require_count, require_seconds
 from affine_nh_core.config import load_config
 from affine_nh_core.errors import ConfigError
 from affine_nh_core.resources import check_run_size
@@ -480,7 +480,7 @@ def report_lockstep(args, log_dir: Path, rtt: np.ndarray, lean_rtt: np.ndarray, 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Benchmark of the ROS node suite (real time and lock-step).")
+    ap = argparse.ArgumentParser(prog="bench_ros.sh", description="Benchmark of the ROS node suite (real time and lock-step).")
     ap.add_argument("--duration", type=float, default=60.0, help="s of the real-time run (default 60)")
     ap.add_argument("--lockstep-duration", type=float, default=20.0, help="s of the lock-step run (default 20)")
     ap.add_argument("--round-trips", type=int, default=5000, help="round trips of the latency baseline")
@@ -492,14 +492,12 @@ def main(argv=None) -> int:
                     help="realtime run: the controller's trigger parameter (default: the node's, timer)")
     args = ap.parse_args(argv)
     for name, value in (("--duration", args.duration), ("--lockstep-duration", args.lockstep_duration)):
-        if not (math.isfinite(value) and value > 0):
-            ap.error(f"{name} must be a positive number of seconds, got {value!r}")
+        require_seconds(ap, name, value)
         try:   # one sample a period is kept (and the lock-step's offline baseline holds a Timeseries)
             check_run_size(load_config(overrides={"run.duration": value}), holds="offline")
         except ConfigError as exc:
             ap.error(f"{name} {value:g}: {exc}")
-    if args.round_trips < 1:
-        ap.error(f"--round-trips must be at least 1, got {args.round_trips}")
+    require_count(ap, "--round-trips", args.round_trips)
     log_dir = Path(args.out or tempfile.mkdtemp(prefix="affine_nh_bench_ros_"))
     try:
         log_dir.mkdir(parents=True, exist_ok=True)
@@ -511,28 +509,18 @@ def main(argv=None) -> int:
 
     # our own handlers: rclpy's would shut the context down under the running benchmark (RCLError tracebacks)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupted)
+    raise_on_sigterm()
     node = Node("bench_ros", namespace="/")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         return _benchmark(args, node, executor, log_dir, rate)
     except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the finally blocks have stopped every process started
-        name = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
-        print(f"bench_ros: interrupted ({name}); nothing measured is reported, logs in {log_dir}", file=sys.stderr)
-        return 143 if name == "SIGTERM" else 130
+        return interrupted("bench_ros", exc, f"nothing measured is reported, logs in {log_dir}")
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the benchmark is, like Ctrl-C's KeyboardInterrupt."""
-
-
-def _interrupted(signum, _frame) -> None:
-    raise Terminated()
 
 
 def _benchmark(args, node, executor, log_dir: Path, rate: float) -> int:

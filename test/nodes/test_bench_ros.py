@@ -74,6 +74,9 @@ def test_bench_ros_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path
     (["--duration", "1e9"], "--duration 1e+09: run.duration: 1e+09 s at 1000 Hz"),
     (["--lockstep-duration", "1e12"], "--lockstep-duration 1e+12: run.duration: exceeds the range of ROS time stamps"),
     (["--duration", "nan"], "--duration must be a positive number of seconds"),
+    (["--lockstep-duration", "-1"], "--lockstep-duration must be a positive number of seconds, got -1.0"),
+    (["--round-trips", "0"], "--round-trips must be an integer >= 1, got 0"),
+    (["--out", "/dev/null/logs"], "--out /dev/null/logs: cannot create the directory"),
 ])
 def test_bench_ros_refuses_durations_it_cannot_hold_up_front(args, says):
     """A duration whose samples cannot fit in memory (or in ROS stamps) is exit 2 before anything starts
