@@ -20,6 +20,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "test"), str(REPO / "test" / "network")]
 
+from affine_nh_core.commands import interrupted, raise_on_sigterm  # noqa: E402
 from fault_scenarios import FULL, SHORT, loop_scenario, recorder_scenario  # noqa: E402
 from netns_hosts import netns_unavailable  # noqa: E402
 
@@ -81,6 +82,8 @@ def main(argv=None) -> int:
     parser.add_argument("--short", action="store_true", help="the tests' shorter windows")
     parser.add_argument("--out", help="keep bags, logs and figures.json here (default: a temporary directory)")
     args = parser.parse_args(argv)
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        parser.error(f"--out {args.out}: exists and is not a directory")
     why = netns_unavailable()
     if why:
         print(f"bench_faults.sh: {why}", file=sys.stderr)
@@ -93,6 +96,15 @@ def main(argv=None) -> int:
         print(f"bench_faults.sh: --only {args.only} matches none of: {', '.join(s[0] for s in SCENARIOS)}",
               file=sys.stderr)
         return 2
+    raise_on_sigterm()
+    try:
+        return _report(chosen, out, windows, domain_id)
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the scenarios' finally blocks stopped their hosts
+        return interrupted("bench_faults.sh", exc, f"the table is not printed; outputs in {out}")
+
+
+def _report(chosen: list, out: Path, windows, domain_id: int) -> int:
+    """Each chosen scenario in turn, then the table."""
     print(f"[bench_faults] {len(chosen)} scenario(s), windows pre {windows.pre:g} s / post {windows.post:g} s, "
           f"output {out}", flush=True)
     rows, failed = [], []
