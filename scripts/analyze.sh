@@ -12,4 +12,4 @@ source "$REPO/scripts/python_env.sh"
 affine_nh_find_python analyze "numpy, yaml, matplotlib, mcap, mcap_ros2" || exit 1
 export PYTHONPATH="$REPO/src/affine_nh_bag:$REPO/src/affine_nh_core${PYTHONPATH:+:$PYTHONPATH}"
 export MPLBACKEND=Agg
-exec "$PY" -m affine_nh_bag.cli analyze "$@"
+AFFINE_NH_PROG=analyze.sh exec "$PY" -m affine_nh_bag.cli analyze "$@"

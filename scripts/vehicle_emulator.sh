@@ -18,4 +18,4 @@ affine_nh_find_python vehicle_emulator "numpy, yaml, pymavlink" || exit 1
 # The source trees first: the emulator needs no colcon build (affine_nh_core + pymavlink only).
 export PYTHONPATH="$REPO/src/affine_nh_core:$REPO/src/affine_nh_sim${PYTHONPATH:+:$PYTHONPATH}"
 export PYTHONUNBUFFERED=1
-exec "$PY" -m affine_nh_sim.vehicle_emulator --config "${AFFINE_NH_EMULATOR_CONFIG:-$REPO/config/paper.yaml}" "$@"
+AFFINE_NH_PROG=vehicle_emulator.sh exec "$PY" -m affine_nh_sim.vehicle_emulator --config "${AFFINE_NH_EMULATOR_CONFIG:-$REPO/config/paper.yaml}" "$@"

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from dataclasses import dataclass
 from typing import Sequence
@@ -141,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     pr = sub.add_parser('repair', help='rewrite a killed/truncated recording into a complete bag')
     pr.add_argument('bag', help='the killed or truncated bag directory or .mcap file')
     pr.add_argument('--out', help='write the repaired bag to this new directory instead of in place')
-    pa = sub.add_parser('analyze', help="paper figures, trajectory and summary.json of one bag or two (overlaid)")
+    pa = sub.add_parser('analyze', prog=_analyze_prog(), help="paper figures, trajectory and summary.json of one bag or two (overlaid)")
     pa.add_argument('bag', help='a bag directory (metadata.yaml + <name>_0.mcap) or a lone .mcap file')
     pa.add_argument('bag_b', nargs='?', help='a second bag, overlaid on the figures (summary_2.json)')
     pa.add_argument('--out', help='output directory (default: <BAG>_analysis next to the bag)')
@@ -160,7 +161,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _prog(args) -> str:
-    return 'analyze.sh' if args.command == 'analyze' else f'bag.sh {args.command}'
+    return _analyze_prog() if args.command == 'analyze' else f'bag.sh {args.command}'
+
+
+def _analyze_prog() -> str:
+    """The command the user typed: analyze.sh sets AFFINE_NH_PROG (as lifecycle.sh does), else bag.sh analyze."""
+    return os.environ.get('AFFINE_NH_PROG', 'bag.sh analyze')
 
 
 if __name__ == '__main__':

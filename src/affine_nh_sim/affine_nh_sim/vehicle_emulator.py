@@ -19,6 +19,7 @@ import argparse
 import collections
 import json
 import math
+import os
 import select
 import signal
 import sys
@@ -37,7 +38,9 @@ from affine_nh_sim.mavlink_link import RC_STEERING_CHANNEL, RC_THROTTLE_CHANNEL,
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="vehicle_emulator", description=__doc__.split("\n\n")[0])
+    # the usage names the command typed: vehicle_emulator.sh sets AFFINE_NH_PROG (as lifecycle.sh does)
+    parser = argparse.ArgumentParser(prog=os.environ.get("AFFINE_NH_PROG", "vehicle_emulator"),
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--url", default="udpout:127.0.0.1:14650",
                         help="MAVLink endpoint (default udpout:127.0.0.1:14650, where the bridge listens)")
     parser.add_argument("--config", default=None, help="run configuration YAML (default: config/paper.yaml)")
