@@ -6,7 +6,8 @@
 #   scripts/bench_bag.sh            full: 20000 messages per trial, the 20 s paper run
 #   scripts/bench_bag.sh --short    smoke test: 2000 messages, 2 s of the paper run
 #   scripts/bench_bag.sh --messages N --work DIR   (bags and logs go to DIR; default a new /tmp dir)
-# Uses ROS_DOMAIN_ID if set (else 30). Exit 0 when nothing was dropped, 1 otherwise.
+# Uses ROS_DOMAIN_ID if set (else 30). Exit 0 when nothing was dropped, 1 otherwise (or a trial failed),
+# 2 a bad option, 143/130 on SIGTERM/Ctrl-C (every process it started stopped first).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
