@@ -34,6 +34,7 @@ def _user_env(marker=None):
     (['--messages', '0'], '--messages must be an integer >= 1, got 0'),     # was silently the default 20000
     (['--messages', '-5', '--short'], '--messages must be an integer >= 1, got -5'),
     (['--messages', '1.5'], "argument --messages: invalid int value: '1.5'"),
+    (['--publish', '0'], '--publish must be an integer >= 1, got 0'),     # the helper: was the whole benchmark
 ])
 def test_bench_bag_refuses_a_bad_option_up_front(tmp_path, args, says):
     """Issue 10, trial 3 item 47: exit 2 naming the option before anything starts; no ROS_DOMAIN_ID set."""
@@ -55,12 +56,13 @@ def test_bench_bag_refuses_a_work_dir_it_cannot_create(tmp_path):
     assert 'Traceback' not in result.stderr, result.stderr
 
 
-@pytest.mark.parametrize('name, pattern, delay', [
-    ('ours_recorder.log', 'recording to', 0.0),  # recorder_node up, the publisher starting
-    ('ours_publisher.log', 'published', 0.8),    # waiting for recorder_node's status (_settle, in rclpy)
-    ('paper_run/bag', None, 1.0),                # run_sim.sh recording the paper run
+@pytest.mark.parametrize('name, pattern, delay, sig', [
+    ('ours_recorder.log', 'recording to', 0.0, 'SIGTERM'),  # recorder_node up, the publisher starting
+    ('ours_publisher.log', 'published', 0.8, 'SIGTERM'),    # waiting for recorder_node's status (_settle, in rclpy)
+    ('paper_run/bag', None, 1.0, 'SIGTERM'),                # run_sim.sh recording the paper run
+    ('ours_publisher.log', 'published', 0.8, 'SIGINT'),     # Ctrl-C: the same way out, 130
 ])
-def test_bench_bag_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path, name, pattern, delay):
+def test_bench_bag_signal_mid_run_is_one_line_and_leaves_nothing(tmp_path, name, pattern, delay, sig):
     """SIGTERM in _settle gave a 20-line RCLError traceback (rclpy's handler shut the context down under
     it); before the recorder's wait, Python's default SIGTERM left recorder_node running (issue 10 trial 3,
     item 47). In the user's environment (no ROS_DOMAIN_ID)."""
@@ -82,7 +84,7 @@ def test_bench_bag_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path
             assert proc.poll() is None and time.monotonic() < deadline, log.read_text(errors='replace')
             time.sleep(0.05)
         time.sleep(delay)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(getattr(signal, sig))
         rc = proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
@@ -90,6 +92,6 @@ def test_bench_bag_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path
             proc.wait()
     assert_no_orphans(marker, log)         # first: it kills what was left, whatever else failed
     out = log.read_text(errors='replace')
-    assert rc == 143, out
-    assert f'bench_bag: interrupted (SIGTERM); nothing measured is reported, logs in {work}' in out, out
+    assert rc == (143 if sig == 'SIGTERM' else 130), out
+    assert f'bench_bag: interrupted ({sig}); nothing measured is reported, logs in {work}' in out, out
     assert 'Traceback' not in out and 'RCLError' not in out and 'RuntimeWarning' not in out, out

@@ -264,7 +264,8 @@ def main(argv=None) -> int:
     p.add_argument('--publish', type=int, help=argparse.SUPPRESS)
     p.add_argument('--baseline-recorder', nargs=2, metavar=('BAG', 'N'), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
-    if a.publish:
+    require_count(p, '--publish', a.publish)
+    if a.publish is not None:        # the benchmark's own helper processes
         run_publisher(a.publish)
         return 0
     if a.baseline_recorder:
