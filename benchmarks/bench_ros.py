@@ -480,7 +480,8 @@ def report_lockstep(args, log_dir: Path, rtt: np.ndarray, lean_rtt: np.ndarray, 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="bench_ros.sh", description="Benchmark of the ROS node suite (real time and lock-step).")
+    ap = argparse.ArgumentParser(prog="bench_ros.sh",
+                                 description="Benchmark of the ROS node suite (real time and lock-step).")
     ap.add_argument("--duration", type=float, default=60.0, help="s of the real-time run (default 60)")
     ap.add_argument("--lockstep-duration", type=float, default=20.0, help="s of the lock-step run (default 20)")
     ap.add_argument("--round-trips", type=int, default=5000, help="round trips of the latency baseline")

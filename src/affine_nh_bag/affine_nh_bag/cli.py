@@ -142,7 +142,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     pr = sub.add_parser('repair', help='rewrite a killed/truncated recording into a complete bag')
     pr.add_argument('bag', help='the killed or truncated bag directory or .mcap file')
     pr.add_argument('--out', help='write the repaired bag to this new directory instead of in place')
-    pa = sub.add_parser('analyze', prog=_analyze_prog(), help="paper figures, trajectory and summary.json of one bag or two (overlaid)")
+    pa = sub.add_parser('analyze', prog=_analyze_prog(),
+                        help="paper figures, trajectory and summary.json of one bag or two (overlaid)")
     pa.add_argument('bag', help='a bag directory (metadata.yaml + <name>_0.mcap) or a lone .mcap file')
     pa.add_argument('bag_b', nargs='?', help='a second bag, overlaid on the figures (summary_2.json)')
     pa.add_argument('--out', help='output directory (default: <BAG>_analysis next to the bag)')
