@@ -68,6 +68,8 @@ def read_rows(path) -> BagRows:
         raise BagError(f'{reader.path}: the run was stopped for mixed data ({reader.custom_data[MIXED_KEY]}); '
                        'its messages may include another node\'s, so it is not analysed: run again on a free '
                        'domain (docs/bags.md, "Mixed data")')
+    if reader.count_mismatch:   # metadata.yaml is not of this file: the rows would be a part, reported as the whole
+        raise BagError(reader.count_mismatch)
     require_intact(reader, path)    # a damaged chunk: what bag.sh info says (repair advice), not a ZstdError
     topics = {kind: pick_topic(reader, type_name) for kind, type_name in
               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),

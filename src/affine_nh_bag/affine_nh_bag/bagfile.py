@@ -10,6 +10,7 @@ replay node, ``bag.sh info`` and the analysis (repair.py rewrites a damaged bag)
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import time
@@ -95,12 +96,14 @@ class _UnbufferedFile:
     """A write-only file whose every write goes straight to the OS.
 
     The mcap Writer writes each finished chunk (and its message index) with a few write() calls,
-    so after a SIGKILL the file holds every chunk completed before it.
+    so after a SIGKILL the file holds every chunk completed before it. While open, the file holds an
+    exclusive flock (see writer_pid): readers and repair know it is being written.
     """
 
     def __init__(self, path: Path):
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self._pos = 0
+        _lock_for_writing(self._fd)
 
     def write(self, data: bytes) -> int:
         view = memoryview(data)
@@ -118,6 +121,73 @@ class _UnbufferedFile:
 
     def close(self) -> None:
         os.close(self._fd)
+
+
+def _lock_for_writing(fd: int) -> None:
+    """Hold an exclusive flock on the file being written; the kernel drops it when the fd closes or the
+    process dies (SIGKILL included). A reader's test (writer_pid) holds a shared lock for microseconds."""
+    for _ in range(200):
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            time.sleep(0.005)
+        except OSError:   # a file system without flock: written unlocked, as before
+            return
+
+
+def writer_pid(mcap: Path) -> int | None:
+    """The pid of the live process that writes this .mcap (holds the writer's lock), 0 when its pid is
+    unknown, None when no process writes it."""
+    try:
+        fd = os.open(mcap, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return _flock_holder(fd)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)   # (drops the shared lock taken above)
+    return None
+
+
+def _flock_holder(fd: int) -> int:
+    """The pid /proc/locks gives for the exclusive flock on fd's file (0 when not found)."""
+    st = os.fstat(fd)
+    key = f'{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}'
+    try:
+        with open('/proc/locks') as f:
+            for line in f:    # '1: FLOCK  ADVISORY  WRITE 9404 fe:00:2187649 0 EOF' ('->' marks a waiter)
+                parts = line.split()
+                if len(parts) > 5 and parts[1] == 'FLOCK' and parts[3] == 'WRITE' and parts[5] == key:
+                    return int(parts[4])
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+def refuse_if_live(path: Path, mcaps: Iterable[Path]) -> None:
+    """BagError when one of these files is being written right now (a recording in progress)."""
+    for mcap in mcaps:
+        pid = writer_pid(mcap)
+        if pid is None:
+            continue
+        name = ''
+        try:
+            name = ', ' + Path(f'/proc/{pid}/comm').read_text().strip() if pid else ''
+        except OSError:
+            pass
+        raise BagError(f'{path}: being recorded now (recorder pid {pid or "unknown"}{name}): {mcap.name} is '
+                       'still being written, so it is neither complete nor damaged; wait until the recording '
+                       'ends (stopping its recorder with Ctrl-C or SIGTERM finalises the bag), then run this again')
+
+
+def _bag_mcaps(path: Path) -> list[Path]:
+    """The .mcap files a bag path stands for: itself, or those in the directory."""
+    return sorted(path.glob('*.mcap')) if path.is_dir() else [path]
 
 
 def _mcap_name(bag_dir: Path) -> str:
@@ -231,11 +301,22 @@ class BagWriter:
         info = self.metadata(custom_data)
         self._writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
             info['rosbag2_bagfile_information'], sort_keys=False)})
-        self._writer.finish()
-        self._file.close()
-        write_metadata_file(self.path, info)
-        self.closed = True
+        try:
+            self._writer.finish()
+            write_metadata_file(self.path, info)   # before the fd (and its lock) goes: never seen half-done
+        finally:
+            self._file.close()
+            self.closed = True
         return info
+
+    def abort(self) -> None:
+        """Close the file without finishing it (after a write failed, e.g. a full disk)."""
+        if not self.closed:
+            self.closed = True
+            try:
+                self._file.close()
+            except OSError:
+                pass
 
 
 def build_metadata(mcap_name: str, topics: list[TopicInfo], start_ns: int, duration_ns: int,
@@ -295,6 +376,10 @@ def _check_magic(path: Path) -> None:
         raise BagError(f'{path}: not an MCAP file (it does not start with the MCAP magic)')
 
 
+#: suffix of the directory where repair writes the repaired bag (<bag>/<bag>.repairing/), renamed into place after
+REPAIRING = '.repairing'
+
+
 def recording_mcap(bag_dir: Path) -> Path | None:
     """The .mcap of a directory that looks like a bag (one .mcap, besides only metadata.yaml and what a
     recorder or repair leaves), else None: /tmp with a stray .mcap in it is not a bag."""
@@ -304,7 +389,7 @@ def recording_mcap(bag_dir: Path) -> Path | None:
         return None
     mcaps = [p for p in entries if p.suffix == '.mcap' and p.is_file()]
     others = [p for p in entries if p not in mcaps and not p.name.startswith(METADATA_FILE)
-              and not p.name.endswith('.damaged')]
+              and not p.name.endswith('.damaged') and p.name != f'{bag_dir.name}{REPAIRING}']
     return mcaps[0] if len(mcaps) == 1 and not others else None
 
 
@@ -355,6 +440,7 @@ class BagReader:
         self.path = Path(path)
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag (neither a bag directory nor an .mcap file)')
+        refuse_if_live(self.path, _bag_mcaps(self.path))
         self.metadata: dict | None = None
         if self.path.is_dir():
             meta_path = self.path / METADATA_FILE
@@ -413,6 +499,35 @@ class BagReader:
                 message_count=stats.channel_message_counts.get(channel.id, 0) if stats else 0,
                 schema_encoding=schema.encoding if schema else '')
         self._decoders: dict[int, Any] = {}
+        self.count_mismatch = self._count_mismatch()
+
+    def _count_mismatch(self) -> str:
+        """'' when metadata.yaml's message counts are what the .mcap holds, else what differs (a file
+        replaced under a recorder: metadata.yaml then describes another recording)."""
+        if self.metadata is None:
+            return ''
+        said = {}
+        for entry in self.metadata.get('topics_with_message_count') or []:
+            try:
+                said[entry['topic_metadata']['name']] = int(entry['message_count'])
+            except (KeyError, TypeError, ValueError):
+                continue
+        held = {name: t.message_count for name, t in self.topics.items()}
+        total = sum(held.values())
+        try:
+            said_total = int(self.metadata.get('message_count', total))
+        except (TypeError, ValueError):
+            said_total = total
+        diff = [f'{name}: {said.get(name, 0)} vs {held.get(name, 0)}' for name in sorted(set(said) | set(held))
+                if said.get(name, 0) != held.get(name, 0)]
+        if said_total == total and not diff:
+            return ''
+        kept = sorted(p.name for p in self.path.glob('*.damaged')) if self.path.is_dir() else []
+        return (f'{self.path / METADATA_FILE}: counts {said_total} messages, but {self.mcap_path.name} holds {total}'
+                f' ({"; ".join(diff[:4])}{"; ..." if len(diff) > 4 else ""}): metadata.yaml describes another'
+                ' recording than this file (was the file replaced while it was being recorded?)'
+                + (f'; the recording it describes may be in {", ".join(kept)} (`scripts/bag.sh info '
+                   f'{self.path / kept[0]}`)' if kept else ''))
 
     @property
     def custom_data(self) -> dict[str, str]:

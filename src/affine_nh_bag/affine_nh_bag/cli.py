@@ -4,7 +4,8 @@
     python -m affine_nh_bag.cli repair BAG [--out DIR]
     python -m affine_nh_bag.cli analyze BAG [BAG_B] [--out DIR] [--scenario NAME] [--config FILE]
 
-Exit codes: 0 ok, 2 the bag cannot be read or repaired (the message names the file and problem).
+Exit codes: 0 ok, 2 the bag cannot be read or repaired, or is being recorded now (the message names the
+file and problem), 1 the repaired bag cannot be written (a full disk; the original is untouched).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from affine_nh_bag import definitions
-from affine_nh_bag.bagfile import BagError, BagReader, format_info
+from affine_nh_bag.bagfile import BagError, BagReader, _bag_mcaps, format_info, refuse_if_live
 from affine_nh_bag.gaps import GapFinder, format_gaps
 from affine_nh_bag.repair import Scan, damage_message, repair, scan_mcap
 
@@ -94,11 +95,15 @@ def cmd_info(args) -> int:
         print(format_gaps(info['gaps'], first_stamp))
     if scan.damaged:
         raise BagError(damage_message(reader, args.bag, scan))
+    if reader.count_mismatch:
+        raise BagError(reader.count_mismatch)
     return 0
 
 
 def cmd_repair(args) -> int:
     result = repair(args.bag, args.out)
+    if result.leftover is not None:
+        print(f'removed {result.leftover}, left by an earlier repair that did not finish')
     print(f'repaired {result.bag}: recovered {result.messages} messages from {result.chunks} '
           f'complete chunks')
     for topic, count in sorted(result.topics.items()):
@@ -118,6 +123,9 @@ def cmd_analyze(args) -> int:
     from pathlib import Path
     from affine_nh_bag.analysis import analyze
     bags = [args.bag] + ([args.bag_b] if args.bag_b else [])
+    for bag in map(Path, bags):   # before the output directory is made: a refusal leaves nothing behind
+        if bag.exists():
+            refuse_if_live(bag, _bag_mcaps(bag))
     out = Path(args.out) if args.out else Path(args.bag).resolve().parent / f'{Path(args.bag).resolve().name}_analysis'
     labels = args.labels.split(',') if args.labels else None
     result = analyze(bags, out, labels=labels, scenario=args.scenario, config_path=args.config,
@@ -151,9 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         return {'info': cmd_info, 'repair': cmd_repair, 'analyze': cmd_analyze}[args.command](args)
-    except BagError as exc:
+    except BagError as exc:   # exit_code 1: a failure (e.g. a full disk), not bad input
         print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
-        return 2
+        return getattr(exc, 'exit_code', 2)
     except (ValueError, OSError) as exc:  # ConfigError (bad --scenario/--config) is a ValueError
         print(f'{_prog(args)}: error: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 2

@@ -4,6 +4,7 @@ not read (require_intact, damage_message), and repair: rewrite every intact chun
 
 from __future__ import annotations
 
+import errno
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,9 +13,14 @@ import yaml
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 
-from affine_nh_bag.bagfile import (METADATA_FILE, BagError, BagReader, BagWriter, _check_magic, _has_footer,
-                                   _inner_bag_hint, _mcap_name, qos_from_yaml, recording_mcap,
-                                   write_metadata_file)
+from affine_nh_bag.bagfile import (METADATA_FILE, REPAIRING, BagError, BagReader, BagWriter, _bag_mcaps,
+                                   _check_magic, _has_footer, _inner_bag_hint, _mcap_name, qos_from_yaml,
+                                   recording_mcap, refuse_if_live, write_metadata_file, writer_pid)
+
+
+class RepairWriteError(BagError):
+    """The repaired bag could not be written (a full disk, ...): a failure (exit 1), the input untouched."""
+    exit_code = 1
 
 
 @dataclass
@@ -245,9 +251,12 @@ class RepairResult:
     start_ns: int | None = None
     kept: list[Path] = field(default_factory=list)   # the damaged originals, kept beside the repaired bag
     index_damage: list[str] = field(default_factory=list)
+    leftover: Path | None = None     # an earlier repair's unfinished output, removed first
 
 
 def _source_mcap(path: Path) -> Path:
+    if path.exists():
+        refuse_if_live(path, _bag_mcaps(path))   # a recording in progress is not damaged: never move it aside
     if path.is_dir():
         mcap = recording_mcap(path)
         if mcap is None:
@@ -295,14 +304,15 @@ def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Rep
         raise BagError(f'{out}: already exists; repair writes a new bag (choose another --out)')
     if out is None:
         bag_dir = source.parent if path.is_file() else path
-        target = bag_dir / f'{bag_dir.name}.repairing'
+        target = bag_dir / f'{bag_dir.name}{REPAIRING}'
         final_dir, original = bag_dir, source.with_name(source.name + '.damaged')
-        for kept in (original, bag_dir / (METADATA_FILE + '.damaged'), target):
+        for kept in (original, bag_dir / (METADATA_FILE + '.damaged')):
             if kept.exists():
                 raise BagError(f'{kept}: exists from an earlier repair; move it away first')
+        leftover = _remove_leftover(target)
     else:
         target = Path(out)
-        final_dir, original = target, None
+        final_dir, original, leftover = target, None, None
     writer: BagWriter | None = None
     ids: dict[int, int] = {}
     counts: dict[str, int] = {}
@@ -311,26 +321,33 @@ def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Rep
     def on_message(channel, schema, message) -> None:
         if channel is None:   # its channel record was in a lost chunk
             return
-        if message.channel_id not in ids:
-            ids[message.channel_id] = writer.add_topic(
-                channel.topic, schema.name if schema else 'unknown/msg/Unknown',
-                qos_from_yaml(channel.metadata.get('offered_qos_profiles', '')) or None,
-                channel.metadata.get('topic_type_hash', ''), definition=schema.data.decode() if schema else '')
-        writer.write(ids[message.channel_id], message.data, message.log_time, message.publish_time,
-                     message.sequence)
+        try:
+            if message.channel_id not in ids:
+                ids[message.channel_id] = writer.add_topic(
+                    channel.topic, schema.name if schema else 'unknown/msg/Unknown',
+                    qos_from_yaml(channel.metadata.get('offered_qos_profiles', '')) or None,
+                    channel.metadata.get('topic_type_hash', ''), definition=schema.data.decode() if schema else '')
+            writer.write(ids[message.channel_id], message.data, message.log_time, message.publish_time,
+                         message.sequence)
+        except OSError as exc:   # (reading errors of the source are not raised here)
+            raise _write_failure(target, exc) from None
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         if start[0] is None or message.log_time < start[0]:
             start[0] = message.log_time
 
-    writer = BagWriter(target, max_chunk_interval_s=None)
+    try:
+        writer = BagWriter(target, max_chunk_interval_s=None)
+    except OSError as exc:   # (BagWriter made the directory, then could not create its .mcap)
+        _remove_bag(target)
+        raise _write_failure(target, exc) from None
     try:
         found = scan_mcap(source, on_message=on_message)
     except BaseException:
-        writer.close()
+        writer.abort()
         _remove_bag(target)
         raise
     if not counts:
-        writer.close()
+        writer.abort()
         _remove_bag(target)
         why = '; '.join([d.describe() for d in found.dropped] + ([found.stopped] if found.stopped else []))
         raise BagError(f'{source}: no message could be recovered ({why or "the file holds no message"})')
@@ -342,7 +359,17 @@ def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Rep
     if found.index_damage:
         chunks_text += '; rewrote damaged message indexes: ' + ' | '.join(found.index_damage)
     saved_custom['affine_nh.repaired'] = chunks_text + (f'; stopped at: {found.stopped}' if found.stopped else '')
-    writer.close(saved_custom)
+    try:
+        writer.close(saved_custom)
+        if out is None:   # every byte is written inside target before the original is touched: then renames only
+            info = yaml.safe_load((target / METADATA_FILE).read_text())
+            info['rosbag2_bagfile_information']['relative_file_paths'] = [source.name]
+            info['rosbag2_bagfile_information']['files'][0]['path'] = source.name
+            write_metadata_file(target, info)
+    except OSError as exc:
+        writer.abort()
+        _remove_bag(target)
+        raise _write_failure(target, exc) from None
     kept = []
     if out is None:
         os.replace(source, original)
@@ -350,19 +377,38 @@ def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Rep
         if (final_dir / METADATA_FILE).is_file():
             os.replace(final_dir / METADATA_FILE, final_dir / (METADATA_FILE + '.damaged'))
             kept.append(final_dir / (METADATA_FILE + '.damaged'))
-        new_mcap = target / _mcap_name(target)
-        os.replace(new_mcap, final_dir / source.name)
-        info = yaml.safe_load((target / METADATA_FILE).read_text())
-        info['rosbag2_bagfile_information']['relative_file_paths'] = [source.name]
-        info['rosbag2_bagfile_information']['files'][0]['path'] = source.name
-        write_metadata_file(final_dir, info)
-        (target / METADATA_FILE).unlink()
+        os.replace(target / _mcap_name(target), final_dir / source.name)
+        os.replace(target / METADATA_FILE, final_dir / METADATA_FILE)
         target.rmdir()
     return RepairResult(final_dir, sum(counts.values()), found.chunks, counts, original, found.stopped,
-                        found.dropped, start[0], kept, found.index_damage)
+                        found.dropped, start[0], kept, found.index_damage, leftover)
+
+
+def _write_failure(target: Path, exc: OSError) -> RepairWriteError:
+    return RepairWriteError(f'cannot write the repaired bag {target}: {exc.strerror or exc}; the original is '
+                            'untouched' + (' (free some space and run the repair again)'
+                                           if exc.errno in (errno.ENOSPC, errno.EDQUOT) else ''))
+
+
+def _remove_leftover(target: Path) -> Path | None:
+    """Remove what an earlier repair that did not finish (killed, a full disk) left in target; returns
+    target when it did. Anything else there, or a repair writing it now, is an error."""
+    if not target.exists() and not target.is_symlink():
+        return None
+    ours = {_mcap_name(target), METADATA_FILE, METADATA_FILE + '.tmp'}
+    entries = list(target.iterdir()) if target.is_dir() and not target.is_symlink() else None
+    if entries is None or any(p.name not in ours or not p.is_file() or p.is_symlink() for p in entries):
+        raise BagError(f'{target}: exists and is not what an earlier repair leaves; move it away first')
+    pid = writer_pid(target / _mcap_name(target))
+    if pid is not None:
+        raise BagError(f'{target}: another repair (pid {pid or "unknown"}) is writing it now; wait for it to end')
+    _remove_bag(target)
+    return target
 
 
 def _remove_bag(bag_dir: Path) -> None:
+    if not bag_dir.is_dir():
+        return
     for child in bag_dir.iterdir():
         child.unlink()
     bag_dir.rmdir()
