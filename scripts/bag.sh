@@ -3,7 +3,8 @@
 #   scripts/bag.sh info BAG [--json]      topics, types, counts, duration, rates, lost messages
 #   scripts/bag.sh repair BAG [--out DIR] complete a killed/truncated recording (summary, index,
 #                                         metadata.yaml); in place unless --out; reports recovered counts
-# Exit 0 ok, 2 the bag cannot be read (the message names the file and the problem). No ROS needed.
+# Exit 0 ok, 2 the bag cannot be read or is being recorded now (the message names the file and the
+# problem), 1 the repaired bag cannot be written (a full disk; the original is untouched). No ROS needed.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
