@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -69,3 +70,34 @@ def bag_sh(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 
 def python_bin() -> str:
     return sys.executable
+
+
+#: a writer that writes a few chunks of a bag, says 'ready' and waits for its stdin to close (a recording
+#: in progress), then finalises the bag
+_WRITER = """
+import sys
+from affine_nh_bag.bagfile import BagWriter
+w = BagWriter(sys.argv[1], chunk_size=1024)
+cid = w.add_topic('/affine_nh/probe', 'std_msgs/msg/String')
+for i in range(400):
+    w.write(cid, b'\\x00\\x01\\x00\\x00' + bytes(40), 1_000_000_000 + i * 1_000_000)
+print('ready', flush=True)
+sys.stdin.read()
+w.close()
+print('closed', flush=True)
+"""
+
+
+def user_env() -> dict:
+    """The environment without ROS_DOMAIN_ID (the user's)."""
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    return env
+
+
+def start_writer(bag: Path) -> subprocess.Popen:
+    """A process writing the bag `bag` right now (BagWriter); close its stdin to finalise it."""
+    proc = subprocess.Popen([sys.executable, '-c', _WRITER, str(bag)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, env=user_env())
+    assert proc.stdout.readline().strip() == 'ready'
+    return proc

@@ -8,48 +8,19 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from bag_helpers import REPO, bag_sh, start_recorder
+from bag_helpers import REPO, bag_sh, start_recorder, start_writer, user_env
 
 ANALYZE = REPO / 'scripts' / 'analyze.sh'
 REPLAY = REPO / 'scripts' / 'replay.sh'
 SIMULATE = REPO / 'scripts' / 'simulate.sh'
 
-#: a writer that writes a few chunks of a bag, says 'ready' and waits (a recording in progress)
-_WRITER = """
-import sys
-from affine_nh_bag.bagfile import BagWriter
-w = BagWriter(sys.argv[1], chunk_size=1024)
-cid = w.add_topic('/affine_nh/probe', 'std_msgs/msg/String')
-for i in range(400):
-    w.write(cid, b'\\x00\\x01\\x00\\x00' + bytes(40), 1_000_000_000 + i * 1_000_000)
-print('ready', flush=True)
-sys.stdin.read()
-w.close()
-print('closed', flush=True)
-"""
-
-
-def _user_env() -> dict:
-    env = dict(os.environ)
-    env.pop('ROS_DOMAIN_ID', None)      # the user's environment
-    return env
-
-
 def _run(*argv, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=timeout,
-                          env=_user_env(), stdin=subprocess.DEVNULL)
-
-
-def _start_writer(bag: Path) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, '-c', _WRITER, str(bag)], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True, env=_user_env())
-    assert proc.stdout.readline().strip() == 'ready'
-    return proc
+                          env=user_env(), stdin=subprocess.DEVNULL)
 
 
 def _files(bag: Path) -> dict[str, bytes]:
@@ -66,7 +37,7 @@ def _assert_refused_live(result: subprocess.CompletedProcess, bag: Path, pid: in
 
 def test_a_bag_being_written_is_refused_and_left_alone(tmp_path):
     bag = tmp_path / 'bag'
-    writer = _start_writer(bag)
+    writer = start_writer(bag)
     try:
         before = _files(bag)
         _assert_refused_live(bag_sh('info', bag), bag, writer.pid)
@@ -88,7 +59,7 @@ def test_a_bag_being_written_is_refused_and_left_alone(tmp_path):
 
 def test_the_lock_dies_with_a_killed_writer(tmp_path):
     bag = tmp_path / 'bag'
-    writer = _start_writer(bag)
+    writer = start_writer(bag)
     writer.send_signal(signal.SIGKILL)
     writer.wait(timeout=30)
     info = bag_sh('info', bag)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from bag_helpers import REPO, bag_sh
+from bag_helpers import REPO, bag_sh, start_writer
 
 SIMULATE = REPO / 'scripts' / 'simulate.sh'
 
@@ -114,3 +114,19 @@ def test_a_foreign_repairing_directory_is_named_not_removed(killed_bag, tmp_path
     assert f'{bag}/bag.repairing: exists and is not what an earlier repair leaves; move it away first' \
         in result.stderr, result.stderr
     assert (bag / 'bag.repairing' / 'notes.txt').read_text() == 'mine'
+
+
+def test_a_repair_writing_now_is_not_removed(killed_bag, tmp_path):
+    bag = tmp_path / 'bag'
+    shutil.copytree(killed_bag, bag)
+    writer = start_writer(bag / 'bag.repairing')      # (stands for a repair of this bag in progress)
+    try:
+        result = bag_sh('repair', bag)
+        assert result.returncode == 2 and 'Traceback' not in result.stderr, result.stderr
+        assert f'{bag}/bag.repairing: another repair (pid {writer.pid}) is writing it now; wait for it to end' \
+            in result.stderr, result.stderr
+        assert (bag / 'bag.repairing' / 'bag.repairing_0.mcap').is_file()
+        assert sorted(p.name for p in bag.iterdir()) == ['bag.repairing', 'bag_0.mcap']
+    finally:
+        writer.kill()
+        writer.wait(timeout=30)
