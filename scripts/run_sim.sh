@@ -665,10 +665,25 @@ inactive = [n for n, k in (("controller_node", "controller_inactive_s"), ("vehic
 print((inactive + [g["node"] for g in s.get("gaps") or [] if g.get("node")] + ["recorder_node"])[0])' "$1" 2>/dev/null \
             || echo recorder_node
     }
+    recorder_losses() {  # recorder_losses BAG: "the recorder lost N messages on TOPIC (n), ...: " (metadata.yaml), or nothing
+        python - "$1/metadata.yaml" <<'PY' 2>/dev/null
+import json, sys, yaml
+custom = yaml.safe_load(open(sys.argv[1]))["rosbag2_bagfile_information"].get("custom_data") or {}
+lost = {t: n for t, n in json.loads(custom.get("affine_nh.lost", "{}")).items() if n}
+if lost:
+    total = sum(lost.values())
+    print(f"the recorder lost {total} message{'s' if total != 1 else ''} on " + ", ".join(f"{t} ({n})" for t, n in lost.items())
+          + " (the machine was loaded? it fell behind the publishers by more than the samples they keep for a reader,"
+          " the last 100 in realtime (0.1 s at 1 kHz), 5000 in lock-step: run again on a less busy machine, see"
+          " uptime and other runs with pgrep -af run_sim): ")
+PY
+    }
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
+        CULPRIT="$(culprit_log "$OUT/summary.json")"   # a node named: its silence explains the gap, not the recorder's losses
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
-             | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
-             "are from what was recorded; see $LOG_DIR/$(culprit_log "$OUT/summary.json").log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+              | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): $([ "$CULPRIT" = recorder_node ] && recorder_losses "$OUT/bag")figures and" \
+             "$OUT/summary.json (\"complete\": false) are from what was recorded; see $LOG_DIR/$CULPRIT.log and" \
+             "scripts/bag.sh info $OUT/bag" >&"$ERR"
         exit 1
     fi
     say "run complete"

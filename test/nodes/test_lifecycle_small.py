@@ -24,10 +24,14 @@ pytestmark = pytest.mark.ros
 LIFECYCLE_SH = REPO / "scripts" / "lifecycle.sh"
 
 
-def _loaded_rclpy(pid: int, timeout: float = 60) -> None:
+def _catches_sigterm(pid: int, timeout: float = 60) -> None:
+    """Until the process has its own SIGTERM handler (SigCgt in /proc): before it, SIGTERM just kills it."""
     deadline = time.monotonic() + timeout
-    while b"_rclpy_pybind11" not in Path(f"/proc/{pid}/maps").read_bytes():
-        assert time.monotonic() < deadline, f"pid {pid} never loaded rclpy"
+    while True:
+        caught = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("SigCgt"))
+        if int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1:
+            return
+        assert time.monotonic() < deadline, f"pid {pid} never installed a SIGTERM handler"
         time.sleep(0.01)
 
 
@@ -37,7 +41,7 @@ def test_sigint_then_sigterm_while_waiting_exits_130_without_a_traceback(ros_dom
     proc = lifecycle_process("/affine_nh/controller_node", "configure", "activate", domain_id=ros_domain,
                              timeout=30, log_path=tmp_path / "lifecycle.log")
     try:
-        _loaded_rclpy(proc.pid)
+        _catches_sigterm(proc.pid)
         time.sleep(1.5)                       # waiting for the (absent) node's services
         os.kill(proc.pid, signal.SIGINT)
         os.kill(proc.pid, signal.SIGTERM)
@@ -143,21 +147,27 @@ def test_lifecycle_sh_bad_option_values_get_the_shells_usage(args, said):
 
 # ---- item 13: no Fast DDS noise from the lifecycle client ------------------------------------------
 def _client_with_a_dead_shm_port(ros_domain: int, env: dict) -> subprocess.CompletedProcess:
-    """The client started while the lowest free Fast DDS shared-memory port (/dev/shm/fastrtps_portN, one pool
-    for the machine) has its lock held but no segment: the state a live participant is left in when another
+    """The client started while the lowest unheld Fast DDS shared-memory ports (/dev/shm/fastrtps_portN, one pool
+    for the machine) have their lock held but no segment: the state a live participant is left in when another
     one removed its segment after a failed health check. (For the ~2 s of the call, other participants that
     start on this machine print that line once too.)"""
     import fcntl
-    n = 7000
-    while Path(f"/dev/shm/fastrtps_port{n}").exists():
+    fds, n = [], 7000
+    while len(fds) < 16:   # the 16 lowest ports nobody holds (free or stale): the first ones the client tries
+        fd = os.open(f"/dev/shm/fastrtps_port{n}_el", os.O_RDONLY | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fds.append(fd)
+            Path(f"/dev/shm/fastrtps_port{n}").unlink(missing_ok=True)   # a stale segment: its owner is gone
+        except BlockingIOError:
+            os.close(fd)
         n += 1
-    fd = os.open(f"/dev/shm/fastrtps_port{n}_el", os.O_RDONLY | os.O_CREAT, 0o666)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         return subprocess.run(["bash", str(LIFECYCLE_SH), "--domain", str(ros_domain), "--timeout", "1",
                                "controller_node", "get"], env=env, capture_output=True, text=True, timeout=60)
     finally:
-        os.close(fd)
+        for fd in fds:
+            os.close(fd)
 
 
 def test_lifecycle_sh_prints_no_fast_dds_shared_memory_error(ros_domain, tmp_path):
