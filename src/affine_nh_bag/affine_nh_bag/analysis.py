@@ -309,6 +309,7 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
     from affine_nh_core.config import SCENARIOS, build_model, load_config
+    from affine_nh_core.outputs import write_text
     from affine_nh_core.plots import (ROBUST_STATUS_FILE, has_robust_status, plot_paper_figures,
                                       plot_robust_status, plot_trajectory)
 
@@ -335,7 +336,7 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     first_info = all_rows[0].run_info
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
         config_path = out_dir / 'config_from_bag.yaml'
-        config_path.write_text(first_info['config'])
+        write_text(config_path, first_info['config'])
     recorded = first_info.get('scenario')
     if scenario is None and recorded and recorded not in SCENARIOS and config_path:
         # the run's configuration file named the scenario (its file name, e.g. vessel): the file is the config
@@ -373,7 +374,7 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
         summary = summary_of(rows, scenario or rows.run_info.get('scenario') or cfg.scenario,
                              cfg.run.control_rate_hz)
         name = 'summary.json' if i == 0 else f'summary_{i + 1}.json'
-        (out_dir / name).write_text(json.dumps(summary, indent=2) + '\n')
+        write_text(out_dir / name, json.dumps(summary, indent=2) + '\n')
         paths[name.removesuffix('.json')] = out_dir / name
         summaries.append(summary)
     return {'paths': paths, 'summaries': summaries, 'rows': all_rows}

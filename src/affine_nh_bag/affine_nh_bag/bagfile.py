@@ -238,6 +238,17 @@ class BagWriter:
         return info
 
 
+    def discard(self) -> None:
+        """Close without finalising and remove the bag directory (an offline bag that cannot be finished)."""
+        import shutil
+        try:
+            self._file.close()
+        except OSError:
+            pass
+        shutil.rmtree(self.path, ignore_errors=True)
+        self.closed = True
+
+
 def build_metadata(mcap_name: str, topics: list[TopicInfo], start_ns: int, duration_ns: int,
                    custom_data: dict[str, str] | None = None) -> dict:
     total = sum(t.message_count for t in topics)
@@ -281,6 +292,16 @@ def mark_mixed(bag_dir: str | os.PathLike, reason: str) -> None:
 
 
 # -------------------------------------------------------------------------------------- reading
+
+def _check_regular_file(path: Path) -> None:
+    """BagError unless path is a readable regular file (the shared check: a FIFO is never opened)."""
+    from affine_nh_core.errors import ConfigError
+    from affine_nh_core.inputs import check_input_file, reason
+    try:
+        check_input_file(path, 'bag', max_bytes=None)
+    except ConfigError as exc:
+        raise BagError(f'bag {reason(exc)}') from None
+
 
 def _check_magic(path: Path) -> None:
     try:
@@ -364,6 +385,7 @@ class BagReader:
                 raise BagError(f'{meta_path}: names {files[0]}, which is missing from {self.path}')
         else:
             self.mcap_path = self.path
+        _check_regular_file(self.mcap_path)
         _check_magic(self.mcap_path)
         if not _has_footer(self.mcap_path):
             raise BagError(f'{self.mcap_path}: truncated: no MCAP footer (the writer was killed or the '

@@ -120,6 +120,9 @@ def cmd_analyze(args) -> int:
     bags = [args.bag] + ([args.bag_b] if args.bag_b else [])
     out = Path(args.out) if args.out else Path(args.bag).resolve().parent / f'{Path(args.bag).resolve().name}_analysis'
     labels = args.labels.split(',') if args.labels else None
+    if labels is not None and len(labels) != len(bags):
+        raise BagError(f'--labels: {len(labels)} labels for {len(bags)} bag{"s" if len(bags) > 1 else ""} '
+                       f'({args.labels!r}); give one label per bag')
     result = analyze(bags, out, labels=labels, scenario=args.scenario, config_path=args.config,
                      log=lambda text: print(text, file=sys.stderr))
     for summary, bag in zip(result['summaries'], bags):
@@ -149,8 +152,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     pa.add_argument('--config', help='run configuration YAML (for the model drawn in the trajectory plot)')
     pa.add_argument('--labels', help='comma-separated legend labels for the runs')
     args = p.parse_args(argv)
+    from affine_nh_core.outputs import WriteError
     try:
         return {'info': cmd_info, 'repair': cmd_repair, 'analyze': cmd_analyze}[args.command](args)
+    except WriteError as exc:  # disk full writing a figure or summary: a failure, the partial file removed
+        print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
+        return 1
     except BagError as exc:
         print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
         return 2

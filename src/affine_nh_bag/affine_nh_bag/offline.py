@@ -91,6 +91,9 @@ def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
             for suffix, msg in (('state', state), ('reference', reference_msg),
                                 ('controller_status', status), ('control_input', control)):
                 writer.write(channels[suffix], enc[suffix](msg), ns, ns, sequence=k)
+    except OSError:  # disk full: a bag that cannot be finished is removed (the run can write it again)
+        writer.discard()
+        raise
     except BaseException:
         writer.close({'affine_nh.writer': 'affine_nh_bag offline (interrupted)'})
         raise
@@ -99,5 +102,9 @@ def write_timeseries_bag(ts, path: str | os.PathLike, frame_id: str = 'world',
               'affine_nh.meta': json.dumps({k: v for k, v in ts.meta.items() if k != 'model'}, default=str)}
     if run_info:
         custom['affine_nh.run'] = json.dumps(run_info, default=str)
-    writer.close(custom)
+    try:
+        writer.close(custom)
+    except OSError:
+        writer.discard()
+        raise
     return Path(path)

@@ -355,6 +355,13 @@ def replay_controller_main(argv: list[str]) -> int:
     from affine_nh_ros.parameters import check_parameter_key  # the node parameters' one list
     controller_args = []
     if a.config:
+        from affine_nh_core.errors import ConfigError
+        from affine_nh_core.inputs import check_input_file
+        try:  # the shared check of an input file: a FIFO or directory is refused here, not in the node
+            check_input_file(a.config, '--config')
+        except ConfigError as exc:
+            print(f'replay.sh --controller: error: {exc}', file=sys.stderr)
+            return 2
         controller_args += ['-p', f'config_file:={Path(a.config).resolve()}']
     for item in a.set:
         key, _, value = item.partition('=')

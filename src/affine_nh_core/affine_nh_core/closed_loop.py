@@ -89,7 +89,9 @@ class Timeseries:
         arrays = {name: getattr(self, name) for name in REQUIRED_FIELDS + OPTIONAL_FIELDS
                   if getattr(self, name) is not None}
         arrays["meta_json"] = np.array(json.dumps(self.meta))
-        np.savez_compressed(path, **arrays)
+        from .outputs import writing
+        with writing(path):   # disk full: WriteError naming the file, no truncated .npz left
+            np.savez_compressed(path, **arrays)
         return path
 
     @classmethod

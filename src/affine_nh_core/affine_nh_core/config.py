@@ -14,31 +14,16 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from . import inputs as _inputs
 from . import schema
 from .controller import ControllerGains
 from .errors import ConfigError, AffineNHError
 from .resources import check_run_size
 from .system_file import check_initial_state, is_system_file, load_system
 
-class _YamlLoader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 floats: `1e-4` is a number (YAML 1.1 wants `1.0e-4`
-    and PyYAML reads `1e-4` as a string)."""
-
-
-_YamlLoader.yaml_implicit_resolvers = {
-    first: [r for r in resolvers if r[0] != "tag:yaml.org,2002:float"]
-    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-_YamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"""^(?:
-     [-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-    |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
-    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-    |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""", re.X), list("-+0123456789."))
-
-
 def yaml_load(text: str):
-    """Parse YAML text as the configuration reads it (safe loader, YAML 1.2 floats such as 1e-4)."""
-    return yaml.load(text, Loader=_YamlLoader)
+    """Parse YAML text as the configuration reads it (the one loader: inputs.yaml_load)."""
+    return _inputs.yaml_load(text)
 
 
 SYSTEMS = schema.choices("plant.system")
@@ -168,33 +153,33 @@ def _coerce(key: str, kind, value, from_string: bool = False):
         try:
             value = yaml_load(value)
         except yaml.YAMLError as exc:
-            raise ConfigError(key, f"cannot parse {value!r}: {exc}") from None
+            raise ConfigError(key, f"cannot parse {_inputs.abbreviate(value)}: {exc}") from None
     if kind is str:
         if not isinstance(value, str):
-            raise ConfigError(key, f"must be a string, got {value!r}")
+            raise ConfigError(key, f"must be a string, got {_inputs.abbreviate(value)}")
         return value
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(key, f"must be a number, got {value!r}")
+            raise ConfigError(key, f"must be a number, got {_inputs.abbreviate(value)}")
         v = float(value)
         if not math.isfinite(v):
-            raise ConfigError(key, f"must be finite, got {value!r}")
+            raise ConfigError(key, f"must be finite, got {_inputs.abbreviate(value)}")
         return v
     if kind is int:
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(key, f"must be an integer, got {value!r}")
+            raise ConfigError(key, f"must be an integer, got {_inputs.abbreviate(value)}")
         return value
     if kind is list:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value]
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(key, f"must be a list of numbers, got {value!r}")
+            raise ConfigError(key, f"must be a list of numbers, got {_inputs.abbreviate(value)}")
         out = []
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(key, f"element {i} must be a number, got {v!r}")
+                raise ConfigError(key, f"element {i} must be a number, got {_inputs.abbreviate(v)}")
             if not math.isfinite(float(v)):
                 raise ConfigError(key, f"element {i} must be finite, got {v!r}")
             out.append(float(v))
@@ -246,7 +231,7 @@ class RunConfig:
             if body is None:
                 continue
             if not isinstance(body, Mapping):
-                raise ConfigError(str(sec), f"must be a mapping of keys, got {body!r}")
+                raise ConfigError(str(sec), f"must be a mapping of keys, got {_inputs.abbreviate(body)}")
             for key, value in body.items():
                 flat[f"{sec}.{key}"] = value
         return _apply_flat(cfg, flat, from_string=False)
@@ -265,7 +250,8 @@ class RunConfig:
         return "\n".join(lines) + "\n"
 
     def save(self, path) -> None:
-        Path(path).write_text(f"# affine_nh run configuration (scenario: {self.scenario})\n" + self.to_yaml())
+        from .outputs import write_text
+        write_text(path, f"# affine_nh run configuration (scenario: {self.scenario})\n" + self.to_yaml())
 
     # ---- derived ----------------------------------------------------------------------------
     @property
@@ -297,7 +283,7 @@ class RunConfig:
         for key, length in (("q0", n), ("z0", k), ("z_dot0", k)):
             v = getattr(p, key)
             if len(v) != length:
-                raise ConfigError(f"plant.{key}", f"must have {length} components for {p.system}, got {len(v)}: {v}")
+                raise ConfigError(f"plant.{key}", f"must have {length} components for {p.system}, got {len(v)}: {_inputs.abbreviate(v)}")
         if file_system:  # z_i = q_j (model.z_from_q) must agree
             _check_file_system_start(self, definition)
         # z2 = theta for both systems: the initial state must agree
@@ -344,10 +330,10 @@ def _validate_real_loop(cfg: RunConfig, n: int, r: int) -> None:
     """plant.tau_limit, plant.actuator_time_constant, run.actuation_delay, run.measurement_noise, run.seed."""
     p, run = cfg.plant, cfg.run
     if len(p.tau_limit) not in (1, r) or any(v < 0.0 for v in p.tau_limit):
-        raise ConfigError("plant.tau_limit", f"must be 1 or {r} values >= 0 (N, N m; 0 = no limit), got {p.tau_limit}")
+        raise ConfigError("plant.tau_limit", f"must be 1 or {r} values >= 0 (N, N m; 0 = no limit), got {_inputs.abbreviate(p.tau_limit)}")
     if len(run.measurement_noise) not in (1, 2 * n) or any(v < 0.0 for v in run.measurement_noise):
         raise ConfigError("run.measurement_noise", f"must be 1 or {2 * n} standard deviations >= 0 (q then q'), "
-                                                   f"got {run.measurement_noise}")
+                                                   f"got {_inputs.abbreviate(run.measurement_noise)}")
     if any(v > 0.0 for v in run.measurement_noise) and run.seed < 0:
         raise ConfigError("run.seed", "must be set (an integer >= 0) with run.measurement_noise, so that a noisy "
                                       f"run can be repeated; got {run.seed}")
@@ -430,14 +416,16 @@ def load_config(path=None, overrides: Mapping[str, Any] | None = None, scenario:
         cfg.scenario = scenario
     if path is not None:
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError("config", f"cannot read {path}: {exc.strerror or exc}") from None
+        text = _inputs.read_input_text(path, "config")
         try:
             nested = yaml_load(text)
+        except _inputs.DuplicateKeyError as exc:
+            raise ConfigError("config", f"{path}: {exc}") from None
         except yaml.YAMLError as exc:
             raise ConfigError("config", f"{path} is not valid YAML: {exc}") from None
+        if nested is None:  # an empty file (or comments only) is almost surely a mistake: refused
+            raise ConfigError("config", f"{path} is empty (no keys): give a configuration, or leave "
+                                          "--config out to run the defaults")
         cfg = RunConfig.from_dict(nested or {}, base=cfg)
         if scenario is None:
             cfg.scenario = path.stem

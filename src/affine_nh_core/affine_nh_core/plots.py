@@ -28,6 +28,17 @@ COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 FIGURE_FILES = ("fig2_e1.png", "fig3_e1_dot.png", "fig4_theta_hat_e_lambda.png", "fig5_tau.png")
 
 
+def save_figure(fig, path, dpi: int = 120) -> Path:
+    """fig.savefig(path) and close fig; a failed write (disk full) is WriteError and leaves no partial PNG."""
+    from .outputs import writing
+    try:
+        with writing(path):
+            fig.savefig(path, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return Path(path)
+
+
 def _runs(runs, labels=None) -> list:
     if isinstance(runs, Timeseries):
         runs = [runs]
@@ -82,8 +93,7 @@ def _error_figure(runs, field: str, symbol: str, path: Path, title: str, rate_un
     axn.grid(True, which="both", alpha=0.3)
     axn.legend(loc="upper right", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
     return path
 
 
@@ -118,8 +128,7 @@ def plot_theta_hat_e_lambda(runs, path, labels=None) -> Path:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
 
 
@@ -143,8 +152,7 @@ def plot_tau(runs, path, labels=None) -> Path:
         ax.legend(loc="upper right", fontsize=9)
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
 
 
@@ -187,8 +195,7 @@ def plot_robust_status(runs, path, labels=None) -> Path:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
 
 
@@ -263,6 +270,5 @@ def plot_trajectory(runs, path, labels: Sequence[str] | None = None, stream=None
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
     fig.tight_layout(rect=(0, 0.06, 1, 1))   # room for the caption
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)

@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from .errors import ConfigError
+from .inputs import abbreviate
 
 SCHEMA_PATH = Path(__file__).with_name("parameters.yaml")
 FIELDS = ("type", "unit", "description", "default", "range", "choices", "read_only", "reason")
@@ -89,7 +90,7 @@ class Entry:
             return
         key = key or self.name
         number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        shown = value if number else repr(value)
+        shown = value if number else abbreviate(value)
         if finite and number and not math.isfinite(value) and self.range is None:
             raise ConfigError(key, f"must be finite, got {shown}")
         if self.range is not None and number and not (self.range.contains(value) and

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .batch import run_batch
+from .outputs import write_text, writing
 
 DELAYS_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)
 BOUNDARY_LAYERS = (0.0, 0.1, 0.3, 1.0)
@@ -60,7 +61,7 @@ def robustness(config, vessel_config=None, out_dir=".", delays=DELAYS_S, boundar
     if vessel_config is not None:
         phi = vessel_config.controller.boundary_layer[0]
         rows += sweep(vessel_config, delays, (phi,), label="vessel defaults (config/vessel.yaml)", progress=progress)
-    with open(out / "robustness.csv", "w", newline="") as handle:
+    with writing(out / "robustness.csv") as path, open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=FIELDS)
         writer.writeheader()
         writer.writerows(rows)
@@ -69,7 +70,7 @@ def robustness(config, vessel_config=None, out_dir=".", delays=DELAYS_S, boundar
               "vessel": None if vessel_config is None else vessel_config.to_flat_dict(), "rows": rows}
     strict = dict(result, rows=[{key: (None if isinstance(v, float) and v != v else v) for key, v in r.items()}
                                 for r in rows])              # NaN (a stopped run) as null: strict JSON
-    (out / "robustness.json").write_text(json.dumps(strict, indent=1, allow_nan=False) + "\n")
+    write_text(out / "robustness.json", json.dumps(strict, indent=1, allow_nan=False) + "\n")
     plot_robustness(rows, out / "robustness.png", config)
     return result
 
@@ -101,9 +102,8 @@ def plot_robustness(rows: list, path, config) -> Path:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    from .plots import save_figure
+    return save_figure(fig, path, dpi=110)
 
 
 def main(argv=None) -> int:
@@ -115,6 +115,7 @@ def main(argv=None) -> int:
 
     from .config import load_config, parse_overrides
     from .errors import AffineNHError, ConfigError
+    from .inputs import check_input_file
     from .system_file import checkout_root
 
     parser = argparse.ArgumentParser(prog="study.sh", description="Studies over the batch. robustness: actuation "
@@ -134,8 +135,12 @@ def main(argv=None) -> int:
         overrides = parse_overrides(args.set)
         overrides.update({"run.duration": args.duration, "run.control_rate_hz": args.rate})
         default = str(root / "config" / "paper.yaml") if root else None
+        if args.config:
+            check_input_file(args.config, "--config")
         config = load_config(args.config or default, overrides)
         vessel_path = args.vessel or (str(root / "config" / "vessel.yaml") if root else "none")
+        if vessel_path != "none":
+            check_input_file(vessel_path, "--vessel")
         vessel = None if vessel_path == "none" else load_config(vessel_path, overrides)
     except ConfigError as exc:
         print(f"study.sh: {exc}", file=sys.stderr)

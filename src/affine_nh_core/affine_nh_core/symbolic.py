@@ -153,6 +153,10 @@ class _Context:
     def n(self) -> int:
         return len(self.q)
 
+    def show(self, expr: sp.Expr) -> str:
+        """expr for a message, in the file's own names (v, theta_dot), not the internal symbols (p3, qd2)."""
+        return str(_simp(expr).xreplace({s: sp.Symbol(name) for name, s in self.symbols.items()}))
+
     def is_zero(self, expr: sp.Expr) -> bool:
         """Zero symbolically, or (when simplify cannot tell) at 20 random points to 1e-10."""
         if expr == 0 or _simp(expr) == 0:
@@ -259,7 +263,7 @@ def _null_space(cx: _Context, JT: sp.Matrix, A: sp.Matrix) -> tuple:
         for i in range(m):
             for j in range(k):
                 if not cx.is_zero(JS[i, j]):
-                    rd.fail("z.S", f"J^T S is not zero (row {i}, column {j}: {_simp(JS[i, j])}): the columns of S "
+                    rd.fail("z.S", f"J^T S is not zero (row {i}, column {j}: {cx.show(JS[i, j])}): the columns of S "
                                    "do not lie in the null space of J^T")
         return S, None, [f"z{i + 1}" for i in range(k)]
     if choice == ["null_space"]:
@@ -298,7 +302,7 @@ def _particular(cx: _Context, JT: sp.Matrix, A: sp.Matrix, eta) -> sp.Matrix:
         res = JT * eta - A
         for i in range(JT.rows):
             if not cx.is_zero(res[i]):
-                rd.fail("eta", f"J^T eta - A is not zero (constraint {i}: {_simp(res[i])})")
+                rd.fail("eta", f"J^T eta - A is not zero (constraint {i}: {cx.show(res[i])})")
         return eta
     if eta is not None:
         return eta

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
 
-from .errors import InvalidInputError, SystemFileError, format_vector
+from .errors import ConfigError, InvalidInputError, SystemFileError, format_vector
 from .model import ConstrainedModel
 
 PREFIX = "file:"
@@ -211,10 +211,11 @@ _LOADED: dict = {}
 def load_system(system, use_cache: bool = True) -> SystemDefinition:
     """Load 'file:PATH' (or a path): from the in-process table, the cache, or by deriving it."""
     path = resolve_path(str(system))
+    from .inputs import read_input_bytes, reason
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise SystemFileError(path, "plant.system", f"cannot read the system file: {exc.strerror or exc}") from None
+        data = read_input_bytes(path, "plant.system")
+    except ConfigError as exc:
+        raise SystemFileError(path, "plant.system", f"cannot read the system file: {reason(exc)}") from None
     file_hash = _sha256(data)
     version = generator_version()
     key = (file_hash, version)

@@ -18,6 +18,7 @@ import numpy as np
 from affine_nh_core import schema
 from affine_nh_core._validate import as_scalar
 from affine_nh_core.errors import ConfigError, InvalidInputError
+from affine_nh_core.inputs import abbreviate
 
 __all__ = [
     "RiverFrame",
@@ -43,9 +44,9 @@ def _finite_vector(name: str, value: Sequence[float], length: Optional[int] = No
     try:
         array = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name}: not a numeric vector ({value!r})") from exc
+        raise InvalidInputError(f"{name}: not a numeric vector ({abbreviate(value)})") from exc
     if length is not None and array.shape[0] != length:
-        raise InvalidInputError(f"{name}: expected {length} values, got {array.shape[0]} ({value!r})")
+        raise InvalidInputError(f"{name}: expected {length} values, got {array.shape[0]} ({abbreviate(value)})")
     if not np.all(np.isfinite(array)):
         raise InvalidInputError(f"{name}: non-finite value in {array.tolist()}")
     return array
@@ -467,7 +468,7 @@ class VesselConfig:
             try:
                 kwargs[name] = str(value) if isinstance(default, str) else float(value)
             except (TypeError, ValueError) as exc:
-                raise ConfigError(f"{key}", f"expected a {type(default).__name__}, got {value!r}") from exc
+                raise ConfigError(f"{key}", f"expected a {type(default).__name__}, got {abbreviate(value)}") from exc
         return cls(**kwargs).validate()
 
 
@@ -476,13 +477,13 @@ def load_vessel_config(path: Optional[str] = None, overrides: Optional[dict] = N
     values: dict = {}
     if path is not None:
         import yaml
+        from .inputs import read_input_text, reason, yaml_load
         try:
-            with open(path, "r", encoding="utf-8") as handle:
-                document = yaml.safe_load(handle) or {}
-        except OSError as exc:
-            raise ConfigError(f"{path}", f"cannot read vehicle configuration ({exc})") from exc
+            document = yaml_load(read_input_text(path, "vehicle")) or {}
+        except ConfigError as exc:
+            raise ConfigError(f"{path}", f"cannot read vehicle configuration ({reason(exc)})") from None
         except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}", f"not valid YAML ({exc})") from exc
+            raise ConfigError(f"{path}", f"not valid YAML ({exc})") from None
         section = document.get("vehicle", {}) if isinstance(document, dict) else None
         if not isinstance(section, dict):
             raise ConfigError(f"{path}", f"`vehicle` must be a mapping")

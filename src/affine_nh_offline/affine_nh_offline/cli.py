@@ -20,6 +20,8 @@ from typing import Sequence
 
 from affine_nh_core.config import parse_overrides
 from affine_nh_core.errors import AffineNHError, ConfigError
+from affine_nh_core.inputs import check_input_file
+from affine_nh_core.outputs import WriteError, write_text
 from affine_nh_core.system_file import checkout_root
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -69,10 +71,8 @@ def resolve_config(args):
         if root is not None:
             config_path = root / "config" / "paper.yaml"
         scenario = "paper"
-    if config_path is not None and not Path(config_path).is_file():
-        what = "is a directory" if Path(config_path).is_dir() else \
-            "is not a regular file" if Path(config_path).exists() else "no such file"
-        raise ConfigError("--config", f"{what}: {config_path}")
+    if config_path is not None:
+        check_input_file(config_path, "--config")
     if args.rate is not None:
         if not (math.isfinite(args.rate) and args.rate > 0):
             raise ConfigError("run.control_rate_hz", f"must be > 0, got {args.rate}")
@@ -144,7 +144,7 @@ def write_outputs(ts, cfg, out_dir: Path, wall_time_s: float) -> dict:
         from affine_nh_core.plots import ROBUST_STATUS_FILE, plot_robust_status
         paths["robust_status"] = plot_robust_status(ts, out_dir / ROBUST_STATUS_FILE)
     summary = summarize(ts, cfg.scenario, wall_time_s, cfg.run.control_rate_hz, cfg.run.duration)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     paths["summary"] = out_dir / "summary.json"
     cfg.save(out_dir / "config.yaml")
     paths["config"] = out_dir / "config.yaml"
@@ -183,12 +183,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         partial = getattr(exc, "partial", None)
         print(f"simulate: run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         if partial is not None and len(partial) > 0:
-            path = partial.save_npz(out_dir / "timeseries_partial.npz")
-            cfg.save(out_dir / "config.yaml")
+            try:
+                path = partial.save_npz(out_dir / "timeseries_partial.npz")
+                cfg.save(out_dir / "config.yaml")
+            except WriteError as write_exc:
+                print(f"simulate: error: {write_exc}", file=sys.stderr)
+                return EXIT_RUN_FAILED
             print(f"simulate: the {len(partial)} rows before the failure are in {path}", file=sys.stderr)
         return EXIT_RUN_FAILED
     wall = time.perf_counter() - t0
-    paths, summary = write_outputs(ts, cfg, out_dir, wall)
+    try:
+        paths, summary = write_outputs(ts, cfg, out_dir, wall)
+    except WriteError as exc:  # disk full: the partial file is removed, the ones before it are complete
+        print(f"simulate: error: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     if args.bag:
         try:  # affine_nh_bag (mcap + mcap-ros2-support only; no ROS import)
             from affine_nh_bag.offline import write_timeseries_bag
@@ -204,6 +212,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BagError as exc:
             print(f"simulate: error: --bag: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        except OSError as exc:  # disk full while writing: the writer removed the incomplete bag
+            print(f"simulate: error: cannot write {out_dir / args.bag}: {exc.strerror or exc} (the incomplete bag "
+                  f"was removed)", file=sys.stderr)
+            return EXIT_RUN_FAILED
     log(f"[simulate] done in {wall:.2f} s: |e1| {summary['e1_norm_initial']:.4g} -> {summary['e1_norm_final']:.4g} "
         + (f"(at 10 s {summary['e1_norm_at_10s']:.4g})" if summary['e1_norm_at_10s'] is not None else "")
         + f", theta_hat_max {summary['theta_hat_max']:.4g}, "

@@ -1,0 +1,131 @@
+"""Input files of the offline CLIs (issue 10, trial 3): one check for every file a user names (a FIFO
+never hangs), one YAML loader (a key given twice is an error), an empty configuration is refused,
+and values quoted in messages are abbreviated. Real scripts, the user's environment (no
+ROS_DOMAIN_ID), stderr read, nothing left behind."""
+import os
+import subprocess
+import uuid
+from pathlib import Path
+
+import pytest
+
+from helpers import assert_no_orphans
+
+REPO = Path(__file__).resolve().parents[2]
+SLED_FILE = REPO / "config" / "systems" / "sled_on_conveyor.yaml"
+
+
+def _script(tmp_path, name, *args, timeout=60):
+    """scripts/NAME ARGS as a user runs it; (returncode, stderr); asserts no traceback and no leftovers."""
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    proc = subprocess.run(["bash", str(REPO / "scripts" / name), *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=tmp_path)
+    log = tmp_path / f"{name}.{marker}.log"
+    log.write_text(proc.stderr)
+    assert_no_orphans(marker, log)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc.returncode, proc.stderr
+
+
+@pytest.fixture
+def fifo(tmp_path):
+    path = tmp_path / "fifo.yaml"
+    os.mkfifo(path)
+    return path
+
+
+@pytest.mark.parametrize("name, args", [
+    ("study.sh", ("robustness", "--vessel", "{fifo}")),                   # trial 3 item 35: hung
+    ("study.sh", ("robustness", "--config", "{fifo}")),                   # item 37: hung
+    ("simulate.sh", ("--config", "{fifo}")),
+    ("simulate.sh", ("--set", "plant.system=file:{fifo}")),               # a system file
+    ("analyze.sh", ("{fifo}",)),                                          # a bag that is a FIFO
+    ("bag.sh", ("info", "{fifo}")),
+])
+def test_a_fifo_is_refused_at_once_not_read(tmp_path, fifo, name, args):
+    code, err = _script(tmp_path, name, *[a.format(fifo=fifo) for a in args], "--out" if name != "bag.sh" else "--json",
+                        *([str(tmp_path / "out")] if name != "bag.sh" else []), timeout=30)
+    assert code == 2, err
+    assert f"is not a regular file: {fifo}" in err, err
+    assert len(err.strip().splitlines()) == 1, err
+
+
+def test_study_a_directory_or_oversized_vessel_file_is_bad_input(tmp_path):
+    big = tmp_path / "big.yaml"
+    big.write_text("vehicle: {}\n" + "#" * (2 << 20) + "\n")
+    for path, text in ((tmp_path, f"--vessel: is a directory: {tmp_path}"), (big, "bytes, more than the")):
+        code, err = _script(tmp_path, "study.sh", "robustness", "--vessel", str(path), "--out", str(tmp_path / "o"))
+        assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_empty_config_is_refused(tmp_path):
+    """Trial 3 item 1: an empty --config ran the defaults without a word (chosen: refused, exit 2)."""
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("# nothing but a comment\n")
+    code, err = _script(tmp_path, "simulate.sh", "--config", str(empty), "--duration", "1", "--out", str(tmp_path / "o"))
+    assert code == 2, err
+    assert f"{empty} is empty (no keys)" in err and "leave --config out to run the defaults" in err, err
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_a_key_given_twice_names_the_key_and_both_lines(tmp_path):
+    """Trial 3 item 4: `controller: {ks: 2.0, ks: 3.0}` silently ran ks = 3."""
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("controller:\n  ks: 2.0\n  gamma: 8\n  ks: 3.0\n")
+    code, err = _script(tmp_path, "simulate.sh", "--config", str(dup), "--duration", "1", "--out", str(tmp_path / "o"))
+    assert code == 2, err
+    assert "controller.ks is given twice (lines 2 and 4)" in err and len(err.strip().splitlines()) == 1, err
+    flow = tmp_path / "flow.yaml"
+    flow.write_text("controller: {ks: 2.0, ks: 3.0}\n")
+    code, err = _script(tmp_path, "study.sh", "robustness", "--config", str(flow), "--out", str(tmp_path / "s"))
+    assert code == 2 and "controller.ks is given twice (lines 1 and 1)" in err, err
+
+
+def test_the_one_loader_rejects_duplicates_in_vessel_and_system_files(tmp_path):
+    from affine_nh_core.errors import ConfigError
+    from affine_nh_core.system_file import load_system
+    from affine_nh_core.vessel import load_vessel_config
+    vessel = tmp_path / "vessel.yaml"
+    vessel.write_text("vehicle:\n  mass: 2\n  mass: 3\n")
+    with pytest.raises(ConfigError, match=r"vehicle\.mass is given twice \(lines 2 and 3\)"):
+        load_vessel_config(str(vessel))
+    system = tmp_path / "sled.yaml"
+    system.write_text(SLED_FILE.read_text() + "name: again\n")
+    with pytest.raises(ConfigError, match=r"name is given twice"):
+        load_system(f"file:{system}", use_cache=False)
+
+
+def test_a_huge_wrong_length_value_is_abbreviated_in_the_message(tmp_path):
+    """Trial 3 item 5: 1e6 values of plant.q0 echoed 5 MB into the one stderr line."""
+    big = tmp_path / "q0.yaml"
+    big.write_text("plant:\n  q0: [" + ", ".join(["0.0"] * 20000) + "]\n")
+    code, err = _script(tmp_path, "simulate.sh", "--config", str(big), "--out", str(tmp_path / "o"))
+    assert code == 2, err
+    assert "plant.q0: must have 3 components for boat_on_river, got 20000" in err and "(20000 values)" in err, err
+    assert len(err) < 400, len(err)
+
+
+def test_system_file_residual_is_in_the_file_names(tmp_path):
+    """Trial 3 item 8: `J^T eta - A is not zero (constraint 0: -p3*sin(q2))`: internal symbols."""
+    from affine_nh_core.errors import SystemFileError
+    from affine_nh_core.system_file import load_system
+    text = SLED_FILE.read_text()
+    assert "eta: [v, 0, 0]" in text
+    path = tmp_path / "sled_eta.yaml"
+    path.write_text(text.replace("eta: [v, 0, 0]", "eta: [0, 0, 0]"))
+    with pytest.raises(SystemFileError, match=r"J\^T eta - A is not zero \(constraint 0: -v\*sin\(theta\)\)"):
+        load_system(f"file:{path}", use_cache=False)
+
+
+def test_analyze_labels_must_match_the_bags(tmp_path):
+    """Trial 3 item 39: three labels for two bags: the extra label was dropped without a word."""
+    code, err = _script(tmp_path, "simulate.sh", "--duration", "1", "--out", str(tmp_path / "run"), "--quiet", "--bag")
+    assert code == 0, err
+    bag = str(tmp_path / "run" / "bag")
+    for labels, text in (("a,b,c", "--labels: 3 labels for 2 bags"), ("a", "--labels: 1 labels for 2 bags")):
+        code, err = _script(tmp_path, "analyze.sh", bag, bag, "--labels", labels, "--out", str(tmp_path / "an"))
+        assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "an").exists()
