@@ -26,6 +26,8 @@ set -uo pipefail
 usage() { sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; }
 die() { echo "hosts.sh: $*" >&2; exit 2; }
 fail() { echo "hosts.sh: $*" >&2; exit 1; }
+# need_value MESSAGE "$@": an option's value is there and is not the next option
+need_value() { local msg="$1"; shift; [ $# -ge 2 ] && [ "${2#--}" = "$2" ] || die "$msg${2:+, got '$2'}"; }
 
 PREFIX="${AFFINE_NH_HOSTS_PREFIX:-anh-}"
 SUBNET="10.203.14"
@@ -33,11 +35,11 @@ OWNER=""
 ARGS=()
 while [ $# -gt 0 ]; do
     case "$1" in
-        --prefix) [ $# -ge 2 ] || die "--prefix needs a value"; PREFIX="$2"; shift 2 ;;
+        --prefix) need_value "--prefix needs a value" "$@"; PREFIX="$2"; shift 2 ;;
         --prefix=*) PREFIX="${1#*=}"; shift ;;
-        --subnet) [ $# -ge 2 ] || die "--subnet needs A.B.C"; SUBNET="$2"; shift 2 ;;
+        --subnet) need_value "--subnet needs A.B.C" "$@"; SUBNET="$2"; shift 2 ;;
         --subnet=*) SUBNET="${1#*=}"; shift ;;
-        --owner) [ $# -ge 2 ] || die "--owner needs a process id"; OWNER="$2"; shift 2 ;;
+        --owner) need_value "--owner needs a process id" "$@"; OWNER="$2"; shift 2 ;;
         --owner=*) OWNER="${1#*=}"; shift ;;
         -h|--help) usage; exit 0 ;;
         --) shift; ARGS+=("$@"); break ;;

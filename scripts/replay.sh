@@ -21,14 +21,17 @@ EXE="$(python -c 'from ament_index_python.packages import get_package_prefix as 
 [ -x "$EXE" ] || { echo "[replay] replay_node is not built: run scripts/setup.sh" >&2; exit 1; }
 
 BAG="$1"; shift
+# value MESSAGE "$@": an option's value, refused when missing or the next option ("--config --set ...")
+value() { local msg="$1"; shift; [ $# -ge 2 ] && [ "${2#--}" = "$2" ] \
+    || { echo "[replay] $msg${2:+, got '$2'}" >&2; usage >&2; exit 2; }; }
 CONTROLLER=0; CONTROLLER_ARGS=(); PARAMS=(); TOPICS=()
 while [ $# -gt 0 ]; do
     case "$1" in
         --controller) CONTROLLER=1 ;;
-        --config) CONTROLLER_ARGS+=(--config "${2:?--config needs a file}"); shift ;;
-        --set) CONTROLLER_ARGS+=(--set "${2:?--set needs KEY=VALUE}"); shift ;;
-        --timeout) CONTROLLER_ARGS+=(--timeout "${2:?}"); shift ;;
-        --rate) PARAMS+=(-p "rate:=${2:?--rate needs a factor}"); shift ;;
+        --config) value "--config needs a file" "$@"; CONTROLLER_ARGS+=(--config "$2"); shift ;;
+        --set) value "--set needs KEY=VALUE" "$@"; CONTROLLER_ARGS+=(--set "$2"); shift ;;
+        --timeout) value "--timeout needs seconds" "$@"; CONTROLLER_ARGS+=(--timeout "$2"); shift ;;
+        --rate) value "--rate needs a factor" "$@"; PARAMS+=(-p "rate:=$2"); shift ;;
         --loop) PARAMS+=(-p loop:=true) ;;
         --clock) PARAMS+=(-p clock:=true) ;;
         --topics) shift; while [ $# -gt 0 ] && [ "${1#--}" = "$1" ]; do TOPICS+=("$1"); shift; done; continue ;;

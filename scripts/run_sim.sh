@@ -57,6 +57,8 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_sim.sh: $*" >&2; echo "try: scripts/run_sim.sh --help" >&2; exit 2; }
 say() { echo "[run_sim] $*"; }
+# need_value MESSAGE "$@": an option's value is there and is not the next option ("--duration --out D")
+need_value() { local msg="$1"; shift; [ $# -ge 2 ] && [ "${2#--}" = "$2" ] || die_usage "$msg${2:+, got '$2'}"; }
 
 # ---- arguments --------------------------------------------------------------------------------
 MODE=lockstep
@@ -72,24 +74,24 @@ SCHEDULING=auto
 PROCESSES=
 while [ $# -gt 0 ]; do
     case "$1" in
-        --mode) [ $# -ge 2 ] || die_usage "--mode needs a value"; MODE="$2"; MODE_SET=1; shift 2 ;;
+        --mode) need_value "--mode needs a value" "$@"; MODE="$2"; MODE_SET=1; shift 2 ;;
         --mode=*) MODE="${1#*=}"; MODE_SET=1; shift ;;
-        --plant) [ $# -ge 2 ] || die_usage "--plant needs sim or mavlink"; PLANT="$2"; shift 2 ;;
+        --plant) need_value "--plant needs sim or mavlink" "$@"; PLANT="$2"; shift 2 ;;
         --plant=*) PLANT="${1#*=}"; shift ;;
-        --mavlink-url) [ $# -ge 2 ] || die_usage "--mavlink-url needs a URL"; MAVLINK_URL="$2"; shift 2 ;;
+        --mavlink-url) need_value "--mavlink-url needs a URL" "$@"; MAVLINK_URL="$2"; shift 2 ;;
         --mavlink-url=*) MAVLINK_URL="${1#*=}"; shift ;;
-        --duration) [ $# -ge 2 ] || die_usage "--duration needs a value"; DURATION="$2"; shift 2 ;;
+        --duration) need_value "--duration needs a value" "$@"; DURATION="$2"; shift 2 ;;
         --duration=*) DURATION="${1#*=}"; shift ;;
-        --config) [ $# -ge 2 ] || die_usage "--config needs a file"; CONFIG="$2"; shift 2 ;;
+        --config) need_value "--config needs a file" "$@"; CONFIG="$2"; shift 2 ;;
         --config=*) CONFIG="${1#*=}"; shift ;;
-        --out) [ $# -ge 2 ] || die_usage "--out needs a directory"; OUT="$2"; shift 2 ;;
+        --out) need_value "--out needs a directory" "$@"; OUT="$2"; shift 2 ;;
         --out=*) OUT="${1#*=}"; shift ;;
-        --set) [ $# -ge 2 ] || die_usage "--set needs KEY=VALUE"; SETS+=("$2"); shift 2 ;;
+        --set) need_value "--set needs KEY=VALUE" "$@"; SETS+=("$2"); shift 2 ;;
         --set=*) SETS+=("${1#*=}"); shift ;;
         --no-record) RECORD=0; shift ;;
-        --scheduling) [ $# -ge 2 ] || die_usage "--scheduling needs auto or off"; SCHEDULING="$2"; shift 2 ;;
+        --scheduling) need_value "--scheduling needs auto or off" "$@"; SCHEDULING="$2"; shift 2 ;;
         --scheduling=*) SCHEDULING="${1#*=}"; shift ;;
-        --processes) [ $# -ge 2 ] || die_usage "--processes needs three or one"; PROCESSES="$2"; shift 2 ;;
+        --processes) need_value "--processes needs three or one" "$@"; PROCESSES="$2"; shift 2 ;;
         --processes=*) PROCESSES="${1#*=}"; shift ;;
         -h|--help) usage; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
@@ -120,22 +122,45 @@ if [ "$PLANT" = mavlink ] && [ -z "$CONFIG" ] \
     [ -n "$VESSEL_RUN" ] && CONFIG="$REPO/config/$VESSEL_RUN"
 fi
 if [ -n "$CONFIG" ]; then
-    [ -f "$CONFIG" ] || die_usage "--config: no such file '$CONFIG'"
-    CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
+    # absolute (the nodes run elsewhere); whether it is a readable file: the shared check below
+    [ -d "$(dirname "$CONFIG")" ] && CONFIG="$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")"
 fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do
     [[ "$kv" =~ ^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*=.+$ ]] \
         || die_usage "--set expects KEY=VALUE (a configuration key such as controller.ks, or a node parameter such as state_timeout), got '$kv'"
 done
+case "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" in   # rcl reads any other value as localhost only, in the node logs
+    ""|OFF|LOCALHOST|SUBNET|SYSTEM_DEFAULT) ;;
+    *) echo "run_sim.sh: ROS_AUTOMATIC_DISCOVERY_RANGE='$ROS_AUTOMATIC_DISCOVERY_RANGE' is not OFF, LOCALHOST, SUBNET or SYSTEM_DEFAULT (rcl would silently discover on localhost only): set one of them, or unset it (LOCALHOST)" >&2; exit 2 ;;
+esac
+if [ -n "${RMW_IMPLEMENTATION:-}" ]; then  # a missing RMW fails rclpy's import: say so, not "setup.sh failed"
+    RMWS="$(source "$REPO/scripts/env.sh" >/dev/null 2>&1; IFS=:; for d in ${AMENT_PREFIX_PATH:-}; do
+        ls "$d/share/ament_index/resource_index/rmw_typesupport" 2>/dev/null; done | grep -vx rmw_implementation | sort -u | tr '\n' ' ')"
+    if [ -n "$RMWS" ] && ! [[ " $RMWS" == *" $RMW_IMPLEMENTATION "* ]]; then
+        echo "run_sim.sh: RMW_IMPLEMENTATION=$RMW_IMPLEMENTATION is not installed (installed: ${RMWS% }): unset it" >&2; exit 2
+    fi
+fi
 [ -n "$OUT" ] || OUT="$REPO/runs/$(date -u +%Y%m%dT%H%M%SZ)-$MODE$([ "$PLANT" = mavlink ] && echo -mavlink)"
+# shellcheck disable=SC1091
+source "$REPO/scripts/ros_domain.sh"
+# One run per output directory, refused before it is touched: an flock on a file named after the absolute
+# path, through a descriptor the nodes inherit (held until the last of them exits, like the domain's).
+OUT_LOCK="$AFFINE_NH_DOMAIN_DIR/out-$(realpath -m -- "$OUT" | sha1sum | cut -c1-16).lock"
+mkdir -p "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null && chmod 1777 "$AFFINE_NH_DOMAIN_DIR" 2>/dev/null
+if { exec {OUT_FD}>>"$OUT_LOCK"; } 2>/dev/null; then
+    if ! flock -n "$OUT_FD"; then
+        sleep 0.2   # the holder writes its pid right after taking the lock
+        echo "run_sim.sh: --out $OUT is being written by another run ($(head -c 300 "$OUT_LOCK" | head -n 1)); wait for it to end, or choose another --out" >&2
+        exit 2
+    fi
+    printf 'pid %s: run_sim.sh --out %s\n' "$$" "$(realpath -m -- "$OUT")" >"$OUT_LOCK" 2>/dev/null
+fi
 if [ "$RECORD" = 1 ] && [ -e "$OUT/bag" ]; then
     echo "run_sim.sh: --out $OUT: $OUT/bag already exists; a recording never overwrites a bag (use another --out, or --no-record)" >&2; exit 2
 fi
 [ -e "$OUT" ] && [ ! -d "$OUT" ] && { echo "run_sim.sh: --out $OUT: exists and is not a directory" >&2; exit 2; }
 
 # One run per ROS domain: hold ROS_DOMAIN_ID (the caller's, or a free one in 1-49) until the last node exits.
-# shellcheck disable=SC1091
-source "$REPO/scripts/ros_domain.sh"
 affine_nh_pick_domain run_sim.sh "run_sim.sh --out $OUT" || exit 2
 
 mkdir -p "$OUT/logs" 2>/dev/null || { echo "run_sim.sh: --out $OUT: cannot create the directory $OUT/logs (a missing permission or a read-only file system?)" >&2; exit 2; }
@@ -186,6 +211,12 @@ for kv in sets:
                  "or undotted names such as state_timeout)")
 if duration:
     overrides["run.duration"] = duration
+try:
+    if config:  # the shared check of an input file (a FIFO or directory is refused, never read)
+        from affine_nh_core.inputs import check_input_file
+        check_input_file(config, "--config")
+except ConfigError as exc:
+    sys.exit(f"run_sim.sh: {exc}")
 try:
     cfg = load_config(config or (None if scenario else default_config), overrides, scenario=scenario)
     check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory

@@ -129,3 +129,24 @@ def test_analyze_labels_must_match_the_bags(tmp_path):
         code, err = _script(tmp_path, "analyze.sh", bag, bag, "--labels", labels, "--out", str(tmp_path / "an"))
         assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "an").exists()
+
+
+def test_metadata_of_another_run_is_refused_and_repair_rewrites_it(tmp_path):
+    """Trial 3 item 30: a metadata.yaml of another run beside a .mcap: info and analyze showed its counts."""
+    import shutil
+    for duration, name in (("1", "a"), ("2", "b")):
+        code, err = _script(tmp_path, "simulate.sh", "--duration", duration, "--out", str(tmp_path / name),
+                            "--quiet", "--bag")
+        assert code == 0, err
+    bag = tmp_path / "a" / "bag"
+    shutil.copy(tmp_path / "b" / "bag" / "metadata.yaml", bag / "metadata.yaml")
+    text = (f"{bag}/metadata.yaml: does not describe bag_0.mcap (8000 messages listed, the .mcap holds 4000; "
+            f"another run's?); `scripts/bag.sh repair {bag}` rewrites it")
+    for args in (("bag.sh", "info", str(bag)), ("analyze.sh", str(bag), "--out", str(tmp_path / "an"))):
+        code, err = _script(tmp_path, *args)
+        assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "an").exists()
+    code, err = _script(tmp_path, "bag.sh", "repair", str(bag))
+    assert code == 0, err
+    code, err = _script(tmp_path, "bag.sh", "info", str(bag), "--json")
+    assert code == 0, err

@@ -355,6 +355,31 @@ def _has_footer(path: Path) -> bool:
         return f.read(8) == MCAP_MAGIC
 
 
+def _metadata_mismatch(meta: dict, stats, topics: dict) -> str | None:
+    """How metadata.yaml's counts or time range differ from the .mcap's statistics (None: they agree)."""
+    if stats is None:
+        return None
+    try:
+        total = int(meta.get('message_count', stats.message_count))
+        listed = {t['topic_metadata']['name']: int(t['message_count'])
+                  for t in meta.get('topics_with_message_count') or []}
+        start = int((meta.get('starting_time') or {}).get('nanoseconds_since_epoch', stats.message_start_time))
+        duration = int((meta.get('duration') or {}).get('nanoseconds', stats.message_end_time - stats.message_start_time))
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None   # what does not read is left to the fields' own checks
+    if total != stats.message_count:
+        return f'{total} messages listed, the .mcap holds {stats.message_count}'
+    for name, count in listed.items():
+        actual = topics[name].message_count if name in topics else 0
+        if count != actual:
+            return f'{name}: {count} messages listed, the .mcap holds {actual}'
+    if stats.message_count and (abs(start - stats.message_start_time) > 1e9
+                                or abs(duration - (stats.message_end_time - stats.message_start_time)) > 1e9):
+        return (f'time range listed {start * 1e-9:.3f} s + {duration * 1e-9:.3f} s, the .mcap\'s '
+                f'{stats.message_start_time * 1e-9:.3f} s + {(stats.message_end_time - stats.message_start_time) * 1e-9:.3f} s')
+    return None
+
+
 class BagReader:
     """Reads a bag directory (or a bare .mcap file) of ours or any rosbag2 mcap bag."""
 
@@ -416,6 +441,11 @@ class BagReader:
                 message_count=stats.channel_message_counts.get(channel.id, 0) if stats else 0,
                 schema_encoding=schema.encoding if schema else '')
         self._decoders: dict[int, Any] = {}
+        problem = _metadata_mismatch(self.metadata, stats, self.topics) if self.metadata is not None else None
+        if problem:
+            raise BagError(f'{self.path / METADATA_FILE}: does not describe {self.mcap_path.name} ({problem}; another '
+                           f'run\'s?); `scripts/bag.sh repair {self.path}` rewrites it from the .mcap (keeping this one '
+                           'as metadata.yaml.damaged)')
 
     @property
     def custom_data(self) -> dict[str, str]:
