@@ -314,10 +314,6 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
                                       plot_robust_status, plot_trajectory)
 
     out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
-        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     all_rows = []
     for bag in bags:
         rows = read_rows(bag)
@@ -333,6 +329,10 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
                    'run of the law' if restarts else '')
                 + (f'; {rows.repaired}' if rows.repaired else '') + '; summary.json says "complete": false')
         all_rows.append(rows)
+    try:   # once every bag has read: a refused bag leaves no empty directory behind
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
+        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     first_info = all_rows[0].run_info
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
         config_path = out_dir / 'config_from_bag.yaml'
