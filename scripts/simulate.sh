@@ -3,7 +3,7 @@
 #   scripts/simulate.sh [--config FILE] [--scenario NAME] [--duration S] [--rate HZ] [--out DIR]
 #                       [--set KEY=VALUE ...] [--bag [DIR]]
 # Writes timeseries.npz, fig2..fig5 PNGs, trajectory.png, summary.json, config.yaml into DIR
-# (default runs/sim-<UTC timestamp>/); --bag also writes the run as an MCAP bag (default DIR/bag, see docs/bags.md). Exit 0 ok, 1 run stopped (partial data kept), 2 bad input.
+# (default runs/sim-<UTC timestamp>/); --bag also writes the run as an MCAP bag (default DIR/bag, see docs/bags.md). Exit 0 ok, 1 run stopped (partial data kept) or an output could not be written (disk full: named, the partial file removed), 2 bad input.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
