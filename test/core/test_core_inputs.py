@@ -128,7 +128,13 @@ def test_analyze_labels_must_match_the_bags(tmp_path):
     for labels, text in (("a,b,c", "--labels: 3 labels for 2 bags"), ("a", "--labels: 1 labels for 2 bags")):
         code, err = _script(tmp_path, "analyze.sh", bag, bag, "--labels", labels, "--out", str(tmp_path / "an"))
         assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "an").exists()
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    for args, text in ((("--config", str(fifo)), f"analyze.sh: error: --config: is not a regular file: {fifo}"),
+                       (("--scenario", "moon"), "analyze.sh: error: --scenario: unknown scenario 'moon'")):
+        code, err = _script(tmp_path, "analyze.sh", bag, *args, "--out", str(tmp_path / "an"), timeout=30)
+        assert code == 2 and err.startswith(text) and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "an").exists()       # refused before any directory is made
 
 
 def test_metadata_of_another_run_is_refused_and_repair_rewrites_it(tmp_path):

@@ -120,6 +120,13 @@ def cmd_analyze(args) -> int:
     bags = [args.bag] + ([args.bag_b] if args.bag_b else [])
     out = Path(args.out) if args.out else Path(args.bag).resolve().parent / f'{Path(args.bag).resolve().name}_analysis'
     labels = args.labels.split(',') if args.labels else None
+    if args.config:  # the shared check of an input file, before any bag is read or directory made
+        from affine_nh_core.inputs import check_input_file
+        check_input_file(args.config, '--config')
+    if args.scenario:
+        from affine_nh_core.config import SCENARIOS
+        if args.scenario not in SCENARIOS:
+            raise BagError(f'--scenario: unknown scenario {args.scenario!r} (known: {", ".join(SCENARIOS)})')
     if labels is not None and len(labels) != len(bags):
         raise BagError(f'--labels: {len(labels)} labels for {len(bags)} bag{"s" if len(bags) > 1 else ""} '
                        f'({args.labels!r}); give one label per bag')
@@ -152,6 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     pa.add_argument('--config', help='run configuration YAML (for the model drawn in the trajectory plot)')
     pa.add_argument('--labels', help='comma-separated legend labels for the runs')
     args = p.parse_args(argv)
+    from affine_nh_core.errors import ConfigError
     from affine_nh_core.outputs import WriteError
     try:
         return {'info': cmd_info, 'repair': cmd_repair, 'analyze': cmd_analyze}[args.command](args)
@@ -159,6 +167,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
         return 1
     except BagError as exc:
+        print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
+        return 2
+    except ConfigError as exc:   # bad --scenario/--config: the key and the problem, no class name
         print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
         return 2
     except (ValueError, OSError) as exc:  # ConfigError (bad --scenario/--config) is a ValueError
