@@ -41,14 +41,17 @@
 # them through configure, then activate, and prints one line per node ("[run_sim] controller_node:
 # configure -> inactive, activate -> active"); a refused or failed transition fails the run (exit 1).
 # During the run: scripts/lifecycle.sh --domain <the ROS_DOMAIN_ID printed below> controller_node
-# deactivate|activate|get (docs/interfaces.md, "Lifecycle").
+# deactivate|activate|get (docs/interfaces.md, "Lifecycle"); a node shut down (finalized) ends its process and the
+# run (exit 1, "was shut down through its lifecycle (finalized) during the run"); rows that stop before
+# the duration, or a controller deactivated mid-run, make the data incomplete (exit 1, docs/bags.md).
 # Sets itself up on first use (scripts/setup.sh). Nodes start with `ros2 run` when the ros2
 # command exists, otherwise with the same executable resolved the way ros2 run does (ament index
 # prefix + lib/<package>/). One run per ROS domain: it holds ROS_DOMAIN_ID if set, else a free one in
 # 1-49 (flock under /tmp/affine_nh_domains), and refuses a domain another run holds (exit 2); a node of
 # another run or a stray node on the suite's topics stops the run (exit 1; docs/interfaces.md). Every
 # node it started is stopped on exit, Ctrl-C or SIGTERM, and gets SIGTERM if the script itself is killed
-# (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it.
+# (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it. A node that
+# does not stop on SIGINT gets SIGTERM, then SIGKILL, 5 s apart ("nodes still running after SIGINT: NAME (pid N)").
 # Exit status: 0 run complete, 1 a node failed or the recorded data is incomplete, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
 # Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
@@ -181,14 +184,16 @@ fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
 # parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,
 # undotted node parameters against affine_nh_ros.parameters.NODE_PARAMETERS, mavlink.* and vehicle.*
-# against parameters.yaml's sections (the vehicle bridge's; it checks their values at start-up).
+# against parameters.yaml's sections (the vehicle bridge's); the values of all of them against the schema's
+# type, range and choices (the nodes check the same at start-up).
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
+# (its one output line, the run's duration, goes to a file: python stays a direct child, so Ctrl-C ends the script)
 RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
-    || { rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
+    >"$LOG_DIR/.run_duration" || { rm -f "$LOG_DIR/.run_duration"; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
-from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key
+from affine_nh_ros.parameters import NODE_PARAMETER_SECTIONS, check_parameter_key, check_parameter_value
 from affine_nh_core.config import SECTIONS, ConfigError, load_config
 from affine_nh_core.resources import check_run_size
 config, duration, default_config, nodes, sets = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
@@ -196,7 +201,7 @@ overrides, scenario = {}, None
 for kv in sets:
     key, value = kv.split("=", 1)
     head = key.split(".", 1)[0]
-    problem = check_parameter_key(key, nodes.split(","))
+    problem = check_parameter_key(key, nodes.split(",")) or check_parameter_value(key, value)
     if problem:
         sys.exit(f"run_sim.sh: --set {kv}: {problem}")
     if key == "scenario":
@@ -222,7 +227,9 @@ try:
     check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
+print(cfg.run.duration)   # the recorder writes it into the bag (analysis: does the data cover the run?)
 PYEOF
+RUN_DURATION="$(tail -n 1 "$LOG_DIR/.run_duration")"; rm -f "$LOG_DIR/.run_duration"
 if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
     python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
 try: BridgeSettings(url=sys.argv[1]).validate()
@@ -299,7 +306,7 @@ stop_nodes() {  # the nodes, then the vehicle emulator (it must still get the br
     for i in "${NODE_PIDS[@]+"${NODE_PIDS[@]}"}"; do wait "$i" 2>/dev/null; done
 }
 stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown), then SIGTERM, then SIGKILL
-    local sig pid i alive
+    local sig pid i alive running
     for sig in INT TERM KILL; do
         alive=0
         for pid in "$@"; do
@@ -307,13 +314,13 @@ stop_groups() {  # stop_groups PID...: SIGINT each group (clean rclpy shutdown),
         done
         [ "$alive" = 1 ] || break
         for i in $(seq 1 50); do   # up to 5 s per signal
-            alive=0
-            for pid in "$@"; do group_alive "$pid" && alive=1; done
+            alive=0; running=""   # the nodes found running at the last look: named when escalating
+            for pid in "$@"; do group_alive "$pid" && { alive=1; running+="${running:+, }$(label_of "$pid") (pid $pid)"; }; done
             [ "$alive" = 1 ] || break
             sleep 0.1
         done
         [ "$alive" = 1 ] || break
-        [ "$sig" = KILL ] || say "nodes still running after SIG$sig; escalating"
+        [ "$sig" = KILL ] || say "nodes still running after SIG$sig: $running; escalating"
     done
 }
 
@@ -411,11 +418,20 @@ report_exit() {  # report_exit LABEL PID RC: which node ended, with what status,
         who="$(grep -oE '^[a-z_]+: (ended the run|failed:|cannot start:)' "$LOG_DIR/suite.log" 2>/dev/null | tail -n 1 | cut -d: -f1)"
         who="${who:-a node}"; where=", suite process"
     fi
+    if grep -qE "\[([^]]*\.)?$who\]: shut down through its lifecycle \(finalized\)" "$LOG_DIR/$1.log" 2>/dev/null; then
+        # a managed node ends its process once finalized (scripts/lifecycle.sh NODE shutdown): that is the cause
+        echo "run_sim.sh: $who was shut down through its lifecycle (finalized) during the run; it can never act" \
+             "again, so its process ended (pid ${2:-?}$where, $(status_text "$3")); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    else
     echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3"); last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    fi
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }
 report_recorder_exit() {  # report_recorder_exit RC: the recorder ended before the run did (the bag is cut short)
-    echo "run_sim.sh: recorder_node (pid $RECORDER_PID) exited with $(status_text "$1") before the run ended: the bag" \
+    local cause   # a file-system error of the writer, named in the first line (the log's tail quotes it too)
+    cause="$(grep -m1 -oE 'No space left on device|Disk quota exceeded|Read-only file system|Input/output error' \
+             "$LOG_DIR/recorder_node.log" 2>/dev/null)"
+    echo "run_sim.sh: recorder_node (pid $RECORDER_PID) exited with $(status_text "$1")${cause:+ (writing the bag: $cause)} before the run ended: the bag" \
          "$OUT/bag holds only what was written until then; the run was stopped. Recover the complete chunks:" \
          "scripts/bag.sh repair $OUT/bag   (log: $LOG_DIR/recorder_node.log)" >&"$ERR"
     tail -n 5 "$LOG_DIR/recorder_node.log" | sed 's/^/  | /' >&"$ERR"
@@ -465,7 +481,7 @@ say "mode $MODE, processes $PROCESSES, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag_nodes recorder_node || exit 1
     place_on_host recorder_node || exit 1
-    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true -p "run_duration:=$RUN_DURATION" >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
     for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break
@@ -664,7 +680,7 @@ if [ "$RECORD" = 1 ]; then
     if ! python -c 'import json, sys; sys.exit(json.load(open(sys.argv[1])).get("complete", True) is False)' "$OUT/summary.json"; then
         echo "run_sim.sh: the recorded data is incomplete ($(grep -o 'incomplete: .*; summary' "$LOG_DIR/analyze.log" \
              | sed 's/^incomplete: //; s/; summary$//' | head -n 1)): figures and $OUT/summary.json (\"complete\": false)" \
-             "are from what was recorded; see $LOG_DIR/recorder_node.log and scripts/bag.sh info $OUT/bag" >&"$ERR"
+             "are from what was recorded; see $LOG_DIR/$(grep -oE '(controller_node|vehicle_bridge) was inactive' "$LOG_DIR/analyze.log" | head -n 1 | grep -oE '^[a-z_]+' || echo recorder_node).log and scripts/bag.sh info $OUT/bag" >&"$ERR"
         exit 1
     fi
     say "bag:     $OUT/bag   (scripts/bag.sh info $OUT/bag)"

@@ -352,7 +352,7 @@ def replay_controller_main(argv: list[str]) -> int:
                    help='controller parameter override, e.g. --set controller.ks=2 (repeatable)')
     p.add_argument('--timeout', type=float, default=10.0, help='s to wait for each control_input')
     a = p.parse_args(argv)
-    from affine_nh_ros.parameters import check_parameter_key  # the node parameters' one list
+    from affine_nh_ros.parameters import check_parameter_key, check_parameter_value  # the node parameters' one list
     controller_args = []
     if a.config:
         from affine_nh_core.errors import ConfigError
@@ -366,7 +366,7 @@ def replay_controller_main(argv: list[str]) -> int:
     for item in a.set:
         key, _, value = item.partition('=')
         problem = (f'expected KEY=VALUE, got {item!r}' if not key or not value
-                   else check_parameter_key(key, ['controller_node']))
+                   else check_parameter_key(key, ['controller_node']) or check_parameter_value(key, value))
         if problem:
             print(f'replay.sh --controller: error: --set {item}: {problem}', file=sys.stderr)
             return 2

@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from lifecycle_msgs.msg import Transition
@@ -97,7 +98,8 @@ class LifecycleClient:
                     break
                 if time.monotonic() >= deadline:
                     raise
-        after = self.state()
+        # a node of ours ends its process once finalized: a successful shutdown is not asked about again
+        after = "finalized" if success and label == "shutdown" else self.state()
         if not success:
             raise LifecycleError(f"node {self.target}: transition '{label}' from '{before}' failed, now in state "
                                  f"'{after}' (see the node's log; allowed now: {', '.join(self.allowed()) or 'none'})")
@@ -143,20 +145,41 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+_ENDING = []     # non-empty once the process is ending: a later SIGINT/SIGTERM is ignored
+
+
 def _interrupt(signum, frame) -> None:
+    """The first SIGINT/SIGTERM ends the process (exit 130); later ones do nothing, so that a second signal
+    (Ctrl-C to run_sim.sh's group, then run_sim.sh's own SIGTERM) cannot interrupt the teardown. (The
+    handler stays installed: a signal already pending for a handler replaced by SIG_IGN raises OSError.)"""
+    if _ENDING:
+        return
+    _ENDING.append(signum)
     raise KeyboardInterrupt
+
+
+def _quiet_fastdds() -> None:
+    """Fast DDS's own log off for this client (config/fastdds_lifecycle_client.xml says why), unless the user
+    chose a profiles file of their own (scripts/env.sh's default, fastdds_profiles.xml, is replaced)."""
+    root = Path(os.environ.get("AFFINE_NH_ROOT") or Path(__file__).resolve().parents[3])
+    quiet = root / "config" / "fastdds_lifecycle_client.xml"
+    chosen = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "")
+    if quiet.is_file() and (not chosen or Path(chosen).resolve() == (root / "config" / "fastdds_profiles.xml").resolve()):
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(quiet)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    _quiet_fastdds()
     # SIGINT and SIGTERM end the process at once (rclpy's own handlers would only shut the context down,
     # and a background job of a script starts with SIGINT ignored)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    rclpy.init(args=["--ros-args", "--disable-rosout-logs"], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"lifecycle_client_{os.getpid()}", start_parameter_services=False)
     prog = os.environ.get("AFFINE_NH_PROG", "lifecycle")
+    node = None
     try:
+        rclpy.init(args=["--ros-args", "--disable-rosout-logs"], signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node(f"lifecycle_client_{os.getpid()}", start_parameter_services=False)
         drive(node, [full_name(n, args.namespace) for n in args.nodes.split(",")], args.commands, args.timeout,
               out=lambda line: print(args.prefix + line, flush=True))
         return 0
@@ -166,9 +189,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     finally:
-        node.destroy_node()
+        _teardown(node)
+
+
+def _teardown(node: Node | None) -> None:
+    """Destroy the node and shut rclpy down; a signal arriving now is ignored (the work is done or given up)."""
+    _ENDING.append(0)
+    try:
+        if node is not None:
+            node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+    except KeyboardInterrupt:
+        pass
 
 
 if __name__ == "__main__":
