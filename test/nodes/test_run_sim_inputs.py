@@ -60,3 +60,21 @@ def test_a_second_run_on_the_same_out_is_refused_at_once(tmp_path, monkeypatch):
     assert "run complete" in first.stdout and (first.out / "summary.json").is_file()
     assert set(logs_before) <= {p.name for p in (first.out / "logs").iterdir()}
     first.assert_nothing_left()
+
+
+@pytest.mark.parametrize("script, args, text", [
+    ("replay.sh", ("BAG", "--controller", "--config", "--set", "controller.ks=2"), "[replay] --config needs a file, got '--set'"),
+    ("replay.sh", ("BAG", "--rate", "--loop"), "[replay] --rate needs a factor, got '--loop'"),
+    ("hosts.sh", ("--prefix", "--owner", "1", "up", "a"), "hosts.sh: --prefix needs a value, got '--owner'"),
+])
+def test_other_scripts_refuse_an_option_as_a_value(tmp_path, script, args, text):
+    """The same check in every script that parses options by hand (trial 3 item 17)."""
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    proc = subprocess.run([str(RUN_SIM.parent / script), *[str(tmp_path) if a == "BAG" else a for a in args]],
+                          capture_output=True, text=True, timeout=60, env=env, stdin=subprocess.DEVNULL)
+    (tmp_path / "err").write_text(proc.stderr)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith(text), proc.stderr
+    assert_no_orphans(marker, tmp_path / "err")
