@@ -73,8 +73,6 @@ def read_rows(path) -> BagRows:
         raise BagError(f'{reader.path}: the run was stopped for mixed data ({reader.custom_data[MIXED_KEY]}); '
                        'its messages may include another node\'s, so it is not analysed: run again on a free '
                        'domain (docs/bags.md, "Mixed data")')
-    if reader.count_mismatch:   # metadata.yaml is not of this file: the rows would be a part, reported as the whole
-        raise BagError(reader.count_mismatch)
     require_intact(reader, path)    # a damaged chunk: what bag.sh info says (repair advice), not a ZstdError
     topics = {kind: pick_topic(reader, type_name) for kind, type_name in
               (('state', STATE), ('reference', REFERENCE), ('controller_status', STATUS),
@@ -407,14 +405,11 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
     from affine_nh_core.config import SCENARIOS, build_model, load_config
+    from affine_nh_core.outputs import write_text
     from affine_nh_core.plots import (ROBUST_STATUS_FILE, has_robust_status, plot_paper_figures,
                                       plot_robust_status, plot_trajectory)
 
     out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
-        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     all_rows = []
     for bag in bags:
         rows = read_rows(bag)
@@ -425,10 +420,14 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
         if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early:
             log(f'[analyze] warning: {bag} is incomplete: {incomplete_text(rows)}; summary.json says "complete": false')
         all_rows.append(rows)
+    try:   # once every bag has read: a refused bag leaves no empty directory behind
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
+        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     first_info = all_rows[0].run_info
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
         config_path = out_dir / 'config_from_bag.yaml'
-        config_path.write_text(first_info['config'])
+        write_text(config_path, first_info['config'])
     recorded = first_info.get('scenario')
     if scenario is None and recorded and recorded not in SCENARIOS and config_path:
         # the run's configuration file named the scenario (its file name, e.g. vessel): the file is the config
@@ -466,7 +465,7 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
         summary = summary_of(rows, scenario or rows.run_info.get('scenario') or cfg.scenario,
                              cfg.run.control_rate_hz)
         name = 'summary.json' if i == 0 else f'summary_{i + 1}.json'
-        (out_dir / name).write_text(json.dumps(summary, indent=2) + '\n')
+        write_text(out_dir / name, json.dumps(summary, indent=2) + '\n')
         paths[name.removesuffix('.json')] = out_dir / name
         summaries.append(summary)
     return {'paths': paths, 'summaries': summaries, 'rows': all_rows}
