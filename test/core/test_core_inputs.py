@@ -147,7 +147,7 @@ def test_metadata_of_another_run_is_refused_and_repair_rewrites_it(tmp_path):
     bag = tmp_path / "a" / "bag"
     shutil.copy(tmp_path / "b" / "bag" / "metadata.yaml", bag / "metadata.yaml")
     text = (f"{bag}/metadata.yaml: does not describe bag_0.mcap (8000 messages listed, the .mcap holds 4000; "
-            f"another run's?); `scripts/bag.sh repair {bag}` rewrites it")
+            f"another run's, or the file was replaced while it was being recorded?); `scripts/bag.sh repair {bag}` rewrites it")
     for args in (("bag.sh", "info", str(bag)), ("analyze.sh", str(bag), "--out", str(tmp_path / "an"))):
         code, err = _script(tmp_path, *args)
         assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err

@@ -13,6 +13,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import stat
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,10 +141,12 @@ def writer_pid(mcap: Path) -> int | None:
     """The pid of the live process that writes this .mcap (holds the writer's lock), 0 when its pid is
     unknown, None when no process writes it."""
     try:
-        fd = os.open(mcap, os.O_RDONLY)
+        fd = os.open(mcap, os.O_RDONLY | os.O_NONBLOCK)   # (non-blocking: a FIFO given as a bag never hangs)
     except OSError:
         return None
     try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
         return _flock_holder(fd)
