@@ -113,8 +113,8 @@ def test_metadata_counts_that_disagree_with_the_mcap_are_never_analysed(offline_
     (bag / 'bag_0.mcap.damaged').write_bytes(data)        # where the whole recording went
     analysis = _run(ANALYZE, bag, '--out', tmp_path / 'analysis', timeout=300)
     assert analysis.returncode == 2 and 'Traceback' not in analysis.stderr, analysis.stderr
-    assert f'{bag}/metadata.yaml: counts 12000 messages, but bag_0.mcap holds ' in analysis.stderr, analysis.stderr
+    assert f'{bag}/metadata.yaml: does not describe bag_0.mcap (12000 messages listed, the .mcap holds ' in analysis.stderr, analysis.stderr
     assert 'bag_0.mcap.damaged' in analysis.stderr, analysis.stderr
     assert not (tmp_path / 'analysis' / 'summary.json').exists()
     info = bag_sh('info', bag)
-    assert info.returncode == 2 and 'counts 12000 messages, but bag_0.mcap holds' in info.stderr, info.stderr
+    assert info.returncode == 2 and 'does not describe bag_0.mcap (12000 messages listed' in info.stderr, info.stderr

@@ -13,6 +13,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import stat
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,10 +141,12 @@ def writer_pid(mcap: Path) -> int | None:
     """The pid of the live process that writes this .mcap (holds the writer's lock), 0 when its pid is
     unknown, None when no process writes it."""
     try:
-        fd = os.open(mcap, os.O_RDONLY)
+        fd = os.open(mcap, os.O_RDONLY | os.O_NONBLOCK)   # (non-blocking: a FIFO given as a bag never hangs)
     except OSError:
         return None
     try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
         return _flock_holder(fd)
@@ -319,6 +322,17 @@ class BagWriter:
                 pass
 
 
+    def discard(self) -> None:
+        """Close without finalising and remove the bag directory (an offline bag that cannot be finished)."""
+        import shutil
+        try:
+            self._file.close()
+        except OSError:
+            pass
+        shutil.rmtree(self.path, ignore_errors=True)
+        self.closed = True
+
+
 def build_metadata(mcap_name: str, topics: list[TopicInfo], start_ns: int, duration_ns: int,
                    custom_data: dict[str, str] | None = None) -> dict:
     total = sum(t.message_count for t in topics)
@@ -362,6 +376,16 @@ def mark_mixed(bag_dir: str | os.PathLike, reason: str) -> None:
 
 
 # -------------------------------------------------------------------------------------- reading
+
+def _check_regular_file(path: Path) -> None:
+    """BagError unless path is a readable regular file (the shared check: a FIFO is never opened)."""
+    from affine_nh_core.errors import ConfigError
+    from affine_nh_core.inputs import check_input_file, reason
+    try:
+        check_input_file(path, 'bag', max_bytes=None)
+    except ConfigError as exc:
+        raise BagError(f'bag {reason(exc)}') from None
+
 
 def _check_magic(path: Path) -> None:
     try:
@@ -419,6 +443,31 @@ def _has_footer(path: Path) -> bool:
         return f.read(8) == MCAP_MAGIC
 
 
+def _metadata_mismatch(meta: dict, stats, topics: dict) -> str | None:
+    """How metadata.yaml's counts or time range differ from the .mcap's statistics (None: they agree)."""
+    if stats is None:
+        return None
+    try:
+        total = int(meta.get('message_count', stats.message_count))
+        listed = {t['topic_metadata']['name']: int(t['message_count'])
+                  for t in meta.get('topics_with_message_count') or []}
+        start = int((meta.get('starting_time') or {}).get('nanoseconds_since_epoch', stats.message_start_time))
+        duration = int((meta.get('duration') or {}).get('nanoseconds', stats.message_end_time - stats.message_start_time))
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None   # what does not read is left to the fields' own checks
+    if total != stats.message_count:
+        return f'{total} messages listed, the .mcap holds {stats.message_count}'
+    for name, count in listed.items():
+        actual = topics[name].message_count if name in topics else 0
+        if count != actual:
+            return f'{name}: {count} messages listed, the .mcap holds {actual}'
+    if stats.message_count and (abs(start - stats.message_start_time) > 1e9
+                                or abs(duration - (stats.message_end_time - stats.message_start_time)) > 1e9):
+        return (f'time range listed {start * 1e-9:.3f} s + {duration * 1e-9:.3f} s, the .mcap\'s '
+                f'{stats.message_start_time * 1e-9:.3f} s + {(stats.message_end_time - stats.message_start_time) * 1e-9:.3f} s')
+    return None
+
+
 def _repair_advice(mcap_path: Path, bag) -> str:
     """What repair can do for a truncated file: recover its complete chunks, or nothing when it was cut before
     the first one (bag.sh info once advised repair there, and repair then recovered nothing)."""
@@ -469,6 +518,7 @@ class BagReader:
                                f'out (or give its path to read it alone)')
         else:
             self.mcap_path = self.path
+        _check_regular_file(self.mcap_path)
         _check_magic(self.mcap_path)
         if not _has_footer(self.mcap_path):
             raise BagError(f'{self.mcap_path}: truncated: no MCAP footer (the writer was killed or the '
@@ -499,35 +549,13 @@ class BagReader:
                 message_count=stats.channel_message_counts.get(channel.id, 0) if stats else 0,
                 schema_encoding=schema.encoding if schema else '')
         self._decoders: dict[int, Any] = {}
-        self.count_mismatch = self._count_mismatch()
-
-    def _count_mismatch(self) -> str:
-        """'' when metadata.yaml's message counts are what the .mcap holds, else what differs (a file
-        replaced under a recorder: metadata.yaml then describes another recording)."""
-        if self.metadata is None:
-            return ''
-        said = {}
-        for entry in self.metadata.get('topics_with_message_count') or []:
-            try:
-                said[entry['topic_metadata']['name']] = int(entry['message_count'])
-            except (KeyError, TypeError, ValueError):
-                continue
-        held = {name: t.message_count for name, t in self.topics.items()}
-        total = sum(held.values())
-        try:
-            said_total = int(self.metadata.get('message_count', total))
-        except (TypeError, ValueError):
-            said_total = total
-        diff = [f'{name}: {said.get(name, 0)} vs {held.get(name, 0)}' for name in sorted(set(said) | set(held))
-                if said.get(name, 0) != held.get(name, 0)]
-        if said_total == total and not diff:
-            return ''
-        kept = sorted(p.name for p in self.path.glob('*.damaged')) if self.path.is_dir() else []
-        return (f'{self.path / METADATA_FILE}: counts {said_total} messages, but {self.mcap_path.name} holds {total}'
-                f' ({"; ".join(diff[:4])}{"; ..." if len(diff) > 4 else ""}): metadata.yaml describes another'
-                ' recording than this file (was the file replaced while it was being recorded?)'
-                + (f'; the recording it describes may be in {", ".join(kept)} (`scripts/bag.sh info '
-                   f'{self.path / kept[0]}`)' if kept else ''))
+        problem = _metadata_mismatch(self.metadata, stats, self.topics) if self.metadata is not None else None
+        if problem:
+            kept = sorted(p.name for p in self.path.glob('*.damaged')) if self.path.is_dir() else []
+            raise BagError(f'{self.path / METADATA_FILE}: does not describe {self.mcap_path.name} ({problem}; another '
+                           f'run\'s, or the file was replaced while it was being recorded?); `scripts/bag.sh repair '
+                           f'{self.path}` rewrites it from the .mcap (keeping this one as metadata.yaml.damaged)'
+                           + (f'; the recording it describes may be in {", ".join(kept)}' if kept else ''))
 
     @property
     def custom_data(self) -> dict[str, str]:
