@@ -18,6 +18,11 @@ class GraphGuard:
     other node (a stray node, `ros2 topic pub`/`echo`) or a second one under a run node's name (a second
     run's node) is foreign: the data would mix, so `on_foreign(message)` is called once. Checked every
     PERIOD s of wall time; the endpoint lists are read only when a count changed (at start-up).
+
+    An endpoint listed without a node name counts as the node it was seen under before (by its GID): a
+    participant dropped for a missed lease (a process stopped past it: SIGSTOP, a starved recorder) is
+    re-discovered with its endpoints but, in the graph cache, without its node names (which may never come
+    again). An unnamed endpoint never seen named counts as foreign after UNNAMED_CHECKS checks.
     """
     PERIOD = 0.5
     #: checks an endpoint may stay without a node name (discovery in progress) before it counts as foreign
@@ -31,6 +36,7 @@ class GraphGuard:
         self.topics = [node.resolve_topic_name(t) for t in SUITE_TOPICS]
         self.counts: dict[tuple[str, str], int] = {}
         self.unnamed_checks = 0
+        self.names_by_gid: dict[bytes, tuple[str, str]] = {}   # endpoint GID -> (namespace, node name) once seen
         self.tripped = False
         self.timer = node.create_timer(self.PERIOD, self.check)
 
@@ -83,14 +89,14 @@ class GraphGuard:
         found = []
         waiting = False
         for info in endpoints:
-            name = info.node_name
-            if not name or name == self._UNKNOWN:   # discovered before its participant's node list
+            name, namespace = self.named(info)
+            if not name:   # discovered before its participant's node list
                 waiting = True
                 if self.unnamed_checks >= self.UNNAMED_CHECKS:
                     found.append(f"an endpoint without a ROS node name (still unnamed after "
                                  f"{self.UNNAMED_CHECKS * self.PERIOD:g} s)")
                 continue
-            fqn = info.node_namespace.rstrip("/") + "/" + name
+            fqn = namespace.rstrip("/") + "/" + name
             seen[name] += 1
             if name not in self.run_nodes:
                 found.append(f"node {fqn} is not part of this run")
@@ -99,3 +105,11 @@ class GraphGuard:
                              "than about 20 s ago: DDS keeps a dead process's endpoints until its lease ends; "
                              f"find a live one with: pgrep -af {name})")
         return found, waiting
+
+    def named(self, info) -> tuple[str, str]:
+        """(node name, namespace) of an endpoint: as listed, else as its GID was listed before ("" if never)."""
+        gid = bytes(info.endpoint_gid)
+        if info.node_name and info.node_name != self._UNKNOWN:
+            self.names_by_gid[gid] = (info.node_name, info.node_namespace)
+            return info.node_name, info.node_namespace
+        return self.names_by_gid.get(gid, ("", ""))
