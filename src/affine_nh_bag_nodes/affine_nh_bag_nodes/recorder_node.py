@@ -4,7 +4,8 @@ Raw (serialized) subscriptions: the DDS callback only puts (topic, bytes, receiv
 time) on a queue; a writer thread puts them into MCAP chunks (zstd) and writes each finished chunk
 straight to the file. Topics are found by name list and/or regex, re-scanning the graph every
 ``discovery_period`` s, and subscribed with QoS matching their publishers, whose offered QoS is
-recorded. Lost messages (queue overflow, DDS message-lost events) are counted, published on
+recorded. Lost messages (queue overflow, DDS message-lost events, gaps in a publisher's sequence
+numbers) are counted, published on
 ``status_topic`` as affine_nh_msgs/RecorderStatus and written to metadata.yaml custom_data.
 SIGINT or SIGTERM finalise the bag (summary, index, metadata.yaml) and exit 0.
 
@@ -99,7 +100,12 @@ class RecorderNode(Node):
         self.types: list[str] = []
         self.received: list[int] = []
         self.written: list[int] = []
-        self.lost: list[int] = []
+        # lost per topic = dropped by the full queue + max(DDS message-lost events, publication sequence gaps)
+        self._queue_lost: list[int] = []
+        self._event_lost: list[int] = []
+        self._sequence_lost: list[int] = []
+        self._last_sequence: list[int] = []   # the publisher's sequence number of the last message (0: none)
+        self._matched: list[int] = []      # matched publishers (on_matched)
         self._has_header: list[bool] = []
         self._channel: list[int] = []
         self._subs = {}
@@ -150,14 +156,16 @@ class RecorderNode(Node):
         self.types.append(type_name)
         self.received.append(0)
         self.written.append(0)
-        self.lost.append(0)
+        for counts in (self._queue_lost, self._event_lost, self._sequence_lost, self._last_sequence,
+                       self._matched):
+            counts.append(0)
         self._has_header.append(definitions.starts_with_stamp(type_name))
         self._channel.append(-1)
         self._registered.append(False)
         if offers:
             self._register(index, offers)
-        q, limit, received, lost, registered = (self._queue, self.queue_size, self.received, self.lost,
-                                                self._registered)
+        q, limit, received, queue_lost, registered = (self._queue, self.queue_size, self.received, self._queue_lost,
+                                                      self._registered)
 
         cell = []  # the subscription, once created
         timing = self.timing
@@ -178,15 +186,17 @@ class RecorderNode(Node):
                         return
                     data, info = taken
                 received[index] += 1
+                self._follow_sequence(index, info.get('publication_sequence_number', 0))
                 if q.qsize() >= limit:
-                    lost[index] += 1
+                    queue_lost[index] += 1
                 else:
                     q.put((index, data, info['received_timestamp'] or time.time_ns(), info['source_timestamp']))
 
         def on_lost(event, index=index):
-            lost[index] += event.total_count_change
+            self._event_lost[index] += event.total_count_change
 
-        def on_matched(event, name=name):
+        def on_matched(event, name=name, index=index):
+            self._matched[index] = event.current_count
             self.get_logger().info(f'matched {name}: {event.current_count} publisher(s)')
 
         try:
@@ -205,6 +215,23 @@ class RecorderNode(Node):
         self.get_logger().info(
             f'subscribed to {name} [{type_name}] ({qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()}, {len(offers) if offers else "no"} publisher(s) yet)')
+
+    @property
+    def lost(self) -> list[int]:
+        """Messages lost per topic. A publisher dropped from discovery and found again (a process stopped past
+        its DDS lease) sends on with no message-lost event: only the gap in its sequence numbers shows it."""
+        return [q + max(e, s) for q, e, s in zip(self._queue_lost, self._event_lost, self._sequence_lost)]
+
+    def _follow_sequence(self, index: int, sequence: int) -> None:
+        """Count the messages a topic's one publisher sent between two received (its sequence numbers: one
+        per message written). With several publishers their numbers interleave: not counted then."""
+        last = self._last_sequence[index]
+        if self._matched[index] > 1 or not sequence:
+            self._last_sequence[index] = 0
+            return
+        if last and sequence > last + 1:
+            self._sequence_lost[index] += sequence - last - 1
+        self._last_sequence[index] = sequence
 
     def _register(self, index: int, offers) -> None:
         """Queue the channel registration (it reaches the writer before any message of the topic)."""
