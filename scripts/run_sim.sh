@@ -591,6 +591,15 @@ show_progress() {  # the plant's new progress lines
         shown=$n
     fi
 }
+STALL_REPORT=10   # s without a new line from the plant (or suite): said every STALL_REPORT s while it lasts
+progress_at=$SECONDS stall_said=0
+report_stall() {  # a stopped, hung or starved plant writes nothing: say so while it lasts (issue 10 trial 3, item 67)
+    if [ "$shown" != "${progress_shown:-}" ]; then progress_shown=$shown progress_at=$SECONDS stall_said=0; return; fi
+    local still=$((SECONDS - progress_at))
+    [ "$still" -ge $((stall_said + STALL_REPORT)) ] || return 0
+    stall_said=$((still - still % STALL_REPORT))
+    say "no progress for $stall_said s (no new line in $LOG_DIR/$PLANT_LABEL.log; last: $(grep -oE 't = [0-9.]+ s' "$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null | tail -n 1 || true)): is $PLANT_LABEL (pid $PLANT_PID) stopped, hung or starved?"
+}
 RESULT=""
 while [ -z "$RESULT" ]; do
     sleep 1 &
@@ -599,6 +608,7 @@ while [ -z "$RESULT" ]; do
     rc=$?
     if [ "${DONE_PID:-}" = "$TICKER" ]; then
         show_progress
+        report_stall
         # a node that ended while bash ran a foreground command was reaped then, and `wait -n` never returns it
         DONE_PID=""; for pid in "${NODE_PIDS[@]}" ${RECORDER_PID:+"$RECORDER_PID"}; do
             group_alive "$pid" || { DONE_PID="$pid"; break; }; done

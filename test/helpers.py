@@ -296,3 +296,19 @@ def assert_no_orphans(marker: str, log: Path) -> None:
         except ProcessLookupError:
             pass
     assert not left, f"processes left behind: {left}\n{log.read_text(errors='replace')}"
+
+
+def short_lease_profile(directory: Path, lease_s: int = 2) -> Path:
+    """A Fast DDS profiles file: the project's (config/fastdds_profiles.xml) plus a participant lease of
+    lease_s s (announced every lease_s / 4 s), so a test need not stop a process for the default 20 s to
+    have the others drop it. Point FASTDDS_DEFAULT_PROFILES_FILE (which takes precedence) at it."""
+    project = (Path(__file__).resolve().parents[1] / "config" / "fastdds_profiles.xml").read_text()
+    announce_ns = lease_s * 250_000_000
+    participant = (
+        '  <participant profile_name="affine_nh_short_lease" is_default_profile="true"><rtps><builtin>'
+        f'<discovery_config><leaseDuration><sec>{lease_s}</sec></leaseDuration><leaseAnnouncement>'
+        f'<sec>{announce_ns // 1_000_000_000}</sec><nanosec>{announce_ns % 1_000_000_000}</nanosec>'
+        '</leaseAnnouncement></discovery_config></builtin></rtps></participant>\n')
+    path = Path(directory) / "fastdds_short_lease.xml"
+    path.write_text(project.replace("</profiles>", participant + "</profiles>"))
+    return path

@@ -1,7 +1,7 @@
 """recorder_node counts what a publisher sent while DDS discovery had dropped the recorder (issue 10 trial 3,
 item 67): a process stopped past its lease is dropped by the publisher, which then writes to no reader and
 raises no message-lost event; "0 lost" was reported. The publisher's sequence numbers show the gap.
-The recorder gets a 2 s lease (a Fast DDS profile), so it need not be stopped for the default 20 s.
+The recorder gets a 2 s lease (test/helpers.py short_lease_profile), so it need not be stopped for the default 20 s.
 """
 from __future__ import annotations
 
@@ -11,23 +11,15 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import short_lease_profile
 from bag_helpers import bag_sh, metadata, published_count, start_recorder
 
 pytestmark = pytest.mark.ros
 PHASED = Path(__file__).with_name("phased_publisher.py")
-SHORT_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>
-  <participant profile_name="short_lease" is_default_profile="true"><rtps><builtin><discovery_config>
-    <leaseDuration><sec>2</sec></leaseDuration>
-    <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
-  </discovery_config></builtin></rtps></participant>
-</profiles></dds>
-"""
 
 
 def test_messages_sent_while_the_recorder_was_dropped_are_counted_lost(ros_process, tmp_path, monkeypatch):
-    profile = tmp_path / "short_lease.xml"
-    profile.write_text(SHORT_LEASE)
+    profile = short_lease_profile(tmp_path)
     monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", str(profile))   # the recorder's only
     bag = tmp_path / "dropped"
     rec = start_recorder(ros_process, bag)

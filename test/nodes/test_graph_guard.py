@@ -5,7 +5,7 @@ A process stopped (SIGSTOP, or starved by realtime load) longer than its DDS lea
 and re-discovered when it resumes: its endpoints come back, but in the graph cache without their node name
 (_NODE_NAME_UNKNOWN_, for good: its node list is not sent again). The guard called that "an endpoint without
 a ROS node name" 5 s later and failed a healthy run (issue 10: a stalled recorder's lock-step run). The
-stopped process here has a 2 s lease (a Fast DDS profile) so the test need not stop it for 20 s.
+stopped process here has a 2 s lease (test/helpers.py short_lease_profile) so the test need not stop it for 20 s.
 """
 from __future__ import annotations
 
@@ -16,19 +16,11 @@ from pathlib import Path
 from typing import Callable
 
 import pytest
-from helpers import RosProcess
+from helpers import RosProcess, short_lease_profile
 
 pytestmark = pytest.mark.ros
 PROBE = Path(__file__).with_name("graph_guard_probe.py")
 RUN_NODES = "plant_node,controller_node,trajectory_node,recorder"
-SHORT_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>
-  <participant profile_name="short_lease" is_default_profile="true"><rtps><builtin><discovery_config>
-    <leaseDuration><sec>2</sec></leaseDuration>
-    <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
-  </discovery_config></builtin></rtps></participant>
-</profiles></dds>
-"""
 
 
 def _checks(guard: RosProcess) -> list[str]:
@@ -50,9 +42,8 @@ def _wait_checks(guard: RosProcess, predicate: Callable[[str], bool], timeout: f
 
 
 def test_a_run_node_stopped_past_its_lease_is_not_foreign_but_a_second_one_is(tmp_path, ros_domain):
-    profile = tmp_path / "short_lease.xml"
-    profile.write_text(SHORT_LEASE)
-    lease = {"FASTDDS_DEFAULT_PROFILES_FILE": str(profile), "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+    profile = short_lease_profile(tmp_path)
+    lease = {"FASTDDS_DEFAULT_PROFILES_FILE": str(profile)}
     guard = RosProcess.python(PROBE, "guard", RUN_NODES, domain_id=ros_domain, log_path=tmp_path / "guard.log")
     recorder = second = None
     try:
