@@ -10,6 +10,7 @@ about setting it), the message read from stderr, the exit code, and no process l
 from __future__ import annotations
 
 import json
+import re
 import os
 import signal
 import subprocess
@@ -227,7 +228,10 @@ def test_a_stalled_recorder_that_lost_messages_fails_the_run(tmp_path, monkeypat
     run.wait_for("plant: t = 10.000 s")
     run.kill_node("recorder_node", signal.SIGCONT)
     assert run.wait(240) == 1, run.stdout + run.stderr
-    assert "run_sim.sh: the recorded data is incomplete (no rows for t = " in run.stderr, run.stderr
+    # a hole, or (when the stop outlived the DDS lease and the publishers had not found the recorder again
+    # before the end) rows that end early: both are the data's incompleteness, named
+    assert re.search(r"run_sim\.sh: the recorded data is incomplete \((no rows for t = |data ends at t = )",
+                     run.stderr), run.stderr
     assert json.loads((run.out / "summary.json").read_text())["complete"] is False
     run.assert_nothing_left()
 
