@@ -15,7 +15,7 @@ MS = 1_000_000
 RUN_S = 6
 
 
-def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = True) -> None:
+def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = True, lost: dict | None = None) -> None:
     """A 6 s realtime bag; `silent` maps 'state' / 'reference' / 'controller' / 'all' to a span (s) with no
     message of it. A controller without its input publishes what controller_node does: tau = 0 and a stale
     status (a reference never received: 'no reference received yet' at 10 Hz and no control_input)."""
@@ -73,7 +73,7 @@ def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = Tru
             status.status = ControllerStatus.STATUS_STALE_STATE if not has_state else ControllerStatus.STATUS_STALE_REFERENCE
             status.detail = 'input is old'
         write('/affine_nh/controller_status', 'affine_nh_msgs/msg/ControllerStatus', status, stamp)
-    writer.close({'affine_nh.run_duration_s': str(RUN_S)})
+    writer.close({'affine_nh.run_duration_s': str(RUN_S), **({'affine_nh.lost': json.dumps(lost)} if lost else {})})
 
 
 def _analyse(tmp_path, silent):
@@ -87,6 +87,17 @@ def _analyse(tmp_path, silent):
 def test_a_complete_realtime_bag_stays_complete(tmp_path):
     rows, summary, _ = _analyse(tmp_path, {})
     assert not rows.gaps and 'complete' not in summary, rows.gaps
+
+
+def test_messages_the_recorder_lost_make_the_run_incomplete_without_any_gap(tmp_path):
+    """A realtime recorder under load lost a few messages here and there (no span over the gap rule's 0.5 s):
+    the run said "run complete" on rows with holes. The recorder's own count is a missing row, however few."""
+    from affine_nh_bag.analysis import incomplete_text, read_rows, summary_of
+    _write(tmp_path / 'bag', {}, lost={'/affine_nh/state': 3, '/affine_nh/reference': 0})
+    rows = read_rows(tmp_path / 'bag')
+    summary = summary_of(rows, 'paper', 1000.0)
+    assert not rows.gaps and summary['complete'] is False and summary['recorder_lost'] == {'/affine_nh/state': 3}
+    assert incomplete_text(rows) == 'the recorder lost 3 messages', incomplete_text(rows)
 
 
 def test_a_run_without_any_reference_is_incomplete_naming_trajectory_node(tmp_path):

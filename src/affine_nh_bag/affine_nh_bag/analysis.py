@@ -45,6 +45,7 @@ class BagRows:
     restarts_s: list[float] = field(default_factory=list)   # t of rows where the controller began again
     ends_early: dict | None = None    # the rows end before the run's requested duration (_ends_early)
     inactive: list[dict] = field(default_factory=list)   # spans the controller was deactivated (_inactive_spans)
+    lost: dict = field(default_factory=dict)   # topic -> messages the recorder lost (metadata.yaml's affine_nh.lost)
 
 
 def _ns(stamp) -> int:
@@ -260,7 +261,8 @@ def read_rows(path) -> BagRows:
         else:
             g.update(_culprit(g, topics, plant))
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
-                   reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive)
+                   reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive,
+                   {t['name']: t['lost'] for t in reader.info()['topics'] if t['lost']})
 
 
 def _input_gaps(rows: list, first_ns: int, topics: dict, states: dict, references: dict, control_ns: list[int],
@@ -438,7 +440,8 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
     if rate is not None and duration is None:   # with gaps, rows / rate would leave the missing spans out
         duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
     summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
-    if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early:   # (a complete bag keeps the offline keys)
+    # (a complete bag keeps the offline keys); a message the recorder lost is a missing row, however few
+    if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early or rows.lost:
         summary['complete'] = False
         summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds'],
                             **({'topics': g['topics']} if len(g.get('topics', ())) > 1 else {}),
@@ -447,6 +450,7 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
         summary['repaired'] = rows.repaired or None
         summary['controller_restarts_s'] = rows.restarts_s
         summary['data_ends_s'] = rows.ends_early['data_ends_s'] if rows.ends_early else None
+        summary['recorder_lost'] = rows.lost or None
         for node, key in (('controller_node', 'controller_inactive_s'), ('vehicle_bridge', 'bridge_inactive_s')):
             summary[key] = [[span['start_s'], span['end_s']] for span in rows.inactive if span['node'] == node]
     return summary
@@ -470,8 +474,12 @@ def incomplete_text(rows: BagRows) -> str:
                          f'{g["node"]} published none (see its log)')
     spans = [f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps
              if not g.get('cause') and not g.get('node')]
-    if spans or not parts:
-        parts.append(f'no rows for {", ".join(spans)}' if spans else 'no gap in the rows')
+    if spans:
+        parts.append(f'no rows for {", ".join(spans)}')
+    if rows.lost:
+        parts.append(f'the recorder lost {sum(rows.lost.values())} messages')
+    if not parts:
+        parts.append('no gap in the rows')
     if rows.restarts_s:
         parts.append(f'the controller began again (re-activated or ~/reset) at {", ".join(t(v) for v in rows.restarts_s)}, '
                      'so the rows are not one run of the law')
