@@ -122,11 +122,13 @@ def test_one_process_reproduces_the_three_process_lockstep_run(tmp_path, monkeyp
 # ---- failures of a composed node ----------------------------------------------------------------
 def test_a_composed_node_that_refuses_a_parameter_is_named_exit_2(tmp_path, monkeypatch):
     _default_environment(monkeypatch)
-    run = Run(tmp_path, "--processes", "one", "--no-record", "--set", "timer_phase=2")
+    # (a value out of the schema's range is refused before any node starts; a CPU list only the node reads)
+    run = Run(tmp_path, "--processes", "one", "--no-record", "--set", "cpu_affinity=abc")
     assert run.wait(120) == 2, run.stdout + run.stderr
     assert re.search(r"run_sim\.sh: controller_node \(pid \d+, suite process\) exited with status 2", run.stderr), \
         run.stderr
-    assert "controller_node: cannot start: parameter timer_phase" in run.stderr, run.stderr
+    assert "controller_node: cannot start: parameter cpu_affinity: expected CPU numbers like '0,1', got 'abc'" \
+        in run.stderr, run.stderr
     run.assert_nothing_left()
 
 
