@@ -146,6 +146,22 @@ def _start(argv, log: Path, started: list):
     return started[-1]
 
 
+def _stop_unlisted_children() -> None:
+    """SIGKILL to the session of any child still running that `started` does not hold: a signal that came
+    inside subprocess.Popen, after the fork, lost its Popen object (a publisher was left behind)."""
+    me = str(os.getpid())
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if fields[1] == me:   # (ppid)
+            try:
+                os.killpg(int(stat.parent.name), signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
 def _stop(proc, sig: int = signal.SIGINT) -> None:
     """`sig` to the process's group, SIGKILL after 30 s."""
     if proc.poll() is None:
@@ -193,6 +209,7 @@ def measure(kind: str, n: int, work: Path) -> dict:
     finally:
         for proc in started:
             _stop(proc)
+        _stop_unlisted_children()
     reader = BagReader(bag)
     custom = reader.custom_data
     count = reader.topics[TOPIC].message_count
