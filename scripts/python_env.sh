@@ -15,7 +15,13 @@ affine_nh_find_python() {
     fi
     if [ -z "$PY" ] || ! "$PY" -c "import $modules" >/dev/null 2>&1; then
         echo "[$label] environment missing: running scripts/setup.sh" >&2
-        bash "$repo/scripts/setup.sh" >&2 || { echo "[$label] scripts/setup.sh failed" >&2; return 1; }
+        if ! bash "$repo/scripts/setup.sh" >&2; then
+            # the Python part may be there without the workspace (a clone path colcon cannot build in)
+            if [ -x "$repo/.venv/bin/python" ] && "$repo/.venv/bin/python" -c "import $modules" >/dev/null 2>&1; then
+                PY="$repo/.venv/bin/python"; echo "[$label] continuing without the ROS workspace (not needed here)" >&2; return 0
+            fi
+            echo "[$label] scripts/setup.sh failed" >&2; return 1
+        fi
         # shellcheck disable=SC1091
         source "$repo/scripts/env.sh" >/dev/null 2>&1
         PY="$(command -v python)"

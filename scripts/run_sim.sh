@@ -180,7 +180,7 @@ env_ok() {
 }
 if ! env_ok; then
     say "environment not built yet: running scripts/setup.sh"
-    bash "$REPO/scripts/setup.sh" || { echo "run_sim.sh: scripts/setup.sh failed" >&2; exit 1; }
+    bash "$REPO/scripts/setup.sh" || { rc=$?; echo "run_sim.sh: scripts/setup.sh failed" >&2; [ "$rc" = 2 ] && exit 2; exit 1; }
     env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; exit 1; }
 fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt

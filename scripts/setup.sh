@@ -213,6 +213,13 @@ if [ "$FORCE" = "0" ] && [ -z "$missing" ] && [ -f "$BUILD_STAMP" ] && [ "$(cat 
     step "colcon: workspace up to date (no package.xml/setup.py/setup.cfg/CMakeLists.txt/msg/resource change); skipping"
 else
     rm -f "$BUILD_STAMP"
+    case "$REPO" in *[[:space:]]*)   # colcon's generated local_setup.bash splits the install path at it
+        echo "setup.sh: the clone's path '$REPO' contains a space (or another blank), which colcon's generated" \
+             "setup scripts do not support (ros2_ws/install/local_setup.bash breaks): clone the repository to a" \
+             "path without spaces. (The offline tools, scripts/simulate.sh and scripts/analyze.sh, work without the" \
+             "workspace.)" >&2
+        STEP="colcon: refused (a space in the clone's path)"; exit 2 ;;
+    esac
     if [ -n "$missing" ]; then why="not built yet:$missing"; elif [ "$FORCE" = "1" ]; then why="--force"; else why="package files changed"; fi
     step "colcon: building ros2_ws/ ($why): colcon build --base-paths ../src --symlink-install"
     cd "$WS"

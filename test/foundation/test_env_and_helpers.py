@@ -246,3 +246,22 @@ def test_a_process_without_a_log_path_logs_under_pytests_temp_dir(tmp_path_facto
     base = tmp_path_factory.getbasetemp().resolve()
     assert base in proc.log_path.resolve().parents, proc.log_path
     assert proc.log_path.resolve().parent != Path(tempfile.gettempdir()).resolve(), proc.log_path
+
+
+def test_a_clone_path_with_a_space_is_refused_by_the_build_naming_it(tmp_path):
+    """colcon's local_setup.bash splits the install path at a blank: the first run_sim.sh built for 2 min, then
+    a ModuleNotFoundError traceback and 'setup.sh failed' (issue 10 trial 4, N-20). The build step now refuses
+    such a path (exit 2) saying so; the offline tools still run there. (.venv is the one of this checkout.)"""
+    clone = tmp_path / "sp ace" / "affine_nh"
+    subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True, timeout=120)
+    for script in ("setup.sh", "python_env.sh", "run_sim.sh"):   # the working tree's (what is tested)
+        (clone / "scripts" / script).write_text((REPO / "scripts" / script).read_text())
+    (clone / ".venv").symlink_to(REPO / ".venv")
+    said = ("the clone's path '" + str(clone) + "' contains a space (or another blank), which colcon's generated "
+            "setup scripts do not support")
+    for argv in (["scripts/setup.sh"], ["scripts/run_sim.sh", "--duration", "1"]):
+        got = bash(" ".join(f"'{a}'" for a in ["bash", *argv]), cwd=clone)
+        assert got.returncode == 2, got
+        assert "setup.sh: " + said in got.stderr and "Traceback" not in got.stderr + got.stdout, got
+    got = bash(f"bash scripts/simulate.sh --duration 0.5 --quiet --out '{tmp_path / 'sim'}'", cwd=clone)
+    assert got.returncode == 0 and (tmp_path / "sim" / "summary.json").is_file(), got
