@@ -72,7 +72,12 @@ elif [ -z "${ROS_DOMAIN_ID:-}" ]; then
            owner=""; [ "${#MINE[@]}" = 0 ] && owner=", a run of user $(stat -c %U "/proc/$pid" 2>/dev/null || echo unknown), not yours"
            echo "lifecycle.sh: using ROS_DOMAIN_ID=$ROS_DOMAIN_ID of ${what%% *} PID $pid (${what#* }$owner); --domain ID chooses another" >&2 ;;
         0) echo "lifecycle.sh: no running scripts/run_sim.sh found (no held lock in $LOCK_DIR) and ROS_DOMAIN_ID is not set: give --domain ID (run_sim.sh prints its ROS_DOMAIN_ID)" >&2; exit 1 ;;
-        *) echo "lifecycle.sh: ${#HELD[@]} runs$([ "${#MINE[@]}" -gt 0 ] && echo " of yours") are on this machine (ROS_DOMAIN_ID $(IFS=,; echo "${HELD[*]}")): choose one with --domain ID" >&2; exit 2 ;;
+        *) runs=""   # each domain with its run's --out, as its lock file says ("pid P: run_sim.sh --out OUT")
+           for id in "${HELD[@]}"; do
+               holder="$(head -n 1 "$LOCK_DIR/run_sim-$id.lock" 2>/dev/null)"
+               runs+="${runs:+; }$id (${holder#*: })"
+           done
+           echo "lifecycle.sh: ${#HELD[@]} runs$([ "${#MINE[@]}" -gt 0 ] && echo " of yours") are on this machine (ROS_DOMAIN_ID $runs): choose one with --domain ID" >&2; exit 2 ;;
     esac
 fi
 # shellcheck disable=SC1091

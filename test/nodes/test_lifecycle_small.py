@@ -129,6 +129,29 @@ def test_lifecycle_sh_prefers_the_users_own_run_and_names_it(tmp_path):
             proc.wait()
 
 
+def test_lifecycle_sh_with_two_runs_of_yours_names_each_runs_out(tmp_path):
+    """Two runs of this user: no pick, exit 2, and each domain with its run's --out, to choose from (it gave
+    the domains alone: issue 10 trial 4, P1-25)."""
+    lock_dir = tmp_path / "locks"
+    lock_dir.mkdir()
+    mine = [subprocess.Popen(["sleep", "60"]) for _ in range(2)]
+    holders = [_hold(lock_dir, 41, mine[0].pid, "/a/out"), _hold(lock_dir, 42, mine[1].pid, "/b/out")]
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_DOMAIN_DIR"] = str(lock_dir)
+    try:
+        got = subprocess.run(["bash", str(LIFECYCLE_SH), "controller_node", "get"], env=env,
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        for proc in holders:
+            os.killpg(proc.pid, signal.SIGKILL)
+        for proc in mine:
+            proc.kill()
+            proc.wait()
+    assert got.returncode == 2, got
+    assert got.stderr == ("lifecycle.sh: 2 runs of yours are on this machine (ROS_DOMAIN_ID 41 (run_sim.sh --out "
+                          "/a/out); 42 (run_sim.sh --out /b/out)): choose one with --domain ID\n"), got
+
+
 # ---- item 4: one usage, the shell's, and one line naming the bad option --------------------------
 @pytest.mark.parametrize("args, said", [
     (["controller_node", "get", "--timeout", "abc"], "--timeout must be a number of seconds > 0, got 'abc'"),
