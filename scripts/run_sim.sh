@@ -427,7 +427,9 @@ report_exit() {  # report_exit LABEL PID RC: which node ended, with what status,
     else
     local cause   # the plant's lock-step answer timeout, when the controller said it waits for a reference
     cause="$(grep -m1 -oE 'no reference from trajectory_node for t = [0-9.]+ s' "$LOG_DIR/$1.log" 2>/dev/null)"
-    echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3")${cause:+: $cause, so controller_node could not answer (see $LOG_DIR/trajectory_node.log)}; last lines of $LOG_DIR/$1.log:" >&"$ERR"
+    local foreign   # the graph guard's finding (affine_nh_ros.graph_guard): the cause, in the first line
+    foreign="$(grep -m1 -oE 'foreign (publisher|subscriber|node) on [^ ]+ [^(]*' "$LOG_DIR/$1.log" 2>/dev/null | sed 's/ *$//')"
+    echo "run_sim.sh: $who (pid ${2:-?}$where) exited with $(status_text "$3")${cause:+: $cause, so controller_node could not answer (see $LOG_DIR/trajectory_node.log)}${foreign:+: it stopped the run for mixed data, $foreign}; last lines of $LOG_DIR/$1.log:" >&"$ERR"
     fi
     tail -n 15 "$LOG_DIR/$1.log" | sed 's/^/  | /' >&"$ERR"
 }

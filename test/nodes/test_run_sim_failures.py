@@ -159,6 +159,9 @@ def test_a_foreign_publisher_stops_the_run(tmp_path, ros_domain):
     assert rc == 1, run.stdout + run.stderr
     assert "trajectory_node (pid" in run.stderr and "exited with status 1" in run.stderr, run.stderr
     assert "foreign publisher on /affine_nh/state" in run.stderr and "is not part of this run" in run.stderr, run.stderr
+    first = run.stderr.splitlines()[0]     # the cause in the first line, not 12 lines below (trial 4, N-11)
+    assert "exited with status 1: it stopped the run for mixed data, foreign publisher on /affine_nh/state: node /" \
+        in first and "is not part of this run" in first, run.stderr
     assert "run complete" not in run.stdout.replace("plant: run complete", ""), run.stdout
     assert not (run.out / "summary.json").exists()
     run.assert_nothing_left()
