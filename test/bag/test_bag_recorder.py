@@ -117,6 +117,9 @@ def test_sigterm_finalises_the_bag(ros_process, tmp_path):
     rec._signal(signal.SIGTERM)
     assert rec.wait(timeout=20) == 0
     assert 'bag finalised (SIGTERM)' in rec.output()
+    # the executor stopped in its own thread: shut down from the main one while it spun, rclpy's handler
+    # could trigger a destroyed guard condition ('NoneType' object has no attribute 'trigger': trial 4, N-7)
+    assert 'Traceback' not in rec.output(), rec.output()
     result = bag_sh('info', bag)
     assert result.returncode == 0, result.stderr
     assert '/affine_nh/state' in result.stdout and ' 300 msgs' in result.stdout

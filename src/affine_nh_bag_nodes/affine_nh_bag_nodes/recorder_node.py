@@ -361,13 +361,20 @@ def main(args=None) -> None:
         sys.exit(2)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, name='executor', daemon=True)
+    def spin() -> None:
+        """The executor's loop, ended by `stop` in this thread: an executor shut down from another thread
+        while it spins may trigger a destroyed guard condition (an rclpy traceback in the log)."""
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+
+    spinner = threading.Thread(target=spin, name='executor', daemon=True)
     spinner.start()
     while not stop.wait(0.2):
         if node._writer_error is not None:
             break
+    stop.set()
+    spinner.join(timeout=5.0)
     executor.shutdown(timeout_sec=2.0)
-    spinner.join(timeout=2.0)
     try:
         info = node.finish()['rosbag2_bagfile_information']
     except (OSError, BagError) as exc:  # e.g. the disk filled up: the complete chunks are on disk
