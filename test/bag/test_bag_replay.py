@@ -139,3 +139,15 @@ def test_replay_controller_of_another_systems_bag_names_both_systems(tmp_path):
     again = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(bag), '--controller', '--config', str(sled)],
                            capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
     assert again.returncode == 0 and 'tau reproduced bit for bit' in again.stdout + again.stderr, again.stderr
+
+
+def test_two_replays_on_one_domain_warn_of_each_other(offline_bag, ros_process):
+    """A second publisher on a replayed topic (another replay, a live run) mixes what listeners get: the replay
+    says so (two replays on domain 0 passed without a word: issue 10 trial 4, N-10)."""
+    args = ['--ros-args', '-p', f'bag:={offline_bag}', '-p', 'rate:=0.5', '-p', 'start_delay:=3.0',
+            '-p', "topics:=['/affine_nh/state']"]
+    first = ros_process('affine_nh_bag_nodes', 'replay_node', *args, '-r', '__node:=replay_a')
+    second = ros_process('affine_nh_bag_nodes', 'replay_node', *args, '-r', '__node:=replay_b')
+    assert first.wait(timeout=60) == 0 and second.wait(timeout=60) == 0, first.output() + second.output()
+    assert 'another publisher on /affine_nh/state (/replay_a;' in second.output(), second.output()
+    assert 'its listeners get both streams, mixed' in second.output(), second.output()

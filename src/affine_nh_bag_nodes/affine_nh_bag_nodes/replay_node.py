@@ -98,11 +98,25 @@ class ReplayNode(Node):
         msg.clock.sec, msg.clock.nanosec = divmod(int(bag_ns), 1_000_000_000)
         self.clock_pub.publish(msg)
 
+    def _warn_of_other_publishers(self) -> None:
+        """Another publisher on a replayed topic (a second replay, a live run on this domain): its listeners
+        would get both streams, mixed; say so once (the run's graph guard fails a run for it)."""
+        for topic in self.topics:
+            others = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)
+                             if (i.node_name, i.node_namespace) != (self.get_name(), self.get_namespace())})
+            if others:
+                self.get_logger().warning(
+                    f'another publisher on {topic} ({", ".join(others)}; ROS_DOMAIN_ID='
+                    f'{os.environ.get("ROS_DOMAIN_ID", "0")}): its listeners get both streams, mixed; stop it or '
+                    'replay on another domain')
+                return
+
     def play(self) -> int:
         """Play once (or loop until stopped); returns the number of messages published."""
         self.get_logger().info(f'replaying {self.reader.path}: {len(self.topics)} topics at rate {self.rate:g}'
                                + (', looping' if self.loop else '') + (', publishing /clock' if self.clock else ''))
         time.sleep(self.start_delay)
+        self._warn_of_other_publishers()
         while not self.stopped.is_set():
             first = None
             start = time.monotonic()
