@@ -280,3 +280,15 @@ def test_study_robustness_bad_size_and_bad_out_are_bad_input_exit_2(tmp_path):
         assert proc.returncode == 2, proc.stderr
         assert text in proc.stderr and "Traceback" not in proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+@pytest.mark.parametrize("duration", ["0.02", "20"])
+def test_study_robustness_shorter_than_its_window_is_bad_input(tmp_path, duration):
+    """The study judges a run by its last 20 s: a 0.02 s run wrote a csv of numbers of nothing, exit 0
+    (issue 10 trial 4, N-14)."""
+    proc = _script("study.sh", "robustness", "--duration", duration, "--out", str(tmp_path / "s"))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == (f"study.sh: --duration must be more than 20 s (the study's median |e1| is over the last "
+                           f"20 s and its drift from half the run to its end), got {float(duration):g}; the paper's "
+                           "is 120\n"), proc.stderr
+    assert not (tmp_path / "s").exists()

@@ -208,7 +208,7 @@ def run_batch(config: RunConfig, parameters: Mapping[str, np.ndarray] | None = N
     elam_max = np.zeros(N)
     res_max = np.zeros(N)
     samples = np.zeros(N, dtype=int)
-    step = max(1, K // 100)
+    step = max(1, min(K // 100, 1000))   # (at most 1000 periods between calls: a long batch still reports)
     wall0 = time.perf_counter()
     with np.errstate(all="ignore"):
         for kk in range(K):

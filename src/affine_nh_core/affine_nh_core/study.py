@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +21,22 @@ from .outputs import write_text, writing
 
 DELAYS_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)
 BOUNDARY_LAYERS = (0.0, 0.1, 0.3, 1.0)
+WINDOW_S = 20.0    # the settled window the study judges a run by (e1_norm_median_last_20s)
 FIELDS = ("curve", "delay_s", "boundary_layer", "e1_norm_initial", "e1_norm_median_last_20s", "e1_reduction",
           "theta_hat_half", "theta_hat_final", "theta_hat_drift", "theta_hat_drift_percent", "saturated_fraction",
           "error")
+
+
+def _progress_printer():
+    """A progress line on stderr at most every 10 s, for a long batch (a 1e5 s study said nothing for minutes)."""
+    last = [time.perf_counter()]
+
+    def progress(k: int, total: int) -> None:
+        now = time.perf_counter()
+        if now - last[0] >= 10.0:
+            last[0] = now
+            print(f"[study] {k} of {total} periods of this sweep ({100.0 * k / total:.1f} %)", file=sys.stderr, flush=True)
+    return progress
 
 
 def sweep(config, delays=DELAYS_S, boundary_layers=BOUNDARY_LAYERS, label: str | None = None,
@@ -33,7 +48,7 @@ def sweep(config, delays=DELAYS_S, boundary_layers=BOUNDARY_LAYERS, label: str |
                                    "boundary_layer": np.array([phi for phi, _ in pairs])},
                           progress=progress, traces=traces)
     t = traces["t"]
-    last = t >= t[-1] - 20.0
+    last = t >= t[-1] - WINDOW_S
     half = int(np.argmin(np.abs(t - t[-1] / 2.0)))
     rows = []
     for j, ((phi, delay), s) in enumerate(zip(pairs, summaries)):
@@ -145,6 +160,11 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"study.sh: {exc}", file=sys.stderr)
         return 2
+    if not args.duration > WINDOW_S:   # the figures are over the last WINDOW_S: a shorter run gives numbers of nothing
+        print(f"study.sh: --duration must be more than {WINDOW_S:g} s (the study's median |e1| is over the last "
+              f"{WINDOW_S:g} s and its drift from half the run to its end), got {args.duration:g}; the paper's is 120",
+              file=sys.stderr)
+        return 2
     out = Path(args.out or (root or Path(".")) / "runs" / f"study-robustness-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
     from .resources import check_run_size
     try:  # sizes and --out checked before the sweep: both are bad input (exit 2)
@@ -163,7 +183,7 @@ def main(argv=None) -> int:
         return 2
     wall = time.perf_counter()
     try:
-        result = robustness(config, vessel, out)
+        result = robustness(config, vessel, out, progress=_progress_printer())
     except ConfigError as exc:  # a bad value found during the sweep is bad input too
         print(f"study.sh: {exc}", file=sys.stderr)
         return 2
