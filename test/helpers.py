@@ -312,3 +312,20 @@ def short_lease_profile(directory: Path, lease_s: int = 2) -> Path:
     path = Path(directory) / "fastdds_short_lease.xml"
     path.write_text(project.replace("</profiles>", participant + "</profiles>"))
     return path
+
+
+def run_script(tmp_path: Path, name: str, *args: str, timeout: float = 60) -> tuple[int, str]:
+    """scripts/NAME ARGS as a user runs it (no ROS_DOMAIN_ID, in tmp_path): (returncode, stderr); asserts no
+    traceback and that nothing it started is left running."""
+    import uuid
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_TEST_MARKER"] = marker
+    repo = Path(__file__).resolve().parents[1]
+    proc = subprocess.run(["bash", str(repo / "scripts" / name), *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=tmp_path)
+    log = tmp_path / f"{name}.{marker}.log"
+    log.write_text(proc.stderr)
+    assert_no_orphans(marker, log)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc.returncode, proc.stderr

@@ -1,30 +1,19 @@
 """A full disk while the offline writers write (issue 10, trial 3 items 11-13): exit 1, one line
 "cannot write PATH: No space left on device", no traceback, no truncated file left. On a real 64 KiB
 tmpfs mounted for the test (needs root, as the CI machine has)."""
-import os
 import subprocess
-import uuid
 from pathlib import Path
 
 import pytest
 
-from helpers import assert_no_orphans
+from helpers import run_script
 
 REPO = Path(__file__).resolve().parents[2]
 ENOSPC = "No space left on device"
 
 
 def _script(tmp_path, name, *args, timeout=120):
-    marker = uuid.uuid4().hex
-    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    env["AFFINE_NH_TEST_MARKER"] = marker
-    proc = subprocess.run(["bash", str(REPO / "scripts" / name), *args], capture_output=True, text=True,
-                          timeout=timeout, env=env, cwd=tmp_path)
-    log = tmp_path / f"{name}.{marker}.log"
-    log.write_text(proc.stderr)
-    assert_no_orphans(marker, log)
-    assert "Traceback" not in proc.stderr, proc.stderr
-    return proc.returncode, proc.stderr
+    return run_script(tmp_path, name, *args, timeout=timeout)
 
 
 @pytest.fixture

@@ -3,30 +3,18 @@ never hangs), one YAML loader (a key given twice is an error), an empty configur
 and values quoted in messages are abbreviated. Real scripts, the user's environment (no
 ROS_DOMAIN_ID), stderr read, nothing left behind."""
 import os
-import subprocess
-import uuid
 from pathlib import Path
 
 import pytest
 
-from helpers import assert_no_orphans
+from helpers import run_script
 
 REPO = Path(__file__).resolve().parents[2]
 SLED_FILE = REPO / "config" / "systems" / "sled_on_conveyor.yaml"
 
 
 def _script(tmp_path, name, *args, timeout=60):
-    """scripts/NAME ARGS as a user runs it; (returncode, stderr); asserts no traceback and no leftovers."""
-    marker = uuid.uuid4().hex
-    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
-    env["AFFINE_NH_TEST_MARKER"] = marker
-    proc = subprocess.run(["bash", str(REPO / "scripts" / name), *args], capture_output=True, text=True,
-                          timeout=timeout, env=env, cwd=tmp_path)
-    log = tmp_path / f"{name}.{marker}.log"
-    log.write_text(proc.stderr)
-    assert_no_orphans(marker, log)
-    assert "Traceback" not in proc.stderr, proc.stderr
-    return proc.returncode, proc.stderr
+    return run_script(tmp_path, name, *args, timeout=timeout)
 
 
 @pytest.fixture
