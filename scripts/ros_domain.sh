@@ -8,7 +8,7 @@
 # which run holds it and how to choose another, on stderr, and returns 2. WHAT (e.g. the output
 # directory) is written into the lock file, so that a refused run can name the holder; its mtime says
 # when a run last took or left the domain (affine_nh_release_domain).
-AFFINE_NH_DOMAIN_DIR=/tmp/affine_nh_domains
+AFFINE_NH_DOMAIN_DIR="${AFFINE_NH_DOMAIN_DIR:-/tmp/affine_nh_domains}"   # as lifecycle.sh and affine_nh_core.outputs
 
 _affine_nh_hold_domain() {  # _affine_nh_hold_domain ID WHAT: 0 this shell now holds ID, 1 held by another run, 3 no lock file
     local file="$AFFINE_NH_DOMAIN_DIR/run_sim-$1.lock" fd

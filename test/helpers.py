@@ -312,3 +312,20 @@ def short_lease_profile(directory: Path, lease_s: int = 2) -> Path:
     path = Path(directory) / "fastdds_short_lease.xml"
     path.write_text(project.replace("</profiles>", participant + "</profiles>"))
     return path
+
+
+def out_lock_env(tmp_path: Path) -> dict[str, str]:
+    """The user's environment (no ROS_DOMAIN_ID), its out-dir locks in tmp_path (nothing left behind)."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["AFFINE_NH_DOMAIN_DIR"] = str(tmp_path / "locks")
+    return env
+
+
+def hold_out_lock(out: Path, env: dict, holder: str) -> subprocess.Popen:
+    """Hold --out's lock as run_sim.sh does (flock on out-<sha1 of `realpath -m`>.lock); returns once held."""
+    script = ('d="$AFFINE_NH_DOMAIN_DIR"; mkdir -p "$d"; f="$d/out-$(realpath -m -- "$1" | sha1sum | cut -c1-16).lock"; '
+              'exec 9>>"$f"; flock -n 9 || exit 3; printf "%s\\n" "$2" >"$f"; echo held; exec sleep 60')
+    proc = subprocess.Popen(["bash", "-c", script, "hold", str(out), holder], env=env, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "held\n", proc.poll()
+    return proc
+

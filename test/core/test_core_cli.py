@@ -9,6 +9,7 @@ import pytest
 from affine_nh_core.closed_loop import SUMMARY_KEYS, Timeseries, run_closed_loop
 from affine_nh_core.config import build_model, load_config
 from affine_nh_core.plots import FIGURE_FILES, plot_paper_figures, plot_trajectory
+from helpers import hold_out_lock, out_lock_env
 
 REPO = Path(__file__).resolve().parents[2]
 SIMULATE = REPO / "scripts" / "simulate.sh"
@@ -101,3 +102,40 @@ def test_simulate_bag_that_exists_is_refused_before_the_run(tmp_path):
     assert "already exists" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not (out / "summary.json").exists() and not (out / "timeseries.npz").exists()
+
+
+def test_simulate_refuses_an_out_dir_holding_a_run(tmp_path):
+    """A paper run with --bag, then a wheeled_robot run into the same --out: both exit 0, and DIR held the
+    wheeled_robot summary beside the paper bag (issue 10 trial, T3-56). The second is refused, nothing written."""
+    out, env = tmp_path / "run", out_lock_env(tmp_path)
+    first = subprocess.run(["bash", str(SIMULATE), "--bag", "--duration", "1", "--quiet", "--out", str(out)],
+                           capture_output=True, text=True, timeout=120, env=env)
+    assert first.returncode == 0, first.stderr
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    second = subprocess.run(["bash", str(SIMULATE), "--scenario", "wheeled_robot", "--duration", "1", "--out",
+                             str(out)], capture_output=True, text=True, timeout=120, env=env)
+    assert second.returncode == 2, second.stderr
+    assert second.stderr == (f"simulate: error: --out {out} holds a run already (summary.json, timeseries.npz, "
+                             f"config.yaml, fig2_e1.png, trajectory.png, bag): choose another --out or remove it\n")
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+    assert json.loads((out / "summary.json").read_text())["scenario"] == "paper"
+
+
+def test_simulate_refuses_an_out_dir_another_run_is_writing(tmp_path):
+    """Two simulate.sh into one --out at once both exited 0 with files of both (T3-57): the lock run_sim.sh
+    takes is held here as another run would, and simulate.sh is refused naming its pid, before writing."""
+    out, env = tmp_path / "run", out_lock_env(tmp_path)
+    holder = hold_out_lock(out, env, f"pid 4242: run_sim.sh --out {out}")
+    try:
+        busy = subprocess.run(["bash", str(SIMULATE), "--duration", "0.5", "--quiet", "--out", str(out)],
+                              capture_output=True, text=True, timeout=120, env=env)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert busy.returncode == 2, busy.stderr
+    assert busy.stderr == (f"simulate: error: --out {out} is being written by another run (pid 4242: run_sim.sh "
+                           f"--out {out}); wait for it to end, or choose another --out\n")
+    assert not out.exists()
+    free = subprocess.run(["bash", str(SIMULATE), "--duration", "0.5", "--quiet", "--out", str(out)],
+                          capture_output=True, text=True, timeout=120, env=env)   # the lock was the cause
+    assert free.returncode == 0 and (out / "summary.json").exists(), free.stderr

@@ -11,6 +11,7 @@ file and problem), 1 the repaired bag cannot be written (a full disk; the origin
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -137,8 +138,14 @@ def cmd_analyze(args) -> int:
     if labels is not None and len(labels) != len(bags):
         raise BagError(f'--labels: {len(labels)} labels for {len(bags)} bag{"s" if len(bags) > 1 else ""} '
                        f'({args.labels!r}); give one label per bag')
-    result = analyze(bags, out, labels=labels, scenario=args.scenario, config_path=args.config,
-                     log=lambda text: print(text, file=sys.stderr))
+    from affine_nh_core.outputs import OutDirBusy, lock_out_dir
+    try:  # one run per directory (the lock of run_sim.sh and simulate.sh), held until the analysis is written
+        lock = lock_out_dir(out, _analyze_prog())
+    except OutDirBusy as exc:
+        raise BagError(str(exc)) from None
+    with lock if lock is not None else contextlib.nullcontext():
+        result = analyze(bags, out, labels=labels, scenario=args.scenario, config_path=args.config,
+                         log=lambda text: print(text, file=sys.stderr))
     for summary, bag in zip(result['summaries'], bags):
         print(f'[analyze] {bag}: {summary["samples"]} rows, |e1| {summary["e1_norm_initial"]} -> '
               f'{summary["e1_norm_final"]}, theta_hat_max {summary["theta_hat_max"]}', file=sys.stderr)

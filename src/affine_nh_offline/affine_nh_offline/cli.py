@@ -10,6 +10,7 @@ Exit codes: 0 success, 1 the run stopped (e.g. singular S^T B; partial data is s
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -21,10 +22,13 @@ from typing import Sequence
 from affine_nh_core.config import parse_overrides
 from affine_nh_core.errors import AffineNHError, ConfigError
 from affine_nh_core.inputs import check_input_file
-from affine_nh_core.outputs import WriteError, write_text
+from affine_nh_core.outputs import OutDirBusy, WriteError, lock_out_dir, write_text
 from affine_nh_core.system_file import checkout_root
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: what a run (this CLI's or run_sim.sh's) leaves in its directory: a second run there would mix two runs
+RUN_FILES = ("summary.json", "timeseries.npz", "timeseries_partial.npz", "config.yaml", "fig2_e1.png",
+             "trajectory.png", "bag", "logs")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -91,6 +95,25 @@ def resolve_config(args):
     if scenario is None and args.config is None:
         cfg.scenario = "paper"
     return cfg, config_path
+
+
+def claim_out_dir(out_dir: Path, bag: str | None):
+    """Lock out_dir for this run and check it holds no run (nor the --bag DIR) yet; the lock, or a message (exit 2)."""
+    try:
+        lock = lock_out_dir(out_dir, "simulate.sh")
+    except OutDirBusy as exc:
+        return str(exc)
+    found = [name for name in RUN_FILES if (out_dir / name).exists()]
+    refusal = (f"--out {out_dir} holds a run already ({', '.join(found)}): choose another --out or remove it"
+               if found else None)
+    if bag and (out_dir / bag).exists():  # checked before the run, not after it (a bag never overwrites)
+        refusal = (f"--bag: {out_dir / bag}: already exists; a recording never overwrites a bag "
+                   f"(choose another --out or --bag DIR)")
+    if out_dir.exists() and not out_dir.is_dir():
+        refusal = f"--out {out_dir}: exists and is not a directory"
+    if refusal and lock is not None:
+        lock.close()
+    return refusal or lock
 
 
 def default_out_dir() -> Path:
@@ -160,14 +183,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     out_dir = Path(args.out) if args.out else default_out_dir()
+    lock = claim_out_dir(out_dir, args.bag)  # held for the whole run: one run per directory, before it is touched
+    if isinstance(lock, str):
+        print(f"simulate: error: {lock}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    with lock if lock is not None else contextlib.nullcontext():
+        return run_into(args, cfg, config_path, out_dir)
+
+
+def run_into(args, cfg, config_path, out_dir: Path) -> int:
+    """Run the closed loop and write its outputs into out_dir (claimed by main); the exit code."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         print(f"simulate: error: --out {out_dir}: cannot create: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.bag and (out_dir / args.bag).exists():  # checked before the run, not after it (a bag never overwrites)
-        print(f"simulate: error: --bag: {out_dir / args.bag}: already exists; a recording never overwrites a bag "
-              f"(choose another --out or --bag DIR)", file=sys.stderr)
         return EXIT_BAD_INPUT
     from affine_nh_core.closed_loop import run_closed_loop
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
