@@ -4,7 +4,8 @@
                                     [--out DIR] [--set KEY=VALUE ...] [--quiet]
 
 Writes timeseries.npz, fig2_e1.png, fig3_e1_dot.png, fig4_theta_hat_e_lambda.png, fig5_tau.png,
-trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR.
+trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR: one that holds no run
+yet and that no other run (simulate.sh, run_sim.sh, analyze.sh) is writing (docs/interfaces.md, "output lock").
 Exit codes: 0 success, 1 the run stopped (e.g. singular S^T B; partial data is saved), 2 bad input.
 """
 from __future__ import annotations
@@ -44,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", metavar="S", type=float, help="run.duration in seconds")
     p.add_argument("--rate", metavar="HZ", type=float, help="run.control_rate_hz (integrator_dt is adjusted to "
                    "divide the period unless set explicitly)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sim-<UTC timestamp>/)")
+    p.add_argument("--out", metavar="DIR", help="output directory, holding no run yet (default: runs/sim-<UTC timestamp>/)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="override one key, e.g. --set controller.ks=2 --set run.integrator_dt=5e-4 (repeatable; "
                         "a key this configuration does not read, e.g. reference.offset with "
