@@ -4,12 +4,14 @@
                                     [--out DIR] [--set KEY=VALUE ...] [--quiet]
 
 Writes timeseries.npz, fig2_e1.png, fig3_e1_dot.png, fig4_theta_hat_e_lambda.png, fig5_tau.png,
-trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR.
+trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR: one that holds no run
+yet and that no other run (simulate.sh, run_sim.sh, analyze.sh) is writing (docs/interfaces.md, "output lock").
 Exit codes: 0 success, 1 the run stopped (e.g. singular S^T B; partial data is saved), 2 bad input.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -21,10 +23,13 @@ from typing import Sequence
 from affine_nh_core.config import parse_overrides
 from affine_nh_core.errors import AffineNHError, ConfigError
 from affine_nh_core.inputs import check_input_file
-from affine_nh_core.outputs import WriteError, write_text
+from affine_nh_core.outputs import OutDirBusy, WriteError, lock_out_dir, write_text
 from affine_nh_core.system_file import checkout_root
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: what a run (this CLI's or run_sim.sh's) leaves in its directory: a second run there would mix two runs
+RUN_FILES = ("summary.json", "timeseries.npz", "timeseries_partial.npz", "config.yaml", "fig2_e1.png",
+             "trajectory.png", "bag", "logs")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", metavar="S", type=float, help="run.duration in seconds")
     p.add_argument("--rate", metavar="HZ", type=float, help="run.control_rate_hz (integrator_dt is adjusted to "
                    "divide the period unless set explicitly)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sim-<UTC timestamp>/)")
+    p.add_argument("--out", metavar="DIR", help="output directory, holding no run yet (default: runs/sim-<UTC timestamp>/)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="override one key, e.g. --set controller.ks=2 --set run.integrator_dt=5e-4 (repeatable; "
                         "a key this configuration does not read, e.g. reference.offset with "
@@ -91,6 +96,25 @@ def resolve_config(args):
     if scenario is None and args.config is None:
         cfg.scenario = "paper"
     return cfg, config_path
+
+
+def claim_out_dir(out_dir: Path, bag: str | None):
+    """Lock out_dir for this run and check it holds no run (nor the --bag DIR) yet; the lock, or a message (exit 2)."""
+    try:
+        lock = lock_out_dir(out_dir, "simulate.sh")
+    except OutDirBusy as exc:
+        return str(exc)
+    found = [name for name in RUN_FILES if (out_dir / name).exists()]
+    refusal = (f"--out {out_dir} holds a run already ({', '.join(found)}): choose another --out or remove it"
+               if found else None)
+    if bag and (out_dir / bag).exists():  # checked before the run, not after it (a bag never overwrites)
+        refusal = (f"--bag: {out_dir / bag}: already exists; a recording never overwrites a bag "
+                   f"(choose another --out or --bag DIR)")
+    if out_dir.exists() and not out_dir.is_dir():
+        refusal = f"--out {out_dir}: exists and is not a directory"
+    if refusal and lock is not None:
+        lock.close()
+    return refusal or lock
 
 
 def default_out_dir() -> Path:
@@ -160,14 +184,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     out_dir = Path(args.out) if args.out else default_out_dir()
+    lock = claim_out_dir(out_dir, args.bag)  # held for the whole run: one run per directory, before it is touched
+    if isinstance(lock, str):
+        print(f"simulate: error: {lock}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    with lock if lock is not None else contextlib.nullcontext():
+        return run_into(args, cfg, config_path, out_dir)
+
+
+def run_into(args, cfg, config_path, out_dir: Path) -> int:
+    """Run the closed loop and write its outputs into out_dir (claimed by main); the exit code."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         print(f"simulate: error: --out {out_dir}: cannot create: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.bag and (out_dir / args.bag).exists():  # checked before the run, not after it (a bag never overwrites)
-        print(f"simulate: error: --bag: {out_dir / args.bag}: already exists; a recording never overwrites a bag "
-              f"(choose another --out or --bag DIR)", file=sys.stderr)
         return EXIT_BAD_INPUT
     from affine_nh_core.closed_loop import run_closed_loop
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
