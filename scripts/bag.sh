@@ -4,7 +4,8 @@
 #   scripts/bag.sh repair BAG [--out DIR] complete a killed/truncated recording (summary, index,
 #                                         metadata.yaml); in place unless --out; reports recovered counts
 # Exit 0 ok, 2 the bag cannot be read or is being recorded now (the message names the file and the
-# problem), 1 the repaired bag cannot be written (a full disk; the original is untouched). No ROS needed.
+# problem), 1 the repaired bag cannot be written (a full disk; the original is untouched), 141 stdout closed by
+# its reader (`bag.sh info BAG | head -1`: silent, the work done, as `yes | head`). No ROS needed.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091

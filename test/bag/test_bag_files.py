@@ -7,6 +7,7 @@ foreign file gives exit code 2 and a message naming the file and the problem, ne
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -15,7 +16,7 @@ import pytest
 import yaml
 from mcap.writer import Writer
 
-from bag_helpers import REPO, bag_sh, metadata, read_with_mcap, read_with_rosbags
+from bag_helpers import BAG_SH, REPO, bag_sh, metadata, read_with_mcap, read_with_rosbags
 
 SIMULATE = REPO / 'scripts' / 'simulate.sh'
 ANALYZE = REPO / 'scripts' / 'analyze.sh'
@@ -130,6 +131,38 @@ def test_truncated_mcap(offline_run, tmp_path):
     assert repaired.returncode == 0, repaired.stderr
     assert 'recovered' in repaired.stdout
     assert bag_sh('info', bag).returncode == 0
+
+
+def _with_closed_stdout(*command: str) -> subprocess.CompletedProcess:
+    """Run COMMAND with stdout a pipe whose reader is gone (as `| head -1` after its line): every write fails."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        return subprocess.run(list(command), stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=300)
+    finally:
+        os.close(write_end)
+
+
+@pytest.mark.parametrize('command', ['info', 'repair', 'analyze'])
+def test_a_closed_stdout_ends_the_bag_commands_silently_with_141(offline_run, tmp_path, command):
+    bag = tmp_path / 'bag'
+    shutil.copytree(offline_run / 'bag', bag)
+    if command == 'repair':   # a killed recording: half the file
+        data = (bag / 'bag_0.mcap').read_bytes()
+        (bag / 'bag_0.mcap').write_bytes(data[: len(data) // 2])
+    extra = ['--out', str(tmp_path / 'fig')] if command == 'analyze' else []
+    result = _with_closed_stdout(str(BAG_SH), command, str(bag), *extra)
+    assert result.returncode == 141, (result.returncode, result.stderr)   # as `yes | head`: the writer's SIGPIPE
+    assert 'BrokenPipe' not in result.stderr and 'Traceback' not in result.stderr, result.stderr
+    assert bag_sh('info', bag).returncode == 0   # the work was done: the bag is whole
+
+
+def test_a_closed_stdout_ends_simulate_silently_with_141(tmp_path):
+    out = tmp_path / 'run'
+    result = _with_closed_stdout(str(SIMULATE), '--duration', '0.2', '--out', str(out), '--quiet')
+    assert result.returncode == 141, (result.returncode, result.stderr)
+    assert 'BrokenPipe' not in result.stderr and 'Traceback' not in result.stderr, result.stderr
+    assert (out / 'summary.json').is_file()
 
 
 def test_corrupt_chunk(offline_run, tmp_path):

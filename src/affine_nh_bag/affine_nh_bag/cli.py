@@ -5,7 +5,8 @@
     python -m affine_nh_bag.cli analyze BAG [BAG_B] [--out DIR] [--scenario NAME] [--config FILE]
 
 Exit codes: 0 ok, 2 the bag cannot be read or repaired, or is being recorded now (the message names the
-file and problem), 1 the repaired bag cannot be written (a full disk; the original is untouched).
+file and problem), 1 the repaired bag cannot be written (a full disk; the original is untouched), 141
+stdout closed by its reader (`bag.sh info BAG | head -1`): silent, the work done, as a Unix tool killed by SIGPIPE.
 """
 
 from __future__ import annotations
@@ -180,6 +181,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:   # bad --scenario/--config: the key and the problem, no class name
         print(f'{_prog(args)}: error: {exc}', file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed by its reader: not bad input (handled in __main__)
+        raise
     except (ValueError, OSError) as exc:  # ConfigError (bad --scenario/--config) is a ValueError
         print(f'{_prog(args)}: error: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 2
@@ -195,8 +198,13 @@ def _analyze_prog() -> str:
 
 
 if __name__ == '__main__':
+    from affine_nh_core.errors import closed_stdout_exit
     try:
-        sys.exit(main())
+        code = main()
+        sys.stdout.flush()  # a closed stdout raises here, not in the flush at exit
+        sys.exit(code)
+    except BrokenPipeError:
+        sys.exit(closed_stdout_exit())
     except KeyboardInterrupt:  # Ctrl-C: a message, not a traceback (a bag is only read, or repaired into a new file)
         print('interrupted (SIGINT); outputs already written may be incomplete', file=sys.stderr)
         sys.exit(130)

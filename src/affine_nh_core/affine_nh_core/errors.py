@@ -1,5 +1,18 @@
 """Exceptions of affine_nh_core: every rejection names the quantity and the offending value."""
 
+import os
+import sys
+
+
+def closed_stdout_exit() -> int:
+    """stdout was closed by its reader (`| head`): not an error; silence later writes, exit 141 as `yes | head` does.
+
+    The Python-docs way: dup devnull over stdout so the flush at interpreter exit cannot raise again.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
+
 
 class AffineNHError(Exception):
     """Base class of every error raised by affine_nh_core."""

@@ -5,7 +5,8 @@
 
 Writes timeseries.npz, fig2_e1.png, fig3_e1_dot.png, fig4_theta_hat_e_lambda.png, fig5_tau.png,
 trajectory.png, summary.json and config.yaml (the resolved configuration) into DIR.
-Exit codes: 0 success, 1 the run stopped (e.g. singular S^T B; partial data is saved), 2 bad input.
+Exit codes: 0 success, 1 the run stopped (e.g. singular S^T B; partial data is saved), 2 bad input,
+141 stdout (the output directory line) closed by its reader: silent, the files written, as `yes | head`.
 """
 from __future__ import annotations
 
@@ -229,8 +230,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    from affine_nh_core.errors import closed_stdout_exit
     try:
-        sys.exit(main())
+        code = main()
+        sys.stdout.flush()  # a closed stdout raises here, not in the flush at exit
+        sys.exit(code)
+    except BrokenPipeError:
+        sys.exit(closed_stdout_exit())
     except KeyboardInterrupt:  # Ctrl-C: a message, not a traceback
         print("simulate: interrupted (SIGINT); files already written to the output directory may be incomplete",
               file=sys.stderr)
