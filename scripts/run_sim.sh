@@ -369,6 +369,7 @@ finish_lifecycle() {  # wait for the transitions; print them (one line per node)
 }
 
 RECORDER_PID=""
+ANALYZE_PID=""    # the final analysis, while it runs
 stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (summary, index, metadata.yaml)
     local i
     [ -n "$RECORDER_PID" ] || return 0
@@ -384,7 +385,7 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
     RECORDER_RC=$?
     RECORDER_PID=""
 }
-on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
+on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ -n "$ANALYZE_PID" ] && kill "$ANALYZE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
     trap 'say "already stopping the nodes (at most ~15 s)"' INT TERM HUP
@@ -696,8 +697,15 @@ if [ "$RECORD" = 1 ]; then
     grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
     say "analysing the bag (scripts/analyze.sh)"
     SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done
-    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
-        || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
+    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" &
+    ANALYZE_PID=$!   # in the background: a signal's trap runs at once, not after the analysis (on_signal stops it)
+    wait "$ANALYZE_PID"; rc=$?; ANALYZE_PID=""
+    if [ "$rc" != 0 ]; then  # the recorder finalised the bag before: only the figures are missing
+        echo "run_sim.sh: the analysis (scripts/analyze.sh) ended with $(status_text "$rc"); the bag $OUT/bag is complete" \
+             "(finalised before the analysis): scripts/analyze.sh $OUT/bag --out $OUT redoes the figures;" \
+             "log: $LOG_DIR/analyze.log$([ -s "$LOG_DIR/analyze.log" ] && echo ":" || echo " (empty)")" >&"$ERR"
+        tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1
+    fi
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
     culprit_log() {  # culprit_log SUMMARY: a managed node inactive in the run, else the node a gap is blamed on, else the recorder
         python -c 'import json, sys

@@ -578,3 +578,25 @@ def test_a_stopped_trajectory_in_lockstep_is_named_not_the_controller(tmp_path, 
         run.stderr
     assert "trajectory_node.log" in first and "not responding" not in run.stderr, run.stderr
     run.assert_nothing_left()
+
+
+# ---- trial4: the final analysis killed or interrupted (the bag is complete by then) ----------------
+def _analysis_pid(run: Run) -> int:
+    """The pid of the run's final analysis (python -m affine_nh_bag.cli analyze), once it runs."""
+    found: list[int] = []
+    wait_until(lambda: found.extend(pid for pid, cmd in marked_processes(run.marker) if "affine_nh_bag.cli analyze" in cmd)
+               or found, 120, "the final analysis", run.stderr_path)
+    return found[0]
+
+
+def test_a_killed_final_analysis_says_how_it_ended_and_that_the_bag_is_complete(tmp_path, monkeypatch):
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "2")
+    os.kill(_analysis_pid(run), signal.SIGKILL)
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    bag = run.out / "bag"
+    assert "ended with status 137 (killed by SIGKILL)" in run.stderr, run.stderr
+    assert f"the bag {bag} is complete" in run.stderr, run.stderr
+    assert f"scripts/analyze.sh {bag} --out {run.out}" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr and "Killed" not in run.stderr.replace("killed by SIGKILL", "")
+    run.assert_nothing_left()
