@@ -370,6 +370,7 @@ finish_lifecycle() {  # wait for the transitions; print them (one line per node)
 
 RECORDER_PID=""
 ANALYZE_PID=""    # the final analysis, while it runs
+ANALYSIS=""       # running, then done: a signal then finds the bag complete
 stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (summary, index, metadata.yaml)
     local i
     [ -n "$RECORDER_PID" ] || return 0
@@ -385,6 +386,13 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
     RECORDER_RC=$?
     RECORDER_PID=""
 }
+stop_analysis() {  # SIGTERM (SIGCONT if it was stopped), SIGKILL after 5 s; bounded, never a bare wait
+    local i
+    kill -TERM "$ANALYZE_PID" 2>/dev/null; kill -CONT "$ANALYZE_PID" 2>/dev/null
+    for i in $(seq 1 50); do kill -0 "$ANALYZE_PID" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "$ANALYZE_PID" 2>/dev/null
+    ANALYZE_PID=""
+}
 on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ -n "$ANALYZE_PID" ] && kill "$ANALYZE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
@@ -396,7 +404,12 @@ on_signal() {
     stop_nodes
     stop_recorder
     say "stopped; logs in $LOG_DIR"
-    if [ "$RECORD" = 1 ] && [ -d "$OUT/bag" ]; then
+    if [ -n "$ANALYSIS" ]; then  # the recorder finalised the bag before the analysis began
+        local figures="so are the figures and $OUT/summary.json (the analysis had ended)"
+        [ "$ANALYSIS" = running ] && { stop_analysis
+            figures="the figures are not (the analysis was stopped: scripts/analyze.sh $OUT/bag --out $OUT makes them)"; }
+        echo "run_sim.sh: interrupted (SIG$1) during the analysis: the bag $OUT/bag is complete; $figures" >&"$ERR"
+    elif [ "$RECORD" = 1 ] && [ -d "$OUT/bag" ]; then
         grep -hE "bag finalised" "$LOG_DIR/recorder_node.log" 2>/dev/null | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
         say "bag of the run so far: $OUT/bag   (plot it: scripts/analyze.sh $OUT/bag)"
     fi
@@ -698,8 +711,8 @@ if [ "$RECORD" = 1 ]; then
     say "analysing the bag (scripts/analyze.sh)"
     SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done
     "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" &
-    ANALYZE_PID=$!   # in the background: a signal's trap runs at once, not after the analysis (on_signal stops it)
-    wait "$ANALYZE_PID"; rc=$?; ANALYZE_PID=""
+    ANALYZE_PID=$! ANALYSIS=running   # in the background: a signal's trap runs at once, not after the analysis
+    wait "$ANALYZE_PID"; rc=$?; ANALYZE_PID="" ANALYSIS=done
     if [ "$rc" != 0 ]; then  # the recorder finalised the bag before: only the figures are missing
         echo "run_sim.sh: the analysis (scripts/analyze.sh) ended with $(status_text "$rc"); the bag $OUT/bag is complete" \
              "(finalised before the analysis): scripts/analyze.sh $OUT/bag --out $OUT redoes the figures;" \

@@ -600,3 +600,18 @@ def test_a_killed_final_analysis_says_how_it_ended_and_that_the_bag_is_complete(
     assert f"scripts/analyze.sh {bag} --out {run.out}" in run.stderr, run.stderr
     assert "Traceback" not in run.stderr and "Killed" not in run.stderr.replace("killed by SIGKILL", "")
     run.assert_nothing_left()
+
+
+def test_sigterm_during_the_final_analysis_stops_it_and_says_the_bag_is_complete(tmp_path, monkeypatch):
+    """The analysis held stopped (SIGSTOP) makes 'interrupted while it ran' certain: the trap must act at once,
+    stop the analysis and say on stderr that the bag is complete and the figures are not."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "2")
+    os.kill(_analysis_pid(run), signal.SIGSTOP)
+    os.kill(run.proc.pid, signal.SIGTERM)
+    assert run.wait(120) == 143, run.stdout + run.stderr
+    bag = run.out / "bag"
+    assert f"interrupted (SIGTERM) during the analysis: the bag {bag} is complete" in run.stderr, run.stderr
+    assert f"the analysis was stopped: scripts/analyze.sh {bag} --out {run.out} makes them" in run.stderr, run.stderr
+    assert "bag of the run so far" not in run.stdout, run.stdout
+    run.assert_nothing_left()
