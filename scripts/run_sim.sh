@@ -699,6 +699,11 @@ if [ "$RESULT" != ok ]; then
     [ "$RESULT" = refused ] && exit 2
     exit 1
 fi
+if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ] && [ ! -d "$OUT/bag" ]; then  # rm -rf OUT/bag mid-run: no bag to repair
+    echo "run_sim.sh: the bag directory $OUT/bag was removed during the run; nothing of the recording is left" \
+         "(recorder_node could not finalise it: $(status_text "${RECORDER_RC:-1}"); see $LOG_DIR/recorder_node.log)" >&"$ERR"
+    exit 1
+fi
 if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ]; then
     echo "run_sim.sh: recorder_node exited with $(status_text "${RECORDER_RC:-1}") while finalising $OUT/bag;" \
          "the bag may be incomplete (scripts/bag.sh repair $OUT/bag recovers the complete chunks); see $LOG_DIR/recorder_node.log" >&"$ERR"

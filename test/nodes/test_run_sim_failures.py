@@ -615,3 +615,16 @@ def test_sigterm_during_the_final_analysis_stops_it_and_says_the_bag_is_complete
     assert f"the analysis was stopped: scripts/analyze.sh {bag} --out {run.out} makes them" in run.stderr, run.stderr
     assert "bag of the run so far" not in run.stdout, run.stdout
     run.assert_nothing_left()
+
+
+def test_a_bag_directory_removed_mid_run_is_said_to_be_gone_not_to_be_repaired(tmp_path, monkeypatch):
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "5")
+    bag = run.out / "bag"
+    wait_until(lambda: (bag / "bag_0.mcap").is_file(), 120, "the recording", run.stderr_path)
+    subprocess.run(["rm", "-rf", str(bag)], check=True)
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    assert f"the bag directory {bag} was removed during the run; nothing of the recording is left" in run.stderr, \
+        run.stderr
+    assert "bag.sh repair" not in run.stderr, run.stderr
+    run.assert_nothing_left()
