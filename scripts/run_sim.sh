@@ -61,7 +61,15 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
 usage() { sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_sim.sh: $*" >&2; echo "try: scripts/run_sim.sh --help" >&2; exit 2; }
-say() { echo "[run_sim] $*"; }
+say() {  # progress on stdout; a write that fails (`> run.log` on a full disk) stops the run, saying so once:
+    # its progress and outcome would be lost, a silent run (as `cat > /dev/full`, a failure, exit 1)
+    echo "[run_sim] $*" 2>/dev/null && return 0
+    local why; { why="$( { echo "[run_sim] $*" >&3; } 2>&1 )"; } 3>&1   # again, to read why (fd 3: stdout)
+    [ -n "$why" ] || return 0      # the retry went through (a closed pipe: the PIPE trap acts)
+    exec >/dev/null                # the stop's own lines must not fail again
+    echo "run_sim.sh: cannot write to stdout: ${why##*write error: }; stopping" >&"${ERR:-2}"
+    exit 1
+}
 # need_value MESSAGE "$@": an option's value is there and is not the next option ("--duration --out D")
 need_value() { local msg="$1"; shift; [ $# -ge 2 ] && [ "${2#--}" = "$2" ] || die_usage "$msg${2:+, got '$2'}"; }
 

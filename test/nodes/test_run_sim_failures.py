@@ -628,3 +628,27 @@ def test_a_bag_directory_removed_mid_run_is_said_to_be_gone_not_to_be_repaired(t
         run.stderr
     assert "bag.sh repair" not in run.stderr, run.stderr
     run.assert_nothing_left()
+
+
+def test_stdout_on_a_full_disk_stops_the_run_with_one_line_on_stderr(tmp_path, monkeypatch):
+    """`run_sim.sh > run.log` on a full disk: the first progress line that cannot be written stops the run
+    (its output is lost, as with `cat > /dev/full`), saying so once, not an exit 1 with nothing anywhere."""
+    _default_environment(monkeypatch)
+    marker = uuid.uuid4().hex
+    with open("/dev/full", "wb") as full, open(tmp_path / "stderr", "wb") as err:
+        proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "2"], stdout=full,
+                                stderr=err, stdin=subprocess.DEVNULL, start_new_session=True,
+                                env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker))
+    try:
+        rc = proc.wait(180)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    stderr = (tmp_path / "stderr").read_text()
+    try:
+        assert rc == 1, stderr
+        assert stderr.splitlines() == ["run_sim.sh: cannot write to stdout: No space left on device; stopping"], stderr
+        assert_no_orphans(marker, tmp_path / "stderr")
+    finally:
+        for pid, _ in marked_processes(marker):
+            os.kill(pid, signal.SIGKILL)
