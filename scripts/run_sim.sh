@@ -61,7 +61,15 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
 usage() { sed -n '2,/^set -uo/p' "${BASH_SOURCE[0]}" | grep '^#' | sed 's/^# \{0,1\}//'; }
 die_usage() { echo "run_sim.sh: $*" >&2; echo "try: scripts/run_sim.sh --help" >&2; exit 2; }
-say() { echo "[run_sim] $*"; }
+say() {  # progress on stdout; a write that fails (`> run.log` on a full disk) stops the run, saying so once:
+    # its progress and outcome would be lost, a silent run (as `cat > /dev/full`, a failure, exit 1)
+    echo "[run_sim] $*" 2>/dev/null && return 0
+    local why; { why="$( { echo "[run_sim] $*" >&3; } 2>&1 )"; } 3>&1   # again, to read why (fd 3: stdout)
+    [ -n "$why" ] || return 0      # the retry went through (a closed pipe: the PIPE trap acts)
+    exec >/dev/null                # the stop's own lines must not fail again
+    echo "run_sim.sh: cannot write to stdout: ${why##*write error: }; stopping" >&"${ERR:-2}"
+    exit 1
+}
 # need_value MESSAGE "$@": an option's value is there and is not the next option ("--duration --out D")
 need_value() { local msg="$1"; shift; [ $# -ge 2 ] && [ "${2#--}" = "$2" ] || die_usage "$msg${2:+, got '$2'}"; }
 
@@ -369,6 +377,8 @@ finish_lifecycle() {  # wait for the transitions; print them (one line per node)
 }
 
 RECORDER_PID=""
+ANALYZE_PID=""    # the final analysis, while it runs
+ANALYSIS=""       # running, then done: a signal then finds the bag complete
 stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (summary, index, metadata.yaml)
     local i
     [ -n "$RECORDER_PID" ] || return 0
@@ -384,7 +394,14 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
     RECORDER_RC=$?
     RECORDER_PID=""
 }
-on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
+stop_analysis() {  # SIGTERM (SIGCONT if it was stopped), SIGKILL after 5 s; bounded, never a bare wait
+    local i
+    kill -TERM "$ANALYZE_PID" 2>/dev/null; kill -CONT "$ANALYZE_PID" 2>/dev/null
+    for i in $(seq 1 50); do kill -0 "$ANALYZE_PID" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "$ANALYZE_PID" 2>/dev/null
+    ANALYZE_PID=""
+}
+on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ -n "$ANALYZE_PID" ] && kill "$ANALYZE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
     trap 'say "already stopping the nodes (at most ~15 s)"' INT TERM HUP
@@ -395,7 +412,12 @@ on_signal() {
     stop_nodes
     stop_recorder
     say "stopped; logs in $LOG_DIR"
-    if [ "$RECORD" = 1 ] && [ -d "$OUT/bag" ]; then
+    if [ -n "$ANALYSIS" ]; then  # the recorder finalised the bag before the analysis began
+        local figures="so are the figures and $OUT/summary.json (the analysis had ended)"
+        [ "$ANALYSIS" = running ] && { stop_analysis
+            figures="the figures are not (the analysis was stopped: scripts/analyze.sh $OUT/bag --out $OUT makes them)"; }
+        echo "run_sim.sh: interrupted (SIG$1) during the analysis: the bag $OUT/bag is complete; $figures" >&"$ERR"
+    elif [ "$RECORD" = 1 ] && [ -d "$OUT/bag" ]; then
         grep -hE "bag finalised" "$LOG_DIR/recorder_node.log" 2>/dev/null | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
         say "bag of the run so far: $OUT/bag   (plot it: scripts/analyze.sh $OUT/bag)"
     fi
@@ -687,6 +709,11 @@ if [ "$RESULT" != ok ]; then
     [ "$RESULT" = refused ] && exit 2
     exit 1
 fi
+if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ] && [ ! -d "$OUT/bag" ]; then  # rm -rf OUT/bag mid-run: no bag to repair
+    echo "run_sim.sh: the bag directory $OUT/bag was removed during the run; nothing of the recording is left" \
+         "(recorder_node could not finalise it: $(status_text "${RECORDER_RC:-1}"); see $LOG_DIR/recorder_node.log)" >&"$ERR"
+    exit 1
+fi
 if [ "$RECORD" = 1 ] && [ "${RECORDER_RC:-1}" != 0 ]; then
     echo "run_sim.sh: recorder_node exited with $(status_text "${RECORDER_RC:-1}") while finalising $OUT/bag;" \
          "the bag may be incomplete (scripts/bag.sh repair $OUT/bag recovers the complete chunks); see $LOG_DIR/recorder_node.log" >&"$ERR"
@@ -698,8 +725,15 @@ if [ "$RECORD" = 1 ]; then
     grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
     say "analysing the bag (scripts/analyze.sh)"
     SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done
-    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" \
-        || { echo "run_sim.sh: analysis failed; see $LOG_DIR/analyze.log:" >&"$ERR"; tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1; }
+    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" &
+    ANALYZE_PID=$! ANALYSIS=running   # in the background: a signal's trap runs at once, not after the analysis
+    wait "$ANALYZE_PID"; rc=$?; ANALYZE_PID="" ANALYSIS=done
+    if [ "$rc" != 0 ]; then  # the recorder finalised the bag before: only the figures are missing
+        echo "run_sim.sh: the analysis (scripts/analyze.sh) ended with $(status_text "$rc"); the bag $OUT/bag is complete" \
+             "(finalised before the analysis): scripts/analyze.sh $OUT/bag --out $OUT redoes the figures;" \
+             "log: $LOG_DIR/analyze.log$([ -s "$LOG_DIR/analyze.log" ] && echo ":" || echo " (empty)")" >&"$ERR"
+        tail -n 15 "$LOG_DIR/analyze.log" | sed 's/^/  | /' >&"$ERR"; exit 1
+    fi
     grep -E "topic missing|rows have no" "$LOG_DIR/analyze.log" | sed 's/^/  /'
     culprit_log() {  # culprit_log SUMMARY: a managed node inactive in the run, else the node a gap is blamed on, else the recorder
         python -c 'import json, sys

@@ -581,3 +581,77 @@ def test_a_stopped_trajectory_in_lockstep_is_named_not_the_controller(tmp_path, 
         run.stderr
     assert "trajectory_node.log" in first and "not responding" not in run.stderr, run.stderr
     run.assert_nothing_left()
+
+
+# ---- trial4: the final analysis killed or interrupted (the bag is complete by then) ----------------
+def _analysis_pid(run: Run) -> int:
+    """The pid of the run's final analysis (python -m affine_nh_bag.cli analyze), once it runs."""
+    found: list[int] = []
+    wait_until(lambda: found.extend(pid for pid, cmd in marked_processes(run.marker) if "affine_nh_bag.cli analyze" in cmd)
+               or found, 120, "the final analysis", run.stderr_path)
+    return found[0]
+
+
+def test_a_killed_final_analysis_says_how_it_ended_and_that_the_bag_is_complete(tmp_path, monkeypatch):
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "2")
+    os.kill(_analysis_pid(run), signal.SIGKILL)
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    bag = run.out / "bag"
+    assert "ended with status 137 (killed by SIGKILL)" in run.stderr, run.stderr
+    assert f"the bag {bag} is complete" in run.stderr, run.stderr
+    assert f"scripts/analyze.sh {bag} --out {run.out}" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr and "Killed" not in run.stderr.replace("killed by SIGKILL", "")
+    run.assert_nothing_left()
+
+
+def test_sigterm_during_the_final_analysis_stops_it_and_says_the_bag_is_complete(tmp_path, monkeypatch):
+    """The analysis held stopped (SIGSTOP) makes 'interrupted while it ran' certain: the trap must act at once,
+    stop the analysis and say on stderr that the bag is complete and the figures are not."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "2")
+    os.kill(_analysis_pid(run), signal.SIGSTOP)
+    os.kill(run.proc.pid, signal.SIGTERM)
+    assert run.wait(120) == 143, run.stdout + run.stderr
+    bag = run.out / "bag"
+    assert f"interrupted (SIGTERM) during the analysis: the bag {bag} is complete" in run.stderr, run.stderr
+    assert f"the analysis was stopped: scripts/analyze.sh {bag} --out {run.out} makes them" in run.stderr, run.stderr
+    assert "bag of the run so far" not in run.stdout, run.stdout
+    run.assert_nothing_left()
+
+
+def test_a_bag_directory_removed_mid_run_is_said_to_be_gone_not_to_be_repaired(tmp_path, monkeypatch):
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "5")
+    bag = run.out / "bag"
+    wait_until(lambda: (bag / "bag_0.mcap").is_file(), 120, "the recording", run.stderr_path)
+    subprocess.run(["rm", "-rf", str(bag)], check=True)
+    assert run.wait(120) == 1, run.stdout + run.stderr
+    assert f"the bag directory {bag} was removed during the run; nothing of the recording is left" in run.stderr, \
+        run.stderr
+    assert "bag.sh repair" not in run.stderr, run.stderr
+    run.assert_nothing_left()
+
+
+def test_stdout_on_a_full_disk_stops_the_run_with_one_line_on_stderr(tmp_path, monkeypatch):
+    """`run_sim.sh > run.log` on a full disk: the first progress line that cannot be written stops the run
+    (its output is lost, as with `cat > /dev/full`), saying so once, not an exit 1 with nothing anywhere."""
+    _default_environment(monkeypatch)
+    marker = uuid.uuid4().hex
+    with open("/dev/full", "wb") as full, open(tmp_path / "stderr", "wb") as err:
+        proc = subprocess.Popen([str(RUN_SIM), "--out", str(tmp_path / "run"), "--duration", "2"], stdout=full,
+                                stderr=err, stdin=subprocess.DEVNULL, start_new_session=True,
+                                env=dict(os.environ, AFFINE_NH_TEST_MARKER=marker))
+    try:
+        rc = proc.wait(180)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    stderr = (tmp_path / "stderr").read_text()
+    try:
+        assert rc == 1, stderr
+        assert stderr.splitlines() == ["run_sim.sh: cannot write to stdout: No space left on device; stopping"], stderr
+        assert_no_orphans(marker, tmp_path / "stderr")
+    finally:
+        for pid, _ in marked_processes(marker):
+            os.kill(pid, signal.SIGKILL)
