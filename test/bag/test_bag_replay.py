@@ -146,8 +146,10 @@ def test_two_replays_on_one_domain_warn_of_each_other(offline_bag, ros_process):
     says so (two replays on domain 0 passed without a word: issue 10 trial 4, N-10)."""
     args = ['--ros-args', '-p', f'bag:={offline_bag}', '-p', 'rate:=0.5', '-p', 'start_delay:=3.0',
             '-p', "topics:=['/affine_nh/state']"]
-    first = ros_process('affine_nh_bag_nodes', 'replay_node', *args, '-r', '__node:=replay_a')
-    second = ros_process('affine_nh_bag_nodes', 'replay_node', *args, '-r', '__node:=replay_b')
+    first = ros_process('affine_nh_bag_nodes', 'replay_node', *args)     # both named /replay, as replay.sh runs them
+    second = ros_process('affine_nh_bag_nodes', 'replay_node', *args)
     assert first.wait(timeout=60) == 0 and second.wait(timeout=60) == 0, first.output() + second.output()
-    assert 'another publisher on /affine_nh/state (/replay_a;' in second.output(), second.output()
-    assert 'its listeners get both streams, mixed' in second.output(), second.output()
+    for replay in (first, second):
+        assert '2 publishers on /affine_nh/state, this replay and another (nodes /replay;' in replay.output(), \
+            replay.output()
+        assert 'its listeners get both streams, mixed' in replay.output(), replay.output()

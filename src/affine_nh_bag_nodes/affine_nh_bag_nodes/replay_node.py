@@ -102,13 +102,13 @@ class ReplayNode(Node):
         """Another publisher on a replayed topic (a second replay, a live run on this domain): its listeners
         would get both streams, mixed; say so once (the run's graph guard fails a run for it)."""
         for topic in self.topics:
-            others = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)
-                             if (i.node_name, i.node_namespace) != (self.get_name(), self.get_namespace())})
-            if others:
+            infos = self.get_publishers_info_by_topic(topic)   # this replay's own publisher is one of them
+            if len(infos) > 1:   # (by count: a second replay has the same node name)
+                others = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos})
                 self.get_logger().warning(
-                    f'another publisher on {topic} ({", ".join(others)}; ROS_DOMAIN_ID='
-                    f'{os.environ.get("ROS_DOMAIN_ID", "0")}): its listeners get both streams, mixed; stop it or '
-                    'replay on another domain')
+                    f'{len(infos)} publishers on {topic}, this replay and another (nodes {", ".join(others)}; '
+                    f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}): its listeners get both streams, mixed; '
+                    'stop the other or replay on another domain')
                 return
 
     def play(self) -> int:
