@@ -12,7 +12,8 @@
 #   --duration  seconds of simulated time (run.duration; default: the configuration's, 20 s)
 #   --config    YAML configuration (default config/paper.yaml; with --plant mavlink the file that
 #               config/vehicle.yaml names as run_config, config/vessel.yaml: the robust defaults)
-#   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/
+#   --out DIR   output directory (default runs/<UTC time>-<mode>/); node logs go to DIR/logs/; one that
+#               holds a run already (bag, logs, summary.json) is refused, recording or not
 #   --set K=V   a parameter for every node, e.g. --set controller.ks=2 --set plant.m0=0.3
 #               (configuration keys plant.*, controller.*, reference.*, run.* and undotted node parameters
 #               such as --set state_timeout=0.1 are checked before any node starts: a key no node
@@ -168,8 +169,10 @@ if { exec {OUT_FD}>>"$OUT_LOCK"; } 2>/dev/null; then
     fi
     printf 'pid %s: run_sim.sh --out %s\n' "$$" "$(realpath -m -- "$OUT")" >"$OUT_LOCK" 2>/dev/null
 fi
-if [ "$RECORD" = 1 ] && [ -e "$OUT/bag" ]; then
-    echo "run_sim.sh: --out $OUT: $OUT/bag already exists; a recording never overwrites a bag (use another --out, or --no-record)" >&2; exit 2
+HELD_RUN=""   # what of an earlier run the --out holds: a run never writes into another's (logs and figures included)
+for f in bag logs summary.json timeseries.npz; do [ -e "$OUT/$f" ] && HELD_RUN+="${HELD_RUN:+, }$f"; done
+if [ -n "$HELD_RUN" ]; then
+    echo "run_sim.sh: --out $OUT holds a run already ($HELD_RUN); a run never overwrites another's: choose another --out or remove it" >&2; exit 2
 fi
 [ -e "$OUT" ] && [ ! -d "$OUT" ] && { echo "run_sim.sh: --out $OUT: exists and is not a directory" >&2; exit 2; }
 

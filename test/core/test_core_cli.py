@@ -139,3 +139,25 @@ def test_simulate_refuses_an_out_dir_another_run_is_writing(tmp_path):
     free = subprocess.run(["bash", str(SIMULATE), "--duration", "0.5", "--quiet", "--out", str(out)],
                           capture_output=True, text=True, timeout=120, env=env)   # the lock was the cause
     assert free.returncode == 0 and (out / "summary.json").exists(), free.stderr
+
+
+def test_simulate_sigterm_ends_with_one_line_and_143(tmp_path):
+    """SIGTERM ended simulate.sh without a word (exit 143 from the signal itself); Ctrl-C said one line
+    (issue 10 trial 5, N-12). In the user's environment."""
+    import os
+    import signal
+    import time
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    proc = subprocess.Popen([str(REPO / "scripts" / "simulate.sh"), "--duration", "1e4", "--out", str(tmp_path / "s")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "s").exists():   # the output directory is made just before the run
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == ("simulate: interrupted (SIGTERM); files already written to the output "
+                                            "directory may be incomplete"), err
+    assert "Traceback" not in err, err

@@ -104,7 +104,14 @@ def test_failure_messages_reach_stderr_without_ros_domain_id(tmp_path, monkeypat
     (tmp_path / "run" / "bag").mkdir(parents=True)         # an existing run
     run = Run(tmp_path, "--duration", "1")
     assert run.wait(60) == 2, run.stdout + run.stderr
-    assert f"{tmp_path / 'run' / 'bag'} already exists" in run.stderr, run.stderr
+    assert f"--out {tmp_path / 'run'} holds a run already (bag); a run never overwrites another's" in run.stderr, \
+        run.stderr
+    run.assert_nothing_left()
+    run = Run(tmp_path, "--duration", "1", "--no-record")     # nor without recording: its logs would go (trial 5)
+    assert run.wait(60) == 2, run.stdout + run.stderr
+    assert f"--out {tmp_path / 'run'} holds a run already (bag); a run never overwrites another's" in run.stderr, \
+        run.stderr
+    assert not (tmp_path / "run" / "logs").exists()
     run.assert_nothing_left()
 
     run = Run(tmp_path, "--mode", "realtime", "--duration", "120", "--no-record", out="killed")

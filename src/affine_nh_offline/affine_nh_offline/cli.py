@@ -260,14 +260,14 @@ def run_into(args, cfg, config_path, out_dir: Path) -> int:
 
 
 if __name__ == "__main__":
+    from affine_nh_core.commands import interrupted, raise_on_sigterm
     from affine_nh_core.errors import closed_stdout_exit
+    raise_on_sigterm()   # SIGTERM ends like Ctrl-C: one line, 143 (it died of the signal without a word)
     try:
         code = main()
         sys.stdout.flush()  # a closed stdout raises here, not in the flush at exit
         sys.exit(code)
     except BrokenPipeError:
         sys.exit(closed_stdout_exit())
-    except KeyboardInterrupt:  # Ctrl-C: a message, not a traceback
-        print("simulate: interrupted (SIGINT); files already written to the output directory may be incomplete",
-              file=sys.stderr)
-        sys.exit(130)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: a message, not a traceback
+        sys.exit(interrupted("simulate", exc, "files already written to the output directory may be incomplete"))
