@@ -315,3 +315,21 @@ def test_analysis_into_an_out_dir_another_run_is_writing_is_refused(offline_run,
                                 f'simulate.sh --out {out})')
     assert len(result.stderr.splitlines()) == 1, result.stderr
     assert not out.exists()
+
+
+def test_analysis_into_another_runs_directory_is_refused(offline_run, tmp_path):
+    """analyze.sh OTHER_BAG --out RUN_DIR replaced that run's figures and summary.json beside its own bag or
+    timeseries, exit 0 (issue 10 trial 5, N-3/N-21); its own bag into its own directory (the redo run_sim.sh
+    advises) still works."""
+    import shutil
+    other = tmp_path / 'other'
+    shutil.copytree(offline_run, other)
+    before = (other / 'summary.json').read_bytes()
+    result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', str(other)], capture_output=True,
+                            text=True, timeout=300)
+    _assert_clean_error(result, f'analyze.sh: error: --out {other} holds another run (bag, timeseries.npz): its '
+                                f'figures and summary.json would be replaced by those of {offline_run / "bag"}')
+    assert (other / 'summary.json').read_bytes() == before
+    result = subprocess.run([str(ANALYZE), str(other / 'bag'), '--out', str(other)], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr

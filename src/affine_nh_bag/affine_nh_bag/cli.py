@@ -120,6 +120,16 @@ def cmd_repair(args) -> int:
     return 0
 
 
+def _another_runs_files(out, bags) -> str:
+    """The data of a run other than the analysed bags that `out` holds (its bag, or a simulate.sh run's
+    timeseries), comma-separated; '' when there is none (an earlier analysis' figures may be redone)."""
+    from pathlib import Path
+    out, own = Path(out), {Path(b).resolve() for b in bags}
+    if (out / 'bag').exists() and (out / 'bag').resolve() in own:
+        return ''   # the run's own directory (run_sim.sh's analysis, or its redo)
+    return ', '.join(name for name in ('bag', 'timeseries.npz') if (out / name).exists())
+
+
 def cmd_analyze(args) -> int:
     from pathlib import Path
     from affine_nh_bag.analysis import analyze
@@ -139,6 +149,11 @@ def cmd_analyze(args) -> int:
     if labels is not None and len(labels) != len(bags):
         raise BagError(f'--labels: {len(labels)} labels for {len(bags)} bag{"s" if len(bags) > 1 else ""} '
                        f'({args.labels!r}); give one label per bag')
+    held = _another_runs_files(out, bags)
+    if held:
+        raise BagError(f'--out {out} holds another run ({held}): its figures and summary.json would be replaced by '
+                       f'those of {args.bag}, beside its own data; choose another --out (the default is '
+                       'BAG_analysis beside the bag)')
     from affine_nh_core.outputs import OutDirBusy, lock_out_dir
     try:  # one run per directory (the lock of run_sim.sh and simulate.sh), held until the analysis is written
         lock = lock_out_dir(out, _analyze_prog())
