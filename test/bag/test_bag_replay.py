@@ -153,3 +153,20 @@ def test_two_replays_on_one_domain_warn_of_each_other(offline_bag, ros_process):
         assert '2 publishers on /affine_nh/state, this replay and another (nodes /replay;' in replay.output(), \
             replay.output()
         assert 'its listeners get both streams, mixed' in replay.output(), replay.output()
+
+
+def test_replay_controller_of_a_realtime_bag_is_refused_saying_why(tmp_path):
+    """A realtime bag into --controller: exit 1 with "2966 periods differ" on stdout, nothing on stderr (issue
+    10 trial 5, N-8). A realtime controller's tau is not reproducible by a lock-step replay: exit 2 saying so."""
+    import os
+    from test_bag_cause import _write      # a realtime bag (wall-clock stamps) as recorder_node writes it
+    bag = tmp_path / 'rt'
+    _write(bag, {})
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(bag), '--controller'],
+                            capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr == (f'replay.sh --controller: error: {bag}: a realtime recording (wall-clock stamps): its '
+                             'controller ran on its own timer, with states of varying age, so a lock-step replay '
+                             'cannot reproduce its tau; --controller compares lock-step bags (scripts/run_sim.sh '
+                             '--mode lockstep, the default)\n'), result.stderr

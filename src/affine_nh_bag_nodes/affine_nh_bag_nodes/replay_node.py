@@ -223,6 +223,9 @@ def _check_controller_system(bag: str, recorded: str, controller_args: list[str]
                        f'pass the run\'s configuration: --config FILE (a configuration of {recorded})')
 
 
+WALL_CLOCK_NS = 100_000_000 * 1_000_000_000   # stamps above this are wall-clock time (a realtime run)
+
+
 def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 10.0, log=print) -> dict:
     """Lock-step replay of a bag's state/reference into a fresh controller_node; compare tau.
 
@@ -257,6 +260,10 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
         else:
             (states if kind == 'state' else references).setdefault(_stamp(msg.header.stamp), raw)
     steps = [s for s in sorted(states) if s in recorded and s in references]
+    if steps and steps[0] > WALL_CLOCK_NS:   # as the analysis tells a realtime bag from a lock-step one
+        raise BagError(f'{bag}: a realtime recording (wall-clock stamps): its controller ran on its own timer, '
+                       'with states of varying age, so a lock-step replay cannot reproduce its tau; '
+                       '--controller compares lock-step bags (scripts/run_sim.sh --mode lockstep, the default)')
     if not steps:
         raise BagError(f'{bag}: no state with both a reference and a recorded control_input of the same stamp '
                        '(is this a lock-step bag?)')
