@@ -399,12 +399,13 @@ stop_recorder() {  # after the nodes: SIGINT (then SIGTERM) finalises the bag (s
 }
 stop_analysis() {  # SIGTERM (SIGCONT if it was stopped), SIGKILL after 5 s; bounded, never a bare wait
     local i
-    kill -TERM "$ANALYZE_PID" 2>/dev/null; kill -CONT "$ANALYZE_PID" 2>/dev/null
-    for i in $(seq 1 50); do kill -0 "$ANALYZE_PID" 2>/dev/null || break; sleep 0.1; done
-    kill -KILL "$ANALYZE_PID" 2>/dev/null
+    signal_group TERM "$ANALYZE_PID"; signal_group CONT "$ANALYZE_PID"
+    for i in $(seq 1 50); do group_alive "$ANALYZE_PID" || break; sleep 0.1; done
+    signal_group KILL "$ANALYZE_PID"
+    wait "$ANALYZE_PID" 2>/dev/null
     ANALYZE_PID=""
 }
-on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ -n "$ANALYZE_PID" ] && kill "$ANALYZE_PID" 2>/dev/null; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
+on_exit() { [ -n "$LIFECYCLE_PID" ] && kill "$LIFECYCLE_PID" 2>/dev/null; [ -n "$ANALYZE_PID" ] && signal_group KILL "$ANALYZE_PID"; [ "$STOPPING" = 1 ] || stop_nodes; stop_recorder; affine_nh_release_domain; }
 on_signal() {
     # a second Ctrl-C while stopping must not end the script before the nodes (stop_nodes is bounded: ~15 s)
     trap 'say "already stopping the nodes (at most ~15 s)"' INT TERM HUP
@@ -728,7 +729,8 @@ if [ "$RECORD" = 1 ]; then
     grep -E "bag finalised" "$LOG_DIR/recorder_node.log" | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
     say "analysing the bag (scripts/analyze.sh)"
     SCENARIO=""; for kv in "${SETS[@]+"${SETS[@]}"}"; do [ "${kv%%=*}" = scenario ] && SCENARIO="${kv#*=}"; done
-    "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" &
+    # its own process group (setsid), so that a stop reaches its children too; it dies with this script
+    setsid "${DIE_WITH_RUN[@]}" "$REPO/scripts/analyze.sh" "$OUT/bag" --out "$OUT" ${CONFIG:+--config "$CONFIG"} ${SCENARIO:+--scenario "$SCENARIO"} >/dev/null 2>"$LOG_DIR/analyze.log" &
     ANALYZE_PID=$! ANALYSIS=running   # in the background: a signal's trap runs at once, not after the analysis
     wait "$ANALYZE_PID"; rc=$?; ANALYZE_PID="" ANALYSIS=done
     if [ "$rc" != 0 ]; then  # the recorder finalised the bag before: only the figures are missing
