@@ -236,6 +236,10 @@ def test_analyze_of_a_bag_whose_data_ends_before_the_run_says_incomplete(offline
     assert 'incomplete: data ends at t = 4.000 s of the 6 s run' in proc.stderr, proc.stderr
     summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
     assert summary['complete'] is False and summary['data_ends_s'] == 4.0 and summary['gaps'] == [], summary
+    info = _script('bag.sh', 'info', tmp_path / 'cut')     # info says it too (it did not: trial 5, N-17)
+    assert info.returncode == 0 and 'Incomplete:   data ends at t = 4.000 s of the 6 s run' in info.stdout, info.stdout
+    info = _script('bag.sh', 'info', offline_bag)
+    assert info.returncode == 0 and 'Incomplete:' not in info.stdout, info.stdout
     # the last period alone missing is lost data too (simulated time: an exact grid)
     proc = _script('analyze.sh', cut('last', 5_999_000_000), '--out', tmp_path / 'last')
     assert 'incomplete: data ends at t = 5.999 s of the 6 s run' in proc.stderr, proc.stderr

@@ -91,14 +91,32 @@ def cmd_info(args) -> int:
         t['rate_per_simulated_s'] = ((s.count - 1) / sim[1] if sim and sim[1] > 0 and s.count > 1 else None)
     info['damaged_chunks'] = [d.describe(reader.start_ns) for d in scan.dropped]
     info['damaged_indexes'] = scan.index_damage
+    info['data_ends'] = None if scan.damaged else _data_ends(args.bag, reader)
     if args.json:
         print(json.dumps(info, indent=2))
     else:
         print(format_info(info))
         print(format_gaps(info['gaps'], first_stamp))
+        if info['data_ends']:
+            print(f"Incomplete:   {info['data_ends']} (scripts/analyze.sh says the same; its summary.json has "
+                  '"complete": false)')
     if scan.damaged:
         raise BagError(damage_message(reader, args.bag, scan))
     return 0
+
+
+def _data_ends(bag, reader) -> str | None:
+    """'data ends at t = a s of the b s run' for a run_sim.sh bag whose rows end before its requested
+    duration (the analysis' rule), else None; only for bags that carry the duration (affine_nh.run_duration_s)."""
+    if not {'affine_nh.run_duration_s', 'affine_nh.run'} & set(reader.custom_data):
+        return None
+    from affine_nh_bag.analysis import read_rows
+    try:
+        ends = read_rows(bag).ends_early
+    except (BagError, ValueError, KeyError):   # not a suite bag (no state topic...): info shows the rest
+        return None
+    return (f"data ends at t = {ends['data_ends_s']:.3f} s of the {ends['run_duration_s']:g} s run"
+            if ends else None)
 
 
 def cmd_repair(args) -> int:
