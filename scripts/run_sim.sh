@@ -191,8 +191,9 @@ env_ok() {
 }
 if ! env_ok; then
     say "environment not built yet: running scripts/setup.sh"
-    bash "$REPO/scripts/setup.sh" || { rc=$?; echo "run_sim.sh: scripts/setup.sh failed" >&2; [ "$rc" = 2 ] && exit 2; exit 1; }
-    env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; exit 1; }
+    # (a failed setup leaves no empty run directory: it would be refused as "holds a run already")
+    bash "$REPO/scripts/setup.sh" || { rc=$?; echo "run_sim.sh: scripts/setup.sh failed" >&2; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; [ "$rc" = 2 ] && exit 2; exit 1; }
+    env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 1; }
 fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt
 # parameter): configuration keys (plant.*, controller.*, reference.*, run.*) with affine_nh_core,

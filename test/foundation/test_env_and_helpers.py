@@ -259,9 +259,10 @@ def test_a_clone_path_with_a_space_is_refused_by_the_build_naming_it(tmp_path):
     (clone / ".venv").symlink_to(REPO / ".venv")
     said = ("the clone's path '" + str(clone) + "' contains a space (or another blank), which colcon's generated "
             "setup scripts do not support")
-    for argv in (["scripts/setup.sh"], ["scripts/run_sim.sh", "--duration", "1"]):
+    for argv in (["scripts/setup.sh"], ["scripts/run_sim.sh", "--duration", "1", "--out", str(tmp_path / "run")]):
         got = bash(" ".join(f"'{a}'" for a in ["bash", *argv]), cwd=clone)
         assert got.returncode == 2, got
         assert "setup.sh: " + said in got.stderr and "Traceback" not in got.stderr + got.stdout, got
+    assert not (tmp_path / "run").exists()     # no empty run directory left (it would be refused next time)
     got = bash(f"bash scripts/simulate.sh --duration 0.5 --quiet --out '{tmp_path / 'sim'}'", cwd=clone)
     assert got.returncode == 0 and (tmp_path / "sim" / "summary.json").is_file(), got
