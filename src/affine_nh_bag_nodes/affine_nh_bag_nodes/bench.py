@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from affine_nh_core.commands import interrupted, raise_on_sigterm, require_count
+from affine_nh_core.commands import interrupted, raise_on_sigterm, require_count, signals_held
 
 TOPIC = '/bench/state'
 REPO = Path(__file__).resolve().parents[3]
@@ -146,20 +146,51 @@ def _start(argv, log: Path, started: list):
     return started[-1]
 
 
-def _stop_unlisted_children() -> None:
-    """SIGKILL to the session of any child still running that `started` does not hold: a signal that came
-    inside subprocess.Popen, after the fork, lost its Popen object (a publisher was left behind)."""
-    me = str(os.getpid())
+def _children() -> dict[int, int]:
+    """{pid: process group} of this process's children, running or not yet reaped."""
+    me, found = str(os.getpid()), {}
     for stat in Path('/proc').glob('[0-9]*/stat'):
         try:
-            fields = stat.read_text().rsplit(')', 1)[1].split()
+            fields = stat.read_text().rsplit(')', 1)[1].split()   # state, ppid, pgrp, ...
         except OSError:
             continue
-        if fields[1] == me:   # (ppid)
-            try:
-                os.killpg(int(stat.parent.name), signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+        if fields[1] == me:
+            found[int(stat.parent.name)] = int(fields[2])
+    return found
+
+
+def _signal_child(pid: int, pgrp: int, sig: int) -> None:
+    """`sig` to the child's group if it leads one (its session), else (before its setsid) to it alone."""
+    try:
+        os.killpg(pgrp, sig) if pgrp == pid else os.kill(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _end_children(grace: float = 10.0) -> None:
+    """SIGTERM to every child still there, SIGKILL to those alive after `grace` s, and each one reaped, so
+    that nothing the benchmark started outlives it: one whose Popen a signal lost (inside subprocess.Popen,
+    after the fork), or one left by a stop that a signal cut short."""
+    children = _children()
+    for pid, pgrp in children.items():
+        _signal_child(pid, pgrp, signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    while True:
+        children = {pid: g for pid, g in children.items() if not _reaped(pid)}
+        if not children or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    for pid, pgrp in children.items():
+        _signal_child(pid, pgrp, signal.SIGKILL)
+        _reaped(pid, block=True)
+
+
+def _reaped(pid: int, block: bool = False) -> bool:
+    """Reap the child pid if it has exited (block: wait until it has); True when it is gone."""
+    try:
+        return os.waitpid(pid, 0 if block else os.WNOHANG)[0] == pid
+    except ChildProcessError:      # reaped already (by its Popen)
+        return True
 
 
 def _stop(proc, sig: int = signal.SIGINT) -> None:
@@ -207,9 +238,9 @@ def measure(kind: str, n: int, work: Path) -> dict:
         else:
             _wait_for(rec, rec_log, f'baseline wrote {n}', 600)
     finally:
-        for proc in started:
-            _stop(proc)
-        _stop_unlisted_children()
+        with signals_held():   # a signal during these waits must not leave the rest running
+            for proc in started:
+                _stop(proc)
     reader = BagReader(bag)
     custom = reader.custom_data
     count = reader.topics[TOPIC].message_count
@@ -257,7 +288,8 @@ def bag_size_of_paper_run(short: bool, work: Path) -> dict:
         try:
             stdout, stderr = proc.communicate()
         finally:   # a signal: SIGTERM lets run_sim.sh stop its nodes and finish the bag
-            _stop(proc, signal.SIGTERM)
+            with signals_held():
+                _stop(proc, signal.SIGTERM)
     result = subprocess.CompletedProcess(argv, proc.returncode, stdout, stderr)
     wall = time.monotonic() - t0
     if result.returncode != 0:
@@ -297,7 +329,11 @@ def main(argv=None) -> int:
         p.error(f'--work {a.work}: cannot create the directory ({exc.strerror})')
     raise_on_sigterm()
     try:
-        return _benchmark(a.short, n, work)
+        try:
+            return _benchmark(a.short, n, work)
+        finally:
+            with signals_held():
+                _end_children()
     except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM: the finally blocks have stopped every process started
         return interrupted('bench_bag', exc, f'nothing measured is reported, logs in {work}')
     except RuntimeError as exc:        # a process of the benchmark failed: its log tail is in the message

@@ -6,9 +6,11 @@ through its finally blocks (which stop what it started) with one line and 130/14
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import signal
 import sys
+from typing import Iterator
 
 
 def require_count(parser: argparse.ArgumentParser, option: str, value: int | None, minimum: int = 1) -> None:
@@ -35,6 +37,24 @@ def raise_on_sigterm() -> None:
     """From now on SIGTERM raises Terminated in the main thread (Python's default would end the process at
     once, leaving behind the processes it started in their own sessions)."""
     signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT/SIGTERM that come inside the block reach their handler only at its end, so a block that stops
+    the processes a command started runs to its end (a signal raised inside its wait left the rest running)."""
+    held: list[int] = []
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: handler for sig, handler in previous.items() if callable(handler)}   # ignored stays so
+    for sig in previous:
+        signal.signal(sig, lambda signum, _frame: held.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if held:                         # the block ended normally: the first signal held now raises
+        previous[held[0]](held[0], None)
 
 
 def interrupted(prog: str, exc: KeyboardInterrupt, detail: str = "nothing measured is reported") -> int:
