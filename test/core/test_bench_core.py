@@ -26,8 +26,8 @@ def user_env() -> dict[str, str]:
     (["--repeat", "-3"], "--repeat must be an integer >= 1, got -3"),
     (["--batch-runs", "-1"], "--batch-runs must be an integer >= 1, got -1"),  # was not checked up front
     (["--batch-runs", "0"], "--batch-runs must be an integer >= 1, got 0"),
-    (["--batch-duration", "nan"], "--batch-duration must be a positive number of seconds, got nan"),
-    (["--batch-duration", "inf"], "--batch-duration must be a positive number of seconds, got inf"),
+    (["--batch-duration", "nan"], "--batch-duration must be a finite number of seconds > 0, got nan"),
+    (["--batch-duration", "inf"], "--batch-duration must be a finite number of seconds > 0, got inf"),
     (["--batch-duration", "0"], "--batch-duration must be a positive number of seconds, got 0.0"),
     (["--batch-runs", "1000000000"], "--batch-runs 1000000000 --batch-duration 20: "),   # memory, before the run
     (["--repeat", "two"], "argument --repeat: invalid int value: 'two'"),

@@ -42,6 +42,8 @@ def test_simulate_writes_outputs(tmp_path):
     (("--config", "/tmp"), "--config: is a directory: /tmp"),               # was "no such file" (issue 10 trial)
     (("--config", "/dev/null"), "--config: is not a regular file: /dev/null"),
     (("--rate", "-5"), "run.control_rate_hz"),
+    (("--rate", "inf"), "run.control_rate_hz: must be a finite number > 0, got inf"),   # said "must be > 0, got inf"
+    (("--rate", "nan"), "run.control_rate_hz: must be a finite number > 0, got nan"),   # (issue 10 trial 5, N-11)
     (("--duration", "abc"), "invalid float value"),
     (("--scenario", "moon"), "invalid choice"),
 ])

@@ -176,7 +176,8 @@ def test_vehicle_just_outside_the_range_is_refused_with_the_schemas_message(key)
     for bad in (math.inf, math.nan):   # a bound is a finite number's
         with pytest.raises(ConfigError) as err:
             VesselConfig.from_flat_dict({key: bad})
-        assert str(err.value) == f"{key}: {entry.error_text()}, got {bad}"
+        assert str(err.value) == f"{key}: {entry.error_text(bad)}, got {bad}"
+        assert "must be a finite number" in str(err.value)   # inf is > 0: no reason (trial 5)
 
 
 @pytest.mark.parametrize("key", [k for k, e in VEHICLE.items() if e.choices is not None])
@@ -191,7 +192,7 @@ def test_vehicle_choices_are_the_schemas(key):
     # the messages of VesselConfig's checks before they came from parameters.yaml, word for word
     ("vehicle.half_beam", 0.0, "vehicle.half_beam: must be > 0 m, got 0.0"),
     ("vehicle.max_forward_thrust", -1.0, "vehicle.max_forward_thrust: must be > 0 N, got -1.0"),
-    ("vehicle.max_reverse_thrust", math.inf, "vehicle.max_reverse_thrust: must be > 0 N, got inf"),
+    ("vehicle.max_reverse_thrust", math.inf, "vehicle.max_reverse_thrust: must be a finite number > 0 N, got inf"),   # (inf is > 0: trial 5 N-11)
     ("vehicle.thrust_rate_limit", 0.0, "vehicle.thrust_rate_limit: must be > 0 N/s, got 0.0"),
     ("vehicle.thrust_curve", "cubic", "vehicle.thrust_curve: must be one of ('linear', 'quadratic'), got 'cubic'"),
     ("vehicle.across", "left", "vehicle.river.across: must be 'starboard' or 'port', got 'left'"),

@@ -43,7 +43,8 @@ def test_just_outside_the_range_is_refused_with_the_schemas_message(key):
         for bad in (math.inf, math.nan):
             with pytest.raises(ValueError) as err:
                 BridgeSettings(**{name: bad}).validate()
-            assert str(err.value) == f"{key}: {entry.error_text()}, got {bad}"
+            assert str(err.value) == f"{key}: {entry.error_text(bad)}, got {bad}"
+            assert "must be a finite number" in str(err.value)   # inf is > 0: no reason (trial 5)
 
 
 @pytest.mark.parametrize("key", [k for k, e in MAVLINK.items() if e.choices is not None])
@@ -60,9 +61,9 @@ def test_choices_are_the_schemas(key):
     # BridgeSettings.validate's messages before they came from parameters.yaml, word for word
     ("heartbeat_timeout", 0.0, "mavlink.heartbeat_timeout: must be > 0, got 0.0"),
     ("telemetry_timeout", -1.0, "mavlink.telemetry_timeout: must be > 0, got -1.0"),
-    ("command_timeout", math.inf, "mavlink.command_timeout: must be > 0, got inf"),
+    ("command_timeout", math.inf, "mavlink.command_timeout: must be a finite number > 0, got inf"),   # (inf is > 0: trial 5 N-11)
     ("max_time_skew", 0.0, "mavlink.max_time_skew: must be > 0, got 0.0"),
-    ("max_time_jump", math.nan, "mavlink.max_time_jump: must be > 0, got nan"),
+    ("max_time_jump", math.nan, "mavlink.max_time_jump: must be a finite number > 0, got nan"),
     ("reconnect_period", 0, "mavlink.reconnect_period: must be > 0, got 0"),
     ("target_system", 0, "mavlink.target_system: must be in 1..255, got 0"),
     ("source_system", 256, "mavlink.source_system: must be in 1..255, got 256"),

@@ -84,7 +84,7 @@ def test_bench_ros_sigterm_mid_run_exits_143_quietly_and_leaves_nothing(tmp_path
 @pytest.mark.parametrize("args, says", [
     (["--duration", "1e9"], "--duration 1e+09: run.duration: 1e+09 s at 1000 Hz"),
     (["--lockstep-duration", "1e12"], "--lockstep-duration 1e+12: run.duration: exceeds the range of ROS time stamps"),
-    (["--duration", "nan"], "--duration must be a positive number of seconds"),
+    (["--duration", "nan"], "--duration must be a finite number of seconds > 0, got nan"),
     (["--lockstep-duration", "-1"], "--lockstep-duration must be a positive number of seconds, got -1.0"),
     (["--round-trips", "0"], "--round-trips must be an integer >= 1, got 0"),
     (["--out", "/dev/null/logs"], "--out /dev/null/logs: cannot create the directory"),

@@ -20,7 +20,8 @@ def require_count(parser: argparse.ArgumentParser, option: str, value: int | Non
 def require_seconds(parser: argparse.ArgumentParser, option: str, value: float | None) -> None:
     """parser.error (exit 2) unless value (None: not given) is a finite number of seconds > 0."""
     if value is not None and not (math.isfinite(value) and value > 0):
-        parser.error(f"{option} must be a positive number of seconds, got {value!r}")
+        what = "a positive" if math.isfinite(value) else "a finite"   # (inf is positive: no reason given)
+        parser.error(f"{option} must be {what} number of seconds{'' if math.isfinite(value) else ' > 0'}, got {value!r}")
 
 
 class Terminated(KeyboardInterrupt):

@@ -76,11 +76,16 @@ class Entry:
     also: str | None = None
     nodes: tuple[str, ...] = ()
 
-    def error_text(self) -> str:
-        """What the range check says before ', got VALUE' (the reason in parentheses)."""
-        if self.message is not None:
-            return self.message
-        return f"must be {self.range.text}" + (f" ({self.reason})" if self.reason else "")
+    def error_text(self, value: Any = 0.0) -> str:
+        """What the range check says before ', got VALUE' (the reason in parentheses); for an inf or nan
+        `value` 'must be a finite number > 0' (inf is > 0: 'must be > 0, got inf' was no reason)."""
+        text = self.message if self.message is not None else (
+            f"must be {self.range.text}" + (f" ({self.reason})" if self.reason else ""))
+        if isinstance(value, float) and not math.isfinite(value) and text.startswith("must be ") \
+                and "finite" not in text:
+            bound = text.removeprefix("must be ")
+            text = f"must be a finite number {'in ' if bound[:1] in '[0123456789' else ''}{bound}"
+        return text
 
     def check_value(self, value: Any, finite: bool = False, key: str | None = None) -> None:
         """Raise ConfigError (the schema's message, naming `key`, default the entry's name) if a scalar
@@ -95,7 +100,7 @@ class Entry:
             raise ConfigError(key, f"must be finite, got {shown}")
         if self.range is not None and number and not (self.range.contains(value) and
                                                       (math.isfinite(value) or not finite)):
-            raise ConfigError(key, f"{self.error_text()}, got {shown}")
+            raise ConfigError(key, f"{self.error_text(value)}, got {shown}")
         if isinstance(self.choices, list) and self.also is None and value not in self.choices:
             text = self.message or f"must be one of {tuple(self.choices)}"
             raise ConfigError(key, f"{text}, got {shown}")

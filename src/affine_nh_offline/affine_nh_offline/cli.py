@@ -15,7 +15,6 @@ import argparse
 import contextlib
 import datetime as _dt
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -63,6 +62,7 @@ def resolve_config(args):
     from affine_nh_core.config import load_config, unused_keys
     from affine_nh_core.plant import substeps
     from affine_nh_core.resources import check_run_size
+    from affine_nh_core.schema import config_entries
     overrides = parse_overrides(args.set)
     for option, key in (("--duration", "run.duration"), ("--rate", "run.control_rate_hz")):
         if getattr(args, option[2:]) is not None and key in overrides:
@@ -80,8 +80,7 @@ def resolve_config(args):
     if config_path is not None:
         check_input_file(config_path, "--config")
     if args.rate is not None:
-        if not (math.isfinite(args.rate) and args.rate > 0):
-            raise ConfigError("run.control_rate_hz", f"must be > 0, got {args.rate}")
+        config_entries()["run.control_rate_hz"].check_value(args.rate, finite=True)   # the schema's words
         overrides["run.control_rate_hz"] = args.rate
         if "run.integrator_dt" not in overrides:
             base = load_config(config_path, {k: v for k, v in overrides.items()
