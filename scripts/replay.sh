@@ -16,14 +16,14 @@ usage() { sed -n '2,11p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 case "$1" in -h|--help) usage; exit 0 ;; esac
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh" >/dev/null || { bash "$REPO/scripts/setup.sh" >&2 && source "$REPO/scripts/env.sh"; } \
-    || { echo "[replay] environment not set up (scripts/setup.sh failed)" >&2; exit 1; }
+    || { echo "replay.sh: environment not set up (scripts/setup.sh failed)" >&2; exit 1; }
 EXE="$(python -c 'from ament_index_python.packages import get_package_prefix as p; print(p("affine_nh_bag_nodes"))' 2>/dev/null)/lib/affine_nh_bag_nodes/replay_node"
-[ -x "$EXE" ] || { echo "[replay] replay_node is not built: run scripts/setup.sh" >&2; exit 1; }
+[ -x "$EXE" ] || { echo "replay.sh: replay_node is not built: run scripts/setup.sh" >&2; exit 1; }
 
 BAG="$1"; shift
 # value MESSAGE "$@": an option's value, refused when missing or the next option ("--config --set ...")
 value() { local msg="$1"; shift; [ $# -ge 2 ] && [ "${2#--}" = "$2" ] \
-    || { echo "[replay] $msg${2:+, got '$2'}" >&2; usage >&2; exit 2; }; }
+    || { echo "replay.sh: $msg${2:+, got '$2'}" >&2; usage >&2; exit 2; }; }
 CONTROLLER=0; CONTROLLER_ARGS=(); PARAMS=(); TOPICS=()
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -35,7 +35,7 @@ while [ $# -gt 0 ]; do
         --loop) PARAMS+=(-p loop:=true) ;;
         --clock) PARAMS+=(-p clock:=true) ;;
         --topics) shift; while [ $# -gt 0 ] && [ "${1#--}" = "$1" ]; do TOPICS+=("$1"); shift; done; continue ;;
-        *) echo "[replay] unknown argument '$1'" >&2; usage >&2; exit 2 ;;
+        *) echo "replay.sh: unknown argument '$1'" >&2; usage >&2; exit 2 ;;
     esac
     shift
 done
@@ -50,4 +50,4 @@ if [ ${#TOPICS[@]} -gt 0 ]; then
     LIST="$(printf "'%s'," "${TOPICS[@]}")"
     PARAMS+=(-p "topics:=[${LIST%,}]")
 fi
-exec "$EXE" --ros-args -p "bag:=$BAG" "${PARAMS[@]}"
+AFFINE_NH_PROG=replay.sh exec "$EXE" --ros-args -p "bag:=$BAG" "${PARAMS[@]}"

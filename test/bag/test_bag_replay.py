@@ -170,3 +170,24 @@ def test_replay_controller_of_a_realtime_bag_is_refused_saying_why(tmp_path):
                              'controller ran on its own timer, with states of varying age, so a lock-step replay '
                              'cannot reproduce its tau; --controller compares lock-step bags (scripts/run_sim.sh '
                              '--mode lockstep, the default)\n'), result.stderr
+
+
+@pytest.mark.parametrize('args, line', [
+    (('--rate', 'nan'), 'replay.sh: error: parameter rate: must be a finite number > 0, got nan'),
+    (('--rate', 'inf'), 'replay.sh: error: parameter rate: must be a finite number > 0, got inf'),
+    (('--rate', '0'), 'replay.sh: error: parameter rate: must be a finite number > 0, got 0.0'),
+    (('--bogus',), "replay.sh: unknown argument '--bogus'"),
+    ((), 'replay.sh: error: BAG: no such bag (neither a bag directory nor an .mcap file)'),
+])
+def test_replay_errors_name_the_command_typed(offline_bag, tmp_path, args, line):
+    """What replay.sh's user sees for a bad option or bag: one line that begins with replay.sh, as every other
+    script's; it said "replay_node: error: parameter rate: must be > 0, got nan", "[replay] unknown argument",
+    and took --rate inf (issue 10 trial 5, N-15); no ROS_DOMAIN_ID set."""
+    import os
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    bag = str(tmp_path / 'nope') if not args else str(offline_bag)
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), bag, *args],
+                            capture_output=True, text=True, timeout=120, env=env, stdin=subprocess.DEVNULL)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.splitlines()[0] == line.replace('BAG', bag), result.stderr
+    assert 'Traceback' not in result.stderr and 'replay done' not in result.stdout + result.stderr

@@ -63,8 +63,8 @@ def test_a_second_run_on_the_same_out_is_refused_at_once(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("script, args, text", [
-    ("replay.sh", ("BAG", "--controller", "--config", "--set", "controller.ks=2"), "[replay] --config needs a file, got '--set'"),
-    ("replay.sh", ("BAG", "--rate", "--loop"), "[replay] --rate needs a factor, got '--loop'"),
+    ("replay.sh", ("BAG", "--controller", "--config", "--set", "controller.ks=2"), "replay.sh: --config needs a file, got '--set'"),
+    ("replay.sh", ("BAG", "--rate", "--loop"), "replay.sh: --rate needs a factor, got '--loop'"),
     ("hosts.sh", ("--prefix", "--owner", "1", "up", "a"), "hosts.sh: --prefix needs a value, got '--owner'"),
 ])
 def test_other_scripts_refuse_an_option_as_a_value(tmp_path, script, args, text):

@@ -14,6 +14,7 @@ controller regression check of ``scripts/replay.sh --controller`` (see replay_co
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -65,8 +66,8 @@ class ReplayNode(Node):
         self.start_delay = float(_declare(self, 'start_delay', 1.0).value)
         if not self.bag_path:
             raise BagError('parameter bag: no bag given (-p bag:=PATH)')
-        if not self.rate > 0:
-            raise BagError(f'parameter rate: must be > 0, got {self.rate}')
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise BagError(f'parameter rate: must be a finite number > 0, got {self.rate}')
         if self.rate < MIN_RATE:   # a wait of recorded time / rate beyond the platform's time_t: OverflowError
             raise BagError(f'parameter rate: must be at least {MIN_RATE:g} (a million times slower), got {self.rate:g}')
         self.reader = BagReader(self.bag_path)
@@ -147,6 +148,11 @@ class ReplayNode(Node):
         return self.published
 
 
+def _prog() -> str:
+    """The command the user typed, for its error lines: replay.sh sets AFFINE_NH_PROG (as analyze.sh does)."""
+    return os.environ.get('AFFINE_NH_PROG', 'replay_node')
+
+
 def main(args=None) -> None:
     argv = sys.argv[1:] if args is None else args
     if argv and argv[0] == '--controller':
@@ -155,7 +161,7 @@ def main(args=None) -> None:
     try:
         node = ReplayNode()
     except (BagError, ValueError) as exc:  # ValueError: a parameter of the wrong type
-        print(f'replay_node: error: {exc}', file=sys.stderr)
+        print(f'{_prog()}: error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
 
@@ -166,7 +172,7 @@ def main(args=None) -> None:
     try:
         count = node.play()
     except BagError as exc:
-        print(f'replay_node: error: {exc}', file=sys.stderr)
+        print(f'{_prog()}: error: {exc}', file=sys.stderr)
         sys.exit(2)
     node.get_logger().info(f'replay done: {count} messages published')
     time.sleep(0.5)   # let reliable samples reach late readers before the publishers go away
@@ -402,7 +408,8 @@ def replay_controller_main(argv: list[str]) -> int:
         print(f'replay.sh --controller: error: {exc}', file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:  # Ctrl-C: replay_controller's cleanup has stopped the controller
-        print('[replay] interrupted (SIGINT): the fresh controller was stopped; nothing compared', file=sys.stderr)
+        print('replay.sh --controller: interrupted (SIGINT): the fresh controller was stopped; nothing compared',
+              file=sys.stderr)
         return 130
     print(f'[replay] {result["steps"]} lock-step periods replayed into a fresh controller: '
           f'max |tau_replayed - tau_recorded| = {result["max_abs_diff"]:.3e}, '
