@@ -203,7 +203,8 @@ fi
 if [ "$PLANT" = mavlink ]; then RUN_NODES=vehicle_bridge,controller_node,trajectory_node
 else RUN_NODES=plant_node,controller_node,trajectory_node; fi
 # (its one output line, the run's duration, goes to a file: python stays a direct child, so Ctrl-C ends the script)
-RECORD="$RECORD" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
+MAVLINK_RATE=50.0   # --plant mavlink: the controller's rate, the telemetry rate (before --set, which overrides it)
+RECORD="$RECORD" PLANT="$PLANT" MAVLINK_RATE="$MAVLINK_RATE" python - "$CONFIG" "$DURATION" "$REPO/config/paper.yaml" "$RUN_NODES" "${SETS[@]+"${SETS[@]}"}" <<'PYEOF' \
     >"$LOG_DIR/.run_duration" || { rm -f "$LOG_DIR/.run_duration"; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 2; }   # leave no empty run directory behind
 import signal; signal.signal(signal.SIGINT, signal.SIG_DFL)   # Ctrl-C here: exit 130 quietly, no traceback
 import os, sys
@@ -241,9 +242,12 @@ try:
     check_run_size(cfg, "analysis" if os.environ["RECORD"] == "1" else None)  # the bag is analysed in memory
 except ConfigError as exc:
     sys.exit(f"run_sim.sh: {'--config ' + config + ': ' if config else ''}{exc}")
-print(cfg.run.duration)   # the recorder writes it into the bag (analysis: does the data cover the run?)
+rate = float(os.environ["MAVLINK_RATE"]) if os.environ["PLANT"] == "mavlink" and "run.control_rate_hz" not in overrides \
+    else cfg.run.control_rate_hz
+# the recorder writes them into the bag (analysis: does the data cover the run, its rate, which scenario was it?)
+print(cfg.run.duration, rate, cfg.scenario)
 PYEOF
-RUN_DURATION="$(tail -n 1 "$LOG_DIR/.run_duration")"; rm -f "$LOG_DIR/.run_duration"
+read -r RUN_DURATION RUN_RATE RUN_SCENARIO <<<"$(tail -n 1 "$LOG_DIR/.run_duration")"; rm -f "$LOG_DIR/.run_duration"
 if [ "$PLANT" = mavlink ] && [ -n "$MAVLINK_URL" ]; then  # a URL that can never work: exit 2 before any node
     python -c 'import sys; from affine_nh_sim.mavlink_bridge import BridgeSettings
 try: BridgeSettings(url=sys.argv[1]).validate()
@@ -506,7 +510,7 @@ PARAMS=(-p "mode:=$MODE")
 [ -n "$CONFIG" ] && PARAMS+=(-p "config_file:=$CONFIG")
 [ -n "$DURATION" ] && PARAMS+=(-p "run.duration:=$DURATION")
 if [ "$PLANT" = mavlink ]; then  # defaults for a 50 Hz telemetry link (before --set, which overrides them)
-    PARAMS+=(-p run.control_rate_hz:=50.0 -p state_timeout:=0.2 -p reference_timeout:=0.2 -p trigger:=state)
+    PARAMS+=(-p "run.control_rate_hz:=$MAVLINK_RATE" -p state_timeout:=0.2 -p reference_timeout:=0.2 -p trigger:=state)
 fi
 for kv in "${SETS[@]+"${SETS[@]}"}"; do PARAMS+=(-p "${kv%%=*}:=${kv#*=}"); done
 
@@ -514,7 +518,8 @@ say "mode $MODE, processes $PROCESSES, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, output $OUT
 if [ "$RECORD" = 1 ]; then
     node_command affine_nh_bag_nodes recorder_node || exit 1
     place_on_host recorder_node || exit 1
-    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true -p "run_duration:=$RUN_DURATION" >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
+    setsid "${DIE_WITH_RUN[@]}" "${CMD[@]}" --ros-args -p "output:=$OUT/bag" -p suite:=true -p "run_duration:=$RUN_DURATION" \
+        -p "run_control_rate:=$RUN_RATE" -p "run_scenario:=$RUN_SCENARIO" >"$LOG_DIR/recorder_node.log" 2>&1 </dev/null &
     RECORDER_PID=$!
     say "started recorder_node (pid $RECORDER_PID): bag $OUT/bag"
     for i in $(seq 1 300); do grep -q "recording to" "$LOG_DIR/recorder_node.log" 2>/dev/null && break

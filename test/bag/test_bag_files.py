@@ -255,6 +255,27 @@ def test_analysis_with_the_configuration_of_another_system_is_refused(offline_ru
     assert not (tmp_path / 'a' / 'summary.json').exists()
 
 
+def test_analysis_as_another_scenario_of_the_same_system_is_refused(offline_run, tmp_path):
+    """A paper bag analysed --scenario paper_heading_b (the same system, another input matrix) exited 0 with no
+    word, and summary.json said "scenario": "paper_heading_b" (issue 10 trial 5, N-9). The bag's own
+    configuration under another name is the same run: accepted, labelled with the bag's scenario."""
+    bag = offline_run / 'bag'
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'a'), '--scenario', 'paper_heading_b'],
+                            capture_output=True, text=True, timeout=300, env=env)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr == (f'analyze.sh: error: {bag}: recorded as the scenario paper, but the configuration '
+                             '(--scenario/--config) is paper_heading_b; leave both out to use the bag\'s own, or name '
+                             'paper\n'), result.stderr
+    assert not (tmp_path / 'a' / 'summary.json').exists()
+    same = tmp_path / 'same_as_the_run.yaml'
+    shutil.copy(offline_run / 'config.yaml', same)
+    accepted = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'b'), '--config', str(same)],
+                              capture_output=True, text=True, timeout=300, env=env)
+    assert accepted.returncode == 0, accepted.stderr
+    assert json.loads((tmp_path / 'b' / 'summary.json').read_text())['scenario'] == 'paper'
+
+
 def test_analysis_to_an_output_directory_that_cannot_be_made_names_it(offline_run):
     """--out /proc/x said "error: FileNotFoundError: [Errno 2] ..." (issue 10 trial)."""
     result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', '/proc/x'],

@@ -46,6 +46,8 @@ class BagRows:
     ends_early: dict | None = None    # the rows end before the run's requested duration (_ends_early)
     inactive: list[dict] = field(default_factory=list)   # spans the controller was deactivated (_inactive_spans)
     lost: dict = field(default_factory=dict)   # topic -> messages the recorder lost (metadata.yaml's affine_nh.lost)
+    scenario: str | None = None           # the scenario the run was recorded as (_recorded_run), None: not known
+    control_rate_hz: float | None = None  # the run's control rate as recorded (_recorded_run), None: not known
 
 
 def _ns(stamp) -> int:
@@ -262,7 +264,8 @@ def read_rows(path) -> BagRows:
             g.update(_culprit(g, topics, plant))
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
                    reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive,
-                   {t['name']: t['lost'] for t in reader.info()['topics'] if t['lost']})
+                   {t['name']: t['lost'] for t in reader.info()['topics'] if t['lost']},
+                   *_recorded_run(reader, run_info))
 
 
 def _input_gaps(rows: list, first_ns: int, topics: dict, states: dict, references: dict, control_ns: list[int],
@@ -356,9 +359,23 @@ def _inactive_spans(row_stamps: list[int], stopped_ns: list[int], first_ns: int)
 def _requested_duration(reader: BagReader, run_info: dict) -> float | None:
     """The run's requested duration (s): recorder_node's run_duration (run_sim.sh sets it), else the offline
     run info's; None when the bag does not say (a bag recorded by hand: its end cannot be judged)."""
-    for value in (reader.custom_data.get('affine_nh.run_duration_s'), run_info.get('duration_s')):
+    return _positive(reader.custom_data.get('affine_nh.run_duration_s'), run_info.get('duration_s'))
+
+
+def _recorded_run(reader: BagReader, run_info: dict) -> tuple[str | None, float | None]:
+    """(scenario, control rate in Hz) the run was recorded with: recorder_node's run_scenario and
+    run_control_rate (run_sim.sh sets them, as run_duration), else the offline run info's; None where the bag
+    does not say (recorded by hand, or before bags recorded them)."""
+    scenario = reader.custom_data.get('affine_nh.run_scenario') or run_info.get('scenario')
+    rate = _positive(reader.custom_data.get('affine_nh.run_control_rate_hz'), run_info.get('control_rate_hz'))
+    return (str(scenario) if scenario else None), rate
+
+
+def _positive(*values) -> float | None:
+    """The first of `values` that is a finite number > 0 (a text from custom_data, or a number), else None."""
+    for value in values:
         try:
-            if value is not None and float(value) > 0:
+            if value is not None and math.isfinite(float(value)) and float(value) > 0:
                 return float(value)
         except (TypeError, ValueError):
             pass
@@ -437,6 +454,8 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
         measured = 1.0 / float(np.median(np.diff(np.asarray(ts.t, dtype=float))))
         if abs(measured - control_rate_hz) <= 1e-6 * control_rate_hz:
             rate = control_rate_hz
+    if rate is None and len(ts) == 1:   # one stamp measures no rate: the run's recorded one (None: not known)
+        rate = rows.control_rate_hz
     if rate is not None and duration is None:   # with gaps, rows / rate would leave the missing spans out
         duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
     summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
@@ -502,6 +521,47 @@ def _check_system(bags: list, all_rows: list, system: str | None, log) -> None:
             'the overlaid figures compare different systems')
 
 
+def _check_scenario(bag, rows: BagRows, named: str | None, config_path, scenario: str | None, log) -> None:
+    """BagError when --scenario/--config (called `named`) contradicts the scenario the bag was recorded as,
+    unless both are the same configuration (the run's duration aside); a bag that does not record its
+    scenario: a warning that the label cannot be checked."""
+    from affine_nh_core.config import load_config
+    if named is None or named == rows.scenario:
+        return
+    if rows.scenario is None:
+        log(f'[analyze] warning: {bag} does not record its scenario (recorded by hand, or before bags recorded '
+            f'it): summary.json\'s "scenario": "{named}" cannot be checked against the run')
+        return
+    own = _recorded_configuration(rows)
+    if own is not None and _same_configuration(own, load_config(config_path, scenario=scenario)):
+        return
+    raise BagError(f'{bag}: recorded as the scenario {rows.scenario}, but the configuration (--scenario/--config) '
+                   f'is {named}; leave both out to use the bag\'s own, or name {rows.scenario}')
+
+
+def _recorded_configuration(rows: BagRows):
+    """The RunConfig the bag's run used, where the bag tells it: an offline bag's own configuration, or the
+    built-in scenario it was recorded as; None otherwise (a ROS run of a --config file)."""
+    from affine_nh_core.config import SCENARIOS, ConfigError, RunConfig, load_config
+    from affine_nh_core.inputs import yaml_load
+    try:
+        if rows.run_info.get('config'):
+            return RunConfig.from_dict(yaml_load(rows.run_info['config'])).validate()
+        if rows.scenario in SCENARIOS:
+            return load_config(None, scenario=rows.scenario)
+    except (ConfigError, ValueError):
+        pass
+    return None
+
+
+def _same_configuration(a, b) -> bool:
+    """The same plant, controller, reference and run settings; the duration aside (the bag's data has its own)."""
+    one, other = a.to_dict(), b.to_dict()
+    for d in (one, other):
+        d['run'].pop('duration', None)
+    return one == other
+
+
 def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
@@ -526,21 +586,25 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
         raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     first_info = all_rows[0].run_info
+    named = scenario or (Path(config_path).stem if config_path else None)   # what --scenario/--config call it
+    given_config = config_path
     if config_path is None and first_info.get('config'):  # the offline run's own configuration
         config_path = out_dir / 'config_from_bag.yaml'
         write_text(config_path, first_info['config'])
-    recorded = first_info.get('scenario')
+    recorded = all_rows[0].scenario
     if scenario is None and recorded and recorded not in SCENARIOS and config_path:
         # the run's configuration file named the scenario (its file name, e.g. vessel): the file is the config
         cfg = load_config(config_path)
         cfg.scenario = recorded
     else:
-        cfg = load_config(config_path, scenario=scenario or recorded or (None if config_path else 'paper'))
+        builtin = recorded if recorded in SCENARIOS else None   # (a ROS bag of a --config run: its file is not here)
+        cfg = load_config(config_path, scenario=scenario or builtin or (None if config_path else 'paper'))
     model = build_model(cfg)
     system = getattr(model, 'name', None)
     if scenario in SCENARIOS:   # a built-in scenario named by --scenario is its system, whatever file was read
         system = getattr(build_model(load_config(None, scenario=scenario)), 'name', system)
     _check_system(bags, all_rows, system, log)
+    _check_scenario(bags[0], all_rows[0], named, given_config, scenario, log)
     paths: dict[str, Path] = {}
     labels = labels or ([None] if len(bags) == 1 else [Path(b).name for b in bags])
     runs = []
@@ -562,9 +626,8 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
     if any(has_robust_status(ts) for ts in runs):   # ControllerStatus.saturated / adaptation_frozen
         paths['robust_status'] = plot_robust_status(named, out_dir / ROBUST_STATUS_FILE)
     summaries = []
-    for i, rows in enumerate(all_rows):
-        summary = summary_of(rows, scenario or rows.run_info.get('scenario') or cfg.scenario,
-                             cfg.run.control_rate_hz)
+    for i, rows in enumerate(all_rows):   # each bag's own recorded scenario labels it (the first's is checked)
+        summary = summary_of(rows, rows.scenario or scenario or cfg.scenario, cfg.run.control_rate_hz)
         name = 'summary.json' if i == 0 else f'summary_{i + 1}.json'
         write_text(out_dir / name, json.dumps(summary, indent=2) + '\n')
         paths[name.removesuffix('.json')] = out_dir / name

@@ -18,8 +18,9 @@ gap_min (s; a topic silent for longer than max(gap_min, 10 of its intervals) is 
 RecorderStatus, the log and metadata.yaml), if_exists (fail: an existing output is an error; new:
 record to the first free <output>_2, <output>_3, ... instead, so that a restarted recorder makes a
 second bag and never touches the first), run_duration (s, the run's requested duration; run_sim.sh
-sets it; written to custom_data so that analysis can tell a run whose data ends early; 0: not known).
-"""
+sets it; written to custom_data so that analysis can tell a run whose data ends early; 0: not known),
+run_control_rate (Hz) and run_scenario (its name), set and written the same way (analysis: the rate of a
+one-row run, and a --scenario/--config that contradicts the run's; 0 / empty: not known)."""
 
 from __future__ import annotations
 
@@ -93,6 +94,8 @@ class RecorderNode(Node):
         self.gaps = GapFinder(float(_declare(self, 'gap_min', GAP_MIN_S).value))
         self.output = free_output(self.output, str(_declare(self, 'if_exists', 'fail').value))
         self.run_duration = float(_declare(self, 'run_duration', 0.0).value)
+        self.run_control_rate = float(_declare(self, 'run_control_rate', 0.0).value)
+        self.run_scenario = str(_declare(self, 'run_scenario', '').value)
 
         self.writer = BagWriter(self.output, chunk_size=chunk_size, compression=compression,
                                 max_chunk_interval_s=max_chunk_interval)
@@ -301,6 +304,8 @@ class RecorderNode(Node):
             'affine_nh.last_write_ns': str(self.timing[1] or 0),
             'affine_nh.gaps': json.dumps(self.gaps.as_list()),
             **({'affine_nh.run_duration_s': repr(self.run_duration)} if self.run_duration > 0 else {}),
+            **({'affine_nh.run_control_rate_hz': repr(self.run_control_rate)} if self.run_control_rate > 0 else {}),
+            **({'affine_nh.run_scenario': self.run_scenario} if self.run_scenario else {}),
         }
 
     def finish(self) -> dict:
