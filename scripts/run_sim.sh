@@ -55,7 +55,8 @@
 # node it started is stopped on exit, Ctrl-C or SIGTERM, and gets SIGTERM if the script itself is killed
 # (kill -9); if a node or the recorder dies the script stops the others and exits 1 naming it. A node that
 # does not stop on SIGINT gets SIGTERM, then SIGKILL, 5 s apart ("nodes still running after SIGINT: NAME (pid N)").
-# Exit status: 0 run complete, 1 a node failed or the recorded data is incomplete, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE.
+# Exit status: 0 run complete, 1 a node failed or the recorded data is incomplete, 2 bad arguments (or a node refused a parameter), 130/143/129/141 SIGINT/TERM/HUP/PIPE
+# (each signal but PIPE also one line on stderr: "interrupted (SIGHUP): the nodes were stopped; the bag of the run so far: ...").
 # Across separate network hosts: scripts/run_hosts.sh (it sets AFFINE_NH_NODE_HOSTS, see place_on_host).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -429,6 +430,9 @@ on_signal() {
     elif [ "$RECORD" = 1 ] && [ -d "$OUT/bag" ]; then
         grep -hE "bag finalised" "$LOG_DIR/recorder_node.log" 2>/dev/null | sed 's/^\[[A-Z]*\] \[[0-9.]*\] \[[^]]*\]: /  recorder: /'
         say "bag of the run so far: $OUT/bag   (plot it: scripts/analyze.sh $OUT/bag)"
+        [ "$1" = PIPE ] || echo "run_sim.sh: interrupted (SIG$1): the nodes were stopped; the bag of the run so far: $OUT/bag (plot it: scripts/analyze.sh $OUT/bag)" >&"${ERR:-2}"
+    elif [ "$1" != PIPE ]; then   # the outcome on stderr too, as every failure's (a log of stderr showed nothing)
+        echo "run_sim.sh: interrupted (SIG$1): the nodes were stopped; logs in $LOG_DIR" >&"${ERR:-2}"
     fi
     case "$1" in INT) exit 130 ;; HUP) exit 129 ;; PIPE) exit 141 ;; esac
     exit 143

@@ -387,6 +387,9 @@ def test_nodes_stop_when_run_sim_is_hung_up_on_or_killed(tmp_path, monkeypatch, 
     os.kill(run.proc.pid, sig)
     rc = run.proc.wait(timeout=120)
     assert rc == (129 if sig == signal.SIGHUP else -signal.SIGKILL), run.stdout + run.stderr
+    if sig == signal.SIGHUP:   # said on stdout only, so a log of stderr showed nothing (issue 10 trial 5, N-18)
+        assert (f"run_sim.sh: interrupted (SIGHUP): the nodes were stopped; the bag of the run "
+                f"so far: {run.out / 'bag'}") in run.stderr, run.stderr
     wait_until(lambda: not marked_processes(run.marker), 60, "the nodes to stop", run.stdout_path)
     run.assert_nothing_left()
     recorder_log = (run.out / "logs" / "recorder_node.log").read_text()
