@@ -276,6 +276,24 @@ def test_analysis_as_another_scenario_of_the_same_system_is_refused(offline_run,
     assert json.loads((tmp_path / 'b' / 'summary.json').read_text())['scenario'] == 'paper'
 
 
+def test_a_bag_that_does_not_record_its_scenario_is_analysed_with_a_warning(offline_run, tmp_path):
+    """A bag from before bags recorded the scenario (or recorded by hand) keeps working; the label --scenario
+    gives it cannot be checked, and stderr says so."""
+    bag = tmp_path / 'old'
+    shutil.copytree(offline_run / 'bag', bag)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    custom = info['rosbag2_bagfile_information']['custom_data']
+    run = {k: v for k, v in json.loads(custom['affine_nh.run']).items() if k not in ('scenario', 'config')}
+    custom['affine_nh.run'] = json.dumps(run)
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(info, sort_keys=False))
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'a'), '--scenario', 'paper_heading_b'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (f'[analyze] warning: {bag} does not record its scenario (recorded by hand, or before bags recorded it): '
+            'summary.json\'s "scenario": "paper_heading_b" cannot be checked against the run') in result.stderr
+    assert json.loads((tmp_path / 'a' / 'summary.json').read_text())['scenario'] == 'paper_heading_b'
+
+
 def test_analysis_to_an_output_directory_that_cannot_be_made_names_it(offline_run):
     """--out /proc/x said "error: FileNotFoundError: [Errno 2] ..." (issue 10 trial)."""
     result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', '/proc/x'],
