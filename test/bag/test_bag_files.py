@@ -255,6 +255,45 @@ def test_analysis_with_the_configuration_of_another_system_is_refused(offline_ru
     assert not (tmp_path / 'a' / 'summary.json').exists()
 
 
+def test_analysis_as_another_scenario_of_the_same_system_is_refused(offline_run, tmp_path):
+    """A paper bag analysed --scenario paper_heading_b (the same system, another input matrix) exited 0 with no
+    word, and summary.json said "scenario": "paper_heading_b" (issue 10 trial 5, N-9). The bag's own
+    configuration under another name is the same run: accepted, labelled with the bag's scenario."""
+    bag = offline_run / 'bag'
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'a'), '--scenario', 'paper_heading_b'],
+                            capture_output=True, text=True, timeout=300, env=env)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr == (f'analyze.sh: error: {bag}: recorded as the scenario paper, but the configuration '
+                             '(--scenario/--config) is paper_heading_b; leave both out to use the bag\'s own, or name '
+                             'paper\n'), result.stderr
+    assert not (tmp_path / 'a' / 'summary.json').exists()
+    same = tmp_path / 'same_as_the_run.yaml'
+    shutil.copy(offline_run / 'config.yaml', same)
+    accepted = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'b'), '--config', str(same)],
+                              capture_output=True, text=True, timeout=300, env=env)
+    assert accepted.returncode == 0, accepted.stderr
+    assert json.loads((tmp_path / 'b' / 'summary.json').read_text())['scenario'] == 'paper'
+
+
+def test_a_bag_that_does_not_record_its_scenario_is_analysed_with_a_warning(offline_run, tmp_path):
+    """A bag from before bags recorded the scenario (or recorded by hand) keeps working; the label --scenario
+    gives it cannot be checked, and stderr says so."""
+    bag = tmp_path / 'old'
+    shutil.copytree(offline_run / 'bag', bag)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    custom = info['rosbag2_bagfile_information']['custom_data']
+    run = {k: v for k, v in json.loads(custom['affine_nh.run']).items() if k not in ('scenario', 'config')}
+    custom['affine_nh.run'] = json.dumps(run)
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(info, sort_keys=False))
+    result = subprocess.run([str(ANALYZE), str(bag), '--out', str(tmp_path / 'a'), '--scenario', 'paper_heading_b'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (f'[analyze] warning: {bag} does not record its scenario (recorded by hand, or before bags recorded it): '
+            'summary.json\'s "scenario": "paper_heading_b" cannot be checked against the run') in result.stderr
+    assert json.loads((tmp_path / 'a' / 'summary.json').read_text())['scenario'] == 'paper_heading_b'
+
+
 def test_analysis_to_an_output_directory_that_cannot_be_made_names_it(offline_run):
     """--out /proc/x said "error: FileNotFoundError: [Errno 2] ..." (issue 10 trial)."""
     result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', '/proc/x'],
