@@ -53,3 +53,16 @@ def test_the_python_threads_run_above_the_dds_threads(ros_domain, tmp_path):
         assert all(t[1] == os.SCHED_FIFO and t[2] in (29, 30, 31) for t in threads.values()), threads
         os.kill(node.pid, signal.SIGTERM)
         assert node.wait(30) == 0, node.output()
+
+
+def test_a_cpu_the_process_may_not_use_is_refused_exit_2(ros_domain, tmp_path):
+    """cpu_affinity:=99 on a machine without CPU 99 was dropped with a log-only warning and the run said
+    'run complete' (issue 10 trial 6, N-6): a setting that can never work is bad input."""
+    cpu = max(os.sched_getaffinity(0)) + 1
+    node = RosProcess.ros_run("affine_nh_controller", "trajectory_node", "--ros-args", "-p", f"cpu_affinity:={cpu}",
+                              domain_id=ros_domain, log_path=tmp_path / "trajectory_node.log")
+    with node:
+        assert node.wait(60) == 2, node.output()
+    assert f"parameter cpu_affinity: CPU {cpu} is not one this process may run on (available: " in node.output(), \
+        node.output()
+    assert "Traceback" not in node.output(), node.output()

@@ -33,9 +33,9 @@ def apply_scheduling(node: Node) -> None:
         description=schema.node_entries()["cpu_affinity"].describe(), read_only=True,
         dynamic_typing=True)).value)
     try:
-        cpus = {int(c) for c in affinity.split(",") if c.strip()}
+        cpus = parse_cpu_affinity(affinity)
     except ValueError as exc:
-        raise StartupError(f"parameter cpu_affinity: expected CPU numbers like '0,1', got {affinity!r}") from exc
+        raise StartupError(f"parameter cpu_affinity: {exc}") from None
     if not priority and not cpus:
         return
     done = []
@@ -59,6 +59,20 @@ def apply_scheduling(node: Node) -> None:
     if cpus:
         done.append(f"CPUs {sorted(cpus)}")
     node.get_logger().info(f"scheduling: {', '.join(done)}")
+
+
+def parse_cpu_affinity(text: str) -> set[int]:
+    """The CPUs of a cpu_affinity value ('1', '0,1'; '' = none), each one this process may run on."""
+    try:
+        cpus = {int(c) for c in text.split(",") if c.strip()}
+    except ValueError:
+        raise ValueError(f"expected CPU numbers like '0,1', got {text!r}") from None
+    available = os.sched_getaffinity(0)
+    missing = sorted(cpus - available)
+    if missing:
+        raise ValueError(f"CPU {', '.join(map(str, missing))} is not one this process may run on "
+                         f"(available: {','.join(map(str, sorted(available)))})")
+    return cpus
 
 
 def dds_priority(priority: int) -> int:
