@@ -333,3 +333,22 @@ def test_analysis_into_another_runs_directory_is_refused(offline_run, tmp_path):
     result = subprocess.run([str(ANALYZE), str(other / 'bag'), '--out', str(other)], capture_output=True,
                             text=True, timeout=300)
     assert result.returncode == 0, result.stderr
+
+
+def test_analysis_into_a_run_directory_takes_only_its_own_bag_in_any_spelling(offline_run, tmp_path):
+    """analyze.sh OTHER RUN/bag --out RUN (or RUN/bag OTHER) slipped past the refusal above and wrote another run's
+    summary.json or summary_2.json into RUN, exit 0; RUN/bag/bag_0.mcap, its own bag, was refused as 'another run'
+    (issue 10 trial 6, N-1 and N-2)."""
+    import shutil
+    run = tmp_path / 'run'
+    shutil.copytree(offline_run, run)
+    before = (run / 'summary.json').read_bytes()
+    other = str(offline_run / 'bag')
+    for bags in ([other, str(run / 'bag')], [str(run / 'bag'), other]):
+        result = subprocess.run([str(ANALYZE), *bags, '--out', str(run)], capture_output=True, text=True, timeout=300)
+        _assert_clean_error(result, f'analyze.sh: error: --out {run} holds another run (bag, timeseries.npz): its '
+                                    f'figures and summary.json would be replaced by those of {bags[0]} and {bags[1]}')
+        assert (run / 'summary.json').read_bytes() == before and not (run / 'summary_2.json').exists()
+    result = subprocess.run([str(ANALYZE), str(run / 'bag' / 'bag_0.mcap'), '--out', str(run)], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr

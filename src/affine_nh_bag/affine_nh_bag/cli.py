@@ -140,11 +140,13 @@ def cmd_repair(args) -> int:
 
 def _another_runs_files(out, bags) -> str:
     """The data of a run other than the analysed bags that `out` holds (its bag, or a simulate.sh run's
-    timeseries), comma-separated; '' when there is none (an earlier analysis' figures may be redone)."""
+    timeseries), comma-separated; '' when `out` holds no run, or every bag given is its own bag (in any
+    spelling: the directory or its .mcap), so an earlier analysis' figures may be redone."""
     from pathlib import Path
-    out, own = Path(out), {Path(b).resolve() for b in bags}
-    if (out / 'bag').exists() and (out / 'bag').resolve() in own:
-        return ''   # the run's own directory (run_sim.sh's analysis, or its redo)
+    out = Path(out)
+    own = (out / 'bag').resolve()
+    if all(own in (Path(b).resolve(), Path(b).resolve().parent) for b in bags):
+        return ''
     return ', '.join(name for name in ('bag', 'timeseries.npz') if (out / name).exists())
 
 
@@ -168,9 +170,9 @@ def cmd_analyze(args) -> int:
         raise BagError(f'--labels: {len(labels)} labels for {len(bags)} bag{"s" if len(bags) > 1 else ""} '
                        f'({args.labels!r}); give one label per bag')
     held = _another_runs_files(out, bags)
-    if held:
+    if held:   # also its own bag beside another: summary.json or summary_2.json of another run in it
         raise BagError(f'--out {out} holds another run ({held}): its figures and summary.json would be replaced by '
-                       f'those of {args.bag}, beside its own data; choose another --out (the default is '
+                       f'those of {" and ".join(bags)}, beside its own data; choose another --out (the default is '
                        'BAG_analysis beside the bag)')
     from affine_nh_core.outputs import OutDirBusy, lock_out_dir
     try:  # one run per directory (the lock of run_sim.sh and simulate.sh), held until the analysis is written
