@@ -169,6 +169,9 @@ class FakePlant(FakeController):
     def republish(self):
         self.calls.append(("republish",))
 
+    def on_own_pause(self, seconds):
+        self.calls.append(("paused", seconds))
+
     def hold(self, stamp_ns, tau):
         self.calls.append(("hold", stamp_ns, list(tau)))
 
@@ -220,6 +223,26 @@ def test_lockstep_plant_retries_after_retry_period_without_an_answer():
     assert len(node.calls) == 2
     pacer.stop()
     assert node.timers == [None]
+
+
+def test_lockstep_plant_tells_a_pause_of_its_own_process_apart_from_a_silent_controller():
+    """SIGSTOP of the whole (one-process) run for 40 s: the plant, resumed, counted the pause as the
+    controller's silence and failed a run that had lost nothing (issue 10 trial 6, N-10)."""
+    node = FakePlant()
+    wall = [10.0]
+    pacer = LockstepPlantPacer(node, 0.5, monotonic=lambda: wall[0])
+    pacer.start()
+    node.last_publish_wall = 10.0
+    for _ in range(8):                       # the checks on time (every 0.125 s), nobody answering
+        wall[0] += 0.125
+        pacer.check_retry()
+    assert not any(c[0] == "paused" for c in node.calls) and node.calls[-1] == ("republish",)
+    wall[0] += 40.0                          # the process stopped, then continued
+    pacer.check_retry()
+    assert node.calls[-2:] == [("paused", pytest.approx(40.0 - 0.125)), ("republish",)]
+    wall[0] += 0.125 + 1.9                   # late, but within PAUSE_EXCUSED: a loaded machine, not a pause
+    pacer.check_retry()
+    assert node.calls[-1] == ("republish",) and sum(c[0] == "paused" for c in node.calls) == 1
 
 
 def test_fixed_rate_ticks_integrate_the_periods_passed_with_bounded_catch_up():

@@ -12,7 +12,7 @@ import subprocess
 
 import pytest
 from helpers import short_lease_profile
-from test_run_sim import REPO
+from test_run_sim import REPO, wait_until
 from test_run_sim_failures import Run, _default_environment, _kill_leftovers  # noqa: F401 (the fixture)
 
 pytestmark = pytest.mark.ros
@@ -30,7 +30,8 @@ def test_a_stopped_lockstep_suite_is_reported_and_what_it_lost_is_counted(tmp_pa
     run.kill_node("suite", signal.SIGSTOP)
     try:
         run.wait_for("matched /affine_nh/state: 0 publisher(s)", log="recorder_node.log")   # the lease ended
-        run.wait_for("] no progress for 10 s (no new line in ")
+        wait_until(lambda: "run_sim.sh: warning: no progress for 10 s (no new line in " in run.stderr, 120,
+                   "the stall warning on stderr", run.stderr_path)
     finally:
         run.kill_node("suite", signal.SIGCONT)
     rc = run.wait(240)
@@ -43,4 +44,21 @@ def test_a_stopped_lockstep_suite_is_reported_and_what_it_lost_is_counted(tmp_pa
     assert info.returncode == 0, info.stderr
     state = {t["name"]: t for t in json.loads(info.stdout)["topics"]}["/affine_nh/state"]
     assert state["count"] + state["lost"] >= 5000, info.stdout   # every lock-step period: recorded or counted lost
+    run.assert_nothing_left()
+
+
+def test_a_pause_of_the_whole_lockstep_run_is_not_blamed_on_the_controller(tmp_path, monkeypatch):
+    """SIGSTOP of the one-process run (plant, controller, trajectory) past lockstep_answer_timeout, then SIGCONT:
+    the plant counted its own pause as the controller's silence and failed a run that had lost nothing (issue 10
+    trial 6, N-10). Simulated time stood still with it: the run goes on and completes."""
+    import time
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "4", "--processes", "one", "--set", "lockstep_answer_timeout=2")
+    run.wait_for("plant: t = 1.000 s")
+    run.kill_node("suite", signal.SIGSTOP)
+    time.sleep(6)                                      # three times the answer timeout, well inside the DDS lease
+    run.kill_node("suite", signal.SIGCONT)
+    assert run.wait(240) == 0, run.stdout + run.stderr
+    assert "is not responding" not in run.stderr, run.stderr
+    assert "plant_node did not run for " in (run.out / "logs" / "suite.log").read_text(errors="replace")
     run.assert_nothing_left()

@@ -14,6 +14,7 @@ The plant (make_plant_pacer) provides
     step(tau)                             lockstep: advance one control period, publish t_{k+1}
     stamp_ns(), done, last_publish_wall   lockstep: the state awaiting its command, the end, the retry
     republish()                           lockstep: publish the current state again (nobody answered)
+    on_own_pause(seconds)                 lockstep: its process did not run that long (stopped, starved)
     advance_periods(periods, t0_ns)       realtime: integrate that many plant periods
     hold(stamp_ns, tau)                   realtime: keep the command for the next periods
 and tells its pacer on_command(stamp_ns, tau) for each good command.
@@ -171,16 +172,21 @@ def make_controller_pacer(node: Node, mode: str, trigger: str, rate_hz: float, p
 # ---- plant ------------------------------------------------------------------------------------
 class LockstepPlantPacer:
     """Simulated time: advance one period on the command that answers the current state; re-publish
-    the state when nobody answered for retry_period (a message lost at start-up)."""
+    the state when nobody answered for retry_period (a message lost at start-up). A check that comes
+    PAUSE_EXCUSED s late means this process itself did not run (SIGSTOP, starved): the node is told, so
+    that time is not counted as the controller's silence."""
+    PAUSE_EXCUSED = 2.0
 
     def __init__(self, node: Node, retry_period: float, monotonic: Callable[[], float] = time.monotonic):
         self.node, self.retry_period, self.monotonic = node, retry_period, monotonic
         self.running = False
         self.timer = None
+        self.last_check = 0.0
 
     def start(self) -> None:
         self.running = True
         self.node.begin(0)
+        self.last_check = self.monotonic()
         self.timer = self.node.create_timer(self.retry_period / 4.0, self.check_retry)
 
     def stop(self) -> None:
@@ -195,9 +201,15 @@ class LockstepPlantPacer:
         self.node.step(tau)
 
     def check_retry(self) -> None:
-        if self.node.done.done() or self.monotonic() - self.node.last_publish_wall < self.retry_period:
+        if self.node.done.done():
             return
-        self.node.republish()
+        now = self.monotonic()
+        late = now - self.last_check - self.retry_period / 4.0
+        self.last_check = now
+        if late > self.PAUSE_EXCUSED:
+            self.node.on_own_pause(late)
+        if now - self.node.last_publish_wall >= self.retry_period:
+            self.node.republish()
 
 
 class FixedRatePacer(_Timed):

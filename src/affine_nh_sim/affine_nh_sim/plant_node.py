@@ -303,6 +303,13 @@ class PlantNode(Node):
                                   throttle_duration_sec=5.0)
         self.publish_state()
 
+    def on_own_pause(self, seconds: float) -> None:
+        """Lockstep: this process did not run for `seconds` (stopped or starved); the controller's answer is
+        awaited that much longer, as simulated time did not advance either."""
+        self.last_answer_wall += seconds
+        self.get_logger().warning(f"plant_node did not run for {seconds:.1f} s (its process stopped or starved); "
+                                  "that time is not counted against the controller's answer")
+
     def on_controller_status(self, msg: ControllerStatus) -> None:
         """Lockstep, stalled: the controller's own word on why it does not answer (it lacks the reference)."""
         if msg.status == ControllerStatus.STATUS_WAITING and msg.detail.startswith("no reference"):
