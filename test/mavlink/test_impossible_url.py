@@ -25,6 +25,7 @@ IMPOSSIBLE = [("udpin:127.0.0.1:99999", "port 99999 out of range 1..65535"),
               ("udpout:bad_host!:14550", "host 'bad_host!' is neither an IPv4 address nor a valid host name"),
               ("udpout:0.0.0.0:14550", "0.0.0.0 is not a destination"),
               ("serial:/dev/ttyUSB0", "unknown scheme 'serial'"),
+              ("/dev/null,57600", "/dev/null is not a serial port (not a terminal device)"),
               ("udpin:127.0.0.1", "expected udpin:HOST:PORT"),
               # a listening URL binds its host: one that is not an address of this machine never works
               ("udpin:nonexistent.invalid:14550", "host 'nonexistent.invalid' does not resolve"),

@@ -25,6 +25,23 @@ def test_invalid_urls_say_why(url, reason):
         check_mavlink_url(url)
 
 
+def test_a_serial_url_opens_a_terminal_device_and_refuses_another_device():
+    """/dev/null and a pty were retried for ever: pyserial was not installed ('cannot open (ModuleNotFoundError
+    ...)'), and /dev/null can never be a serial port (issue 10 trial 6, N-13)."""
+    import os
+    with pytest.raises(MavlinkUrlError, match=r"'/dev/null,57600': /dev/null is not a serial port"):
+        check_mavlink_url("/dev/null,57600")
+    controller, device = os.openpty()
+    try:
+        url = f"{os.ttyname(device)},57600"
+        assert check_mavlink_url(url) == url
+        connection = open_mavlink(url, 255, 190)
+        connection.close()
+    finally:
+        os.close(controller)
+        os.close(device)
+
+
 def test_unopenable_urls_raise_one_error_type():
     import socket
     with pytest.raises(MavlinkUrlError, match="does not exist"):

@@ -69,6 +69,7 @@ def check_mavlink_url(url: str) -> str:
             raise MavlinkUrlError(f"MAVLink URL {url!r}: baud rate {baud!r} is not a number")
         if baud and int(baud) == 0:
             raise MavlinkUrlError(f"MAVLink URL {url!r}: baud rate 0")
+        _check_serial_device(url, device)
         return url
     scheme = url.split(":", 1)[0] if ":" in url else ""
     if scheme in _SCHEMES:
@@ -77,6 +78,20 @@ def check_mavlink_url(url: str) -> str:
     raise MavlinkUrlError(
         f"MAVLink URL {url!r}: {what}expected udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, "
         f"tcp:HOST:PORT, tcpin:HOST:PORT or a serial device /dev/...[,BAUD]")
+
+
+def _check_serial_device(url: str, device: str) -> None:
+    """A device that exists must be a terminal (a serial port, a pty): /dev/null or a disk never will be.
+    One that does not exist yet (a USB adapter not plugged in) or cannot be opened now is left to the retries."""
+    try:
+        fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError:
+        return
+    try:
+        if not os.isatty(fd):
+            raise MavlinkUrlError(f"MAVLink URL {url!r}: {device} is not a serial port (not a terminal device)")
+    finally:
+        os.close(fd)
 
 
 def _check_host(url: str, scheme: str, host: str) -> None:
