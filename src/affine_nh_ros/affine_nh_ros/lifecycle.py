@@ -22,6 +22,7 @@ from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from .signals import ignore_from_now
 from .topics import DEFAULT_NAMESPACE
 
 #: the commands, as `ros2 lifecycle set` labels them (shutdown: the label the current state offers)
@@ -150,8 +151,8 @@ _ENDING = []     # non-empty once the process is ending: a later SIGINT/SIGTERM 
 
 def _interrupt(signum, frame) -> None:
     """The first SIGINT/SIGTERM ends the process (exit 130); later ones do nothing, so that a second signal
-    (Ctrl-C to run_sim.sh's group, then run_sim.sh's own SIGTERM) cannot interrupt the teardown. (The
-    handler stays installed: a signal already pending for a handler replaced by SIG_IGN raises OSError.)"""
+    (Ctrl-C to run_sim.sh's group, then run_sim.sh's own SIGTERM) cannot interrupt the teardown, which
+    ignores them from its start (signals.ignore_from_now)."""
     if _ENDING:
         return
     _ENDING.append(signum)
@@ -193,15 +194,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _teardown(node: Node | None) -> None:
-    """Destroy the node and shut rclpy down; a signal arriving now is ignored (the work is done or given up)."""
+    """Destroy the node and shut rclpy down; a signal from now on is ignored (the work is done or given up),
+    up to the process's end: a SIGTERM right after a Ctrl-C ended the client with -15, not 130."""
     _ENDING.append(0)
-    try:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    except KeyboardInterrupt:
-        pass
+    ignore_from_now()
+    if node is not None:
+        node.destroy_node()
+    if rclpy.ok():
+        rclpy.shutdown(uninstall_handlers=False)   # (uninstalling would put SIG_DFL back for a moment)
 
 
 if __name__ == "__main__":
