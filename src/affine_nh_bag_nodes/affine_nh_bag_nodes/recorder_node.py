@@ -27,6 +27,7 @@ import json
 import os
 import queue
 import re
+import select
 import signal
 import struct
 import sys
@@ -45,6 +46,7 @@ from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagWriter
 from affine_nh_bag.gaps import GAP_MIN_S, GapFinder
 from affine_nh_bag_nodes.ros_qos import profile_to_dict, request_for_offers
+from affine_nh_ros.signals import ignore_from_now
 from affine_nh_ros.topics import CLOCK_TOPIC, DEFAULT_NAMESPACE, RECORDER_STATUS_TOPIC, SUITE_TOPICS
 
 def _declare(node: Node, name: str, default):
@@ -344,14 +346,19 @@ def _import_type(type_name: str):
 def main(args=None) -> None:
     stop = threading.Event()
     received_signal = []
+    wakeup_read, wakeup_write = os.pipe()     # the C handler's byte wakes the main loop's select at once
+    os.set_blocking(wakeup_write, False)
 
     def on_signal(signum, _frame):
+        """Only records the signal. A handler runs in the main thread between two bytecodes, and may so run
+        inside stop.wait() while that holds the Event's lock: stop.set() here then blocked on that lock for
+        ever (a recorder that SIGTERM then SIGINT left hung until SIGKILL, under load)."""
         received_signal.append(signal.Signals(signum).name)
-        stop.set()
 
     # before rclpy.init: a signal during start-up still ends the recorder cleanly once it is built
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    signal.set_wakeup_fd(wakeup_write, warn_on_full_buffer=False)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = RecorderNode()
@@ -369,9 +376,10 @@ def main(args=None) -> None:
 
     spinner = threading.Thread(target=spin, name='executor', daemon=True)
     spinner.start()
-    while not stop.wait(0.2):
-        if node._writer_error is not None:
-            break
+    while not received_signal and node._writer_error is None:
+        if select.select([wakeup_read], [], [], 0.2)[0]:
+            os.read(wakeup_read, 64)
+    ignore_from_now()   # the stop has begun; a later signal must not end the process by it (-15, -2)
     stop.set()
     spinner.join(timeout=5.0)
     executor.shutdown(timeout_sec=2.0)
