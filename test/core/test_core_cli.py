@@ -163,3 +163,28 @@ def test_simulate_sigterm_ends_with_one_line_and_143(tmp_path):
     assert err.strip().splitlines()[-1] == ("simulate: interrupted (SIGTERM); files already written to the output "
                                             "directory may be incomplete"), err
     assert "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_study_interrupted_ends_with_one_line(tmp_path, sig, code):
+    """Ctrl-C of study.sh robustness printed a 25-line KeyboardInterrupt traceback (issue 10 trial 6, N-19).
+    Ctrl-C signals the terminal's process group: the test signals the group too."""
+    import os
+    import signal
+    import time
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    out = tmp_path / "s"
+    proc = subprocess.Popen([str(REPO / "scripts" / "study.sh"), "robustness", "--duration", "60", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not out.exists():   # the output directory is made just before the sweep
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(1.0)
+    os.killpg(proc.pid, getattr(signal, sig))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert err.strip().splitlines()[-1] == (f"study.sh: interrupted ({sig}); files already written to the output "
+                                            "directory may be incomplete"), err
+    assert "Traceback" not in err, err

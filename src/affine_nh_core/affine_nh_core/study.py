@@ -200,4 +200,10 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from .commands import interrupted, raise_on_sigterm
+    raise_on_sigterm()   # SIGTERM ends like Ctrl-C: one line, 143
+    try:
+        raise SystemExit(main())
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: a message, not a traceback
+        raise SystemExit(interrupted("study.sh", exc, "files already written to the output directory may be "
+                                     "incomplete"))
