@@ -171,7 +171,7 @@ if { exec {OUT_FD}>>"$OUT_LOCK"; } 2>/dev/null; then
     printf 'pid %s: run_sim.sh --out %s\n' "$$" "$(realpath -m -- "$OUT")" >"$OUT_LOCK" 2>/dev/null
 fi
 HELD_RUN=""   # what of an earlier run the --out holds: a run never writes into another's (logs and figures included)
-for f in bag logs summary.json timeseries.npz; do [ -e "$OUT/$f" ] && HELD_RUN+="${HELD_RUN:+, }$f"; done
+for f in bag logs summary.json timeseries.npz robustness.json; do [ -e "$OUT/$f" ] && HELD_RUN+="${HELD_RUN:+, }$f"; done
 if [ -n "$HELD_RUN" ]; then
     echo "run_sim.sh: --out $OUT holds a run already ($HELD_RUN); a run never overwrites another's: choose another --out or remove it" >&2; exit 2
 fi

@@ -188,3 +188,31 @@ def test_study_interrupted_ends_with_one_line(tmp_path, sig, code):
     assert err.strip().splitlines()[-1] == (f"study.sh: interrupted ({sig}); files already written to the output "
                                             "directory may be incomplete"), err
     assert "Traceback" not in err, err
+
+
+def test_study_into_a_directory_holding_a_run_or_being_written_is_refused(tmp_path):
+    """study.sh took no out lock and checked nothing: a second study replaced the first's results without a word,
+    two at once both said 'wrote', and a study landed in a live run's directory (issue 10 trial 6, N-21)."""
+    import os
+    study = tmp_path / "study"
+    study.mkdir()
+    (study / "robustness.json").write_text("{}")
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    again = subprocess.run([str(REPO / "scripts" / "study.sh"), "robustness", "--duration", "21", "--out", str(study)],
+                           capture_output=True, text=True, timeout=120, env=env)
+    assert again.returncode == 2, again.stderr
+    assert again.stderr == (f"study.sh: error: --out {study} holds a run already (robustness.json): choose another "
+                            "--out or remove it\n")
+    assert (study / "robustness.json").read_text() == "{}"
+    out, env = tmp_path / "live", out_lock_env(tmp_path)
+    holder = hold_out_lock(out, env, f"pid 4242: run_sim.sh --out {out}")
+    try:
+        busy = subprocess.run([str(REPO / "scripts" / "study.sh"), "robustness", "--duration", "21", "--out", str(out)],
+                              capture_output=True, text=True, timeout=120, env=env)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert busy.returncode == 2, busy.stderr
+    assert busy.stderr == (f"study.sh: error: --out {out} is being written by another run (pid 4242: run_sim.sh "
+                           f"--out {out}); wait for it to end, or choose another --out\n")
+    assert not out.exists()

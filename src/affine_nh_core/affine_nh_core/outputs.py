@@ -14,6 +14,16 @@ from typing import Iterator
 from .errors import AffineNHError
 
 
+#: what a run (simulate.sh's, run_sim.sh's) or a study leaves in its directory: another one there would mix them
+RUN_FILES = ("summary.json", "timeseries.npz", "timeseries_partial.npz", "config.yaml", "fig2_e1.png",
+             "trajectory.png", "bag", "logs", "robustness.json", "robustness.csv", "robustness.png")
+
+
+def held_run_files(out_dir) -> list[str]:
+    """The RUN_FILES that out_dir holds already (none: a new run may write there)."""
+    return [name for name in RUN_FILES if (Path(out_dir) / name).exists()]
+
+
 class WriteError(AffineNHError):
     """An output file could not be written ("cannot write PATH: No space left on device"); it was removed."""
 

@@ -174,6 +174,17 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"study.sh: {exc}", file=sys.stderr)
         return 2
+    from .outputs import OutDirBusy, held_run_files, lock_out_dir
+    try:  # one run per directory (the lock of run_sim.sh, simulate.sh and analyze.sh), held to the end
+        lock = lock_out_dir(out, "study.sh")   # noqa: F841 - referenced: released when the process ends
+    except OutDirBusy as exc:
+        print(f"study.sh: error: {exc}", file=sys.stderr)
+        return 2
+    held = held_run_files(out)
+    if held:
+        print(f"study.sh: error: --out {out} holds a run already ({', '.join(held)}): choose another --out or "
+              "remove it", file=sys.stderr)
+        return 2
     try:
         out.mkdir(parents=True, exist_ok=True)
         if not os.access(out, os.W_OK):

@@ -23,13 +23,10 @@ from typing import Sequence
 from affine_nh_core.config import parse_overrides
 from affine_nh_core.errors import AffineNHError, ConfigError
 from affine_nh_core.inputs import check_input_file
-from affine_nh_core.outputs import OutDirBusy, WriteError, lock_out_dir, write_text
+from affine_nh_core.outputs import OutDirBusy, WriteError, held_run_files, lock_out_dir, write_text
 from affine_nh_core.system_file import checkout_root
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-#: what a run (this CLI's or run_sim.sh's) leaves in its directory: a second run there would mix two runs
-RUN_FILES = ("summary.json", "timeseries.npz", "timeseries_partial.npz", "config.yaml", "fig2_e1.png",
-             "trajectory.png", "bag", "logs")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,7 +101,7 @@ def claim_out_dir(out_dir: Path, bag: str | None):
         lock = lock_out_dir(out_dir, "simulate.sh")
     except OutDirBusy as exc:
         return str(exc)
-    found = [name for name in RUN_FILES if (out_dir / name).exists()]
+    found = held_run_files(out_dir)
     refusal = (f"--out {out_dir} holds a run already ({', '.join(found)}): choose another --out or remove it"
                if found else None)
     if bag and (out_dir / bag).exists():  # checked before the run, not after it (a bag never overwrites)
