@@ -5,6 +5,7 @@
 - stale state -> tau = 0 and the stale status, recovery when states return
 - trigger arrival: one command per timer period, computed as the state arrives
 - realtime plant: zero tau after command_timeout without commands (said once), commands again after
+- realtime trajectory node: a state publisher that sends no state is said, not a silent absence of reference
 - NaN / inf / wrong-length messages rejected (field named), last good state kept, tau finite
 - a rejected gain change leaves the old gains in force; an accepted one applies; ~/reset
 - --params-file and -p override the YAML configuration, under the same key names
@@ -367,6 +368,20 @@ def test_plant_applies_zero_tau_after_command_timeout_and_logs_it_once(ros_proce
         after = [m for m in probe.messages(STATE, time.monotonic() - 0.4)]
         _, coasting = coast(after[0], after[-1])
         assert np.max(np.abs(coasting.z_dot - np.array(after[-1].z_dot))) > 1e-3
+
+
+def test_realtime_trajectory_warns_while_a_state_publisher_sends_no_state(ros_process):
+    """Realtime, the reference starts at the first state: while a publisher on state is there (a plant that waits
+    for its controller: none here) and no state comes, trajectory_node says so, instead of publishing nothing
+    silently (a fresh-clone CI run had no reference at all and no word of why)."""
+    args = ["--ros-args", "-p", "mode:=realtime", "-p", "run.duration:=60.0"]
+    plant = ros_process("affine_nh_sim", "plant_node", *args)
+    trajectory = ros_process("affine_nh_controller", "trajectory_node", *args)
+    plant.wait_for_output(r"waiting for controller_node", 60)
+    trajectory.wait_for_output(r"state subscription matched 1 publisher\(s\); waiting for the first state", 60)
+    trajectory.wait_for_output(r"no state received \d+\.\d s after a publisher on /affine_nh/state appeared on the "
+                               r"graph \(1 there, 1 matched by this subscription\): no reference is published", 60)
+    assert "first state received" not in trajectory.output(), trajectory.output()
 
 
 def test_bad_messages_rejected_last_good_state_kept(ros_process):

@@ -10,11 +10,14 @@ mode:=lockstep (default)  on /clock at t_k makes sure the References for t_k ...
     published (in bursts of 32), so that the controller already holds the reference when a state comes.
 mode:=realtime  a timer at publish_rate_hz publishes the sample t_k = k Ts nearest to now - t0
     (stamped t0 + t_k), where t0 is the stamp of the first state received (so the reference starts
-    with the plant; start_on_first_state:=false starts it when the node starts).
+    with the plant; start_on_first_state:=false starts it when the node starts). Until that state
+    comes it warns every FIRST_STATE_WARN_S s while a state publisher is on the graph (none is published).
 run_nodes (scripts/run_sim.sh sets it): the node names of the run; an endpoint of any other node on
     the suite's topics ends this node with exit 1 (affine_nh_ros.graph_guard.GraphGuard: two runs never mix).
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from affine_nh_core.config import build_model, build_reference
@@ -43,6 +46,8 @@ class TrajectoryNode(Node):
     #: desired_path: at most this many poses, over at most this many periods of the start of the run
     PATH_MAX_POSES = 5000
     PATH_MAX_SAMPLES = 20 * GRID_BLOCK
+    #: realtime: s without a first state, once a state publisher is on the graph, before each warning
+    FIRST_STATE_WARN_S = 5.0
 
     def __init__(self, node_name: str = NODE_NAME, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: object):
         super().__init__(node_name, namespace=namespace, **kwargs)   # kwargs: rclpy Node's (parameter_overrides, ...)
@@ -76,6 +81,10 @@ class TrajectoryNode(Node):
             if self.start_on_first_state:
                 self.state_sub = self.create_subscription(ConstrainedState, STATE_TOPIC, self.on_first_state,
                                                           DATA_QOS)
+                self.state_matched_at = None   # monotonic s when the subscription first matched a publisher
+                self.first_state_since = None  # monotonic s since a state publisher is on the graph
+                self.first_state_warned = 0.0
+                self.first_state_timer = self.create_timer(0.1, self.check_first_state)
             else:
                 self.t0_ns = self.get_clock().now().nanoseconds
             self.timer = self.create_timer(1.0 / self.publish_rate_hz, self.on_timer)
@@ -121,8 +130,34 @@ class TrajectoryNode(Node):
     def on_first_state(self, msg: ConstrainedState) -> None:
         if self.t0_ns is None:
             self.t0_ns = stamp_to_ns(msg.header.stamp)
-            self.get_logger().info("first state received: the reference starts at its stamp")
+            matched = "" if self.state_matched_at is None else \
+                f", {time.monotonic() - self.state_matched_at:.3f} s after the subscription matched"
+            self.get_logger().info(f"first state received (stamp {self.t0_ns} ns, taken "
+                                   f"{(self.get_clock().now().nanoseconds - self.t0_ns) / 1e6:.1f} ms after it{matched}): "
+                                   "the reference starts at its stamp")
+            self.destroy_timer(self.first_state_timer)
             self.destroy_subscription(self.state_sub)
+
+    def check_first_state(self) -> None:
+        """Realtime, before the first state: say when the state subscription matches, and warn while a state
+        publisher is on the graph but no state came (the reference starts at the first state: none is published)."""
+        now = time.monotonic()
+        matched = self.state_sub.get_publisher_count()
+        if matched and self.state_matched_at is None:
+            self.state_matched_at = now
+            self.get_logger().info(f"state subscription matched {matched} publisher(s); waiting for the first state")
+        on_graph = self.count_publishers(self.state_sub.topic_name)
+        if not (matched or on_graph):
+            return                     # no plant yet: nothing to wait for
+        self.first_state_since = self.first_state_since or now
+        waited = now - self.first_state_since
+        if waited < self.FIRST_STATE_WARN_S or now - self.first_state_warned < self.FIRST_STATE_WARN_S:
+            return
+        self.first_state_warned = now
+        self.get_logger().warning(
+            f"no state received {waited:.1f} s after a publisher on {self.state_sub.topic_name} appeared on the graph "
+            f"({on_graph} there, {matched} matched by this subscription): no reference is published, since it starts "
+            "at the first state's stamp (a starved process, or discovery that did not complete?)")
 
     def on_timer(self) -> None:
         """The sample of the control grid nearest to now (stamped with its own time t0 + k Ts)."""
