@@ -557,7 +557,11 @@ start_suite() {  # --processes one: plant, controller and trajectory in one proc
     PLANT_PID="${NODE_PIDS[-1]}"
 }
 # shellcheck disable=SC2046
-start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}" $(sched_args plant_node); }
+# realtime: t = 0 once trajectory_node's subscription to state matched too (its reference starts at the first state
+# it receives; one that matched 0.4-1.3 s after the plant started, on a loaded machine, left the run without reference
+# for that long, and its reference began that late); the plant starts without it 10 s after the controller, saying so
+start_plant() { start_node plant_node affine_nh_sim plant_node --ros-args "${PARAMS[@]}" $(sched_args plant_node) \
+    $([ "$MODE" = realtime ] && echo "-p wait_for_trajectory:=true"); }
 start_vehicle_bridge() {  # the bridge in the plant's place (started with the controller: both are managed)
     local url="$MAVLINK_URL" port
     if [ -z "$url" ]; then

@@ -78,6 +78,16 @@ class Run:
     def assert_nothing_left(self) -> None:
         assert_no_orphans(self.marker, self.stderr_path)
 
+    def diagnosis(self, *nodes: str, lines: int = 25) -> str:
+        """stderr, the tail of stdout and of each node's log: why a realtime run went wrong, readable in CI's output
+        (the run directory is gone with the CI machine)."""
+        parts = [self.stderr, "--- stdout (tail) ---", *self.stdout.splitlines()[-lines:]]
+        for node in nodes:
+            log = self.out / "logs" / f"{node}.log"
+            text = log.read_text(errors="replace").splitlines()[-lines:] if log.is_file() else ["(no log)"]
+            parts += [f"--- {node}.log (tail) ---", *text]
+        return "\n".join(parts)
+
 
 @pytest.fixture(autouse=True)
 def _kill_leftovers():
@@ -352,15 +362,52 @@ def test_a_realtime_deactivation_is_named_as_the_cause_of_the_gap(tmp_path, monk
     run.wait_for("plant: t = 1.000 s")
     _lifecycle(run, "deactivate")
     _lifecycle(run, "activate")
-    assert run.wait(120) == 1, run.stdout + run.stderr
+    why = lambda: run.diagnosis(*_REALTIME_LOGS)   # noqa: E731 - the message of each assertion below
+    assert run.wait(120) == 1, why()
     assert "the recorded data is incomplete (controller_node was inactive (deactivated during the run) from t = " \
-        in run.stderr, run.stderr
-    assert "controller_node.log" in run.stderr and "recorder_node.log" not in run.stderr, run.stderr
+        in run.stderr, why()
+    assert "controller_node.log" in run.stderr and "recorder_node.log" not in run.stderr, why()
     summary = json.loads((run.out / "summary.json").read_text())
-    assert summary["complete"] is False and len(summary["controller_inactive_s"]) == 1, summary
+    assert summary["complete"] is False and len(summary["controller_inactive_s"]) == 1, f"{summary}\n{why()}"
     # the inactive span is a gap caused by it (under load the start may leave one more, without a cause)
     assert any(g.get("cause") == "controller_node was inactive" for g in summary["gaps"]
-               if g["topic"].endswith("controller_status")), summary
+               if g["topic"].endswith("controller_status")), f"{summary}\n{why()}"
+    run.assert_nothing_left()
+
+
+#: the logs that explain a realtime run's missing data (a CI failure's only record of them)
+_REALTIME_LOGS = ("trajectory_node", "recorder_node", "controller_node", "plant_node")
+
+
+def test_a_realtime_run_starts_once_trajectory_node_can_receive_the_state(tmp_path, monkeypatch):
+    """trajectory_node's reference starts at the first state it receives. The plant started (t = 0) once the
+    controller and the recorder had matched its state, and trajectory_node's subscription matched 0.4 to 1.3 s
+    later on a loaded machine: no reference for that long (twice in fresh-clone CI for a whole run). Here
+    trajectory_node is stopped (SIGSTOP) as the plant's process starts and held for 3 s after the plant is built
+    (before, the plant ran without it then, and the reference began 3 s after the plant's t = 0): the reference's
+    t = 0 must be the plant's."""
+    _default_environment(monkeypatch)
+    run = Run(tmp_path, "--duration", "4", "--mode", "realtime")
+    # (not before: a participant stopped while the lifecycle client discovers the controller left it unanswered)
+    run.wait_for("started plant_node")   # the controller is configured; the plant's process has only begun
+    pid = run.kill_node("trajectory_node", signal.SIGSTOP)
+    try:
+        run.wait_for("waiting for controller_node", log="plant_node.log")
+        time.sleep(3.0)   # the length of the stop: the controller and the recorder match the plant meanwhile
+    finally:
+        try:
+            os.kill(pid, signal.SIGCONT)
+        except ProcessLookupError:   # the run ended (the assertions below say how)
+            pass
+    why = lambda: run.diagnosis(*_REALTIME_LOGS)   # noqa: E731
+    assert run.wait(120) in (0, 1), why()
+    # the reference's t = 0 is the plant's (the state trajectory_node took first is the plant's first), and
+    # the data names no missing reference (a loaded machine may still lose messages in the recorder: exit 1)
+    logs = run.out / "logs"
+    plant_zero = re.search(r"t = 0 at stamp (\d+) ns", (logs / "plant_node.log").read_text())
+    reference_zero = re.search(r"first state received \(stamp (\d+) ns", (logs / "trajectory_node.log").read_text())
+    assert plant_zero and reference_zero and plant_zero.group(1) == reference_zero.group(1), why()
+    assert "no reference for" not in run.stderr, why()
     run.assert_nothing_left()
 
 

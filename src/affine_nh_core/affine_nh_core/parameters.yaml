@@ -637,6 +637,16 @@ node:
     read_only: true
     reason: null
     nodes: [plant_node]
+  wait_for_trajectory:
+    type: bool
+    unit: ''
+    description: 'realtime: start only once trajectory_node publishes reference and its subscription to state matched too (its reference starts at the first state it receives: one that matched late started late); after 10 s more than the controller, start without it, saying so'
+    default: false
+    range: null
+    choices: null
+    read_only: true
+    reason: null
+    nodes: [plant_node]
   state_timeout:
     type: float
     unit: s

@@ -44,6 +44,7 @@ class PlantNode(Node):
     NODE_NAME = "plant_node"
     LATENCY_SAMPLES = 100_000
     MAX_CATCH_UP = 20        # realtime: at most this many plant periods integrated in one late tick
+    TRAJECTORY_WAIT_S = 10.0  # realtime, wait_for_trajectory: s waited for trajectory_node once the rest matched
 
     def __init__(self, node_name: str = NODE_NAME, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: object):
         super().__init__(node_name, namespace=namespace, **kwargs)   # kwargs: rclpy Node's (parameter_overrides, ...)
@@ -63,6 +64,7 @@ class PlantNode(Node):
         self.answer_timeout = declare_node_parameter(self, "lockstep_answer_timeout")
         self.stop_at_duration = declare_node_parameter(self, "stop_at_duration")
         self.wait_for_recorder = declare_node_parameter(self, "wait_for_recorder")
+        self.wait_for_trajectory = declare_node_parameter(self, "wait_for_trajectory")
         frame_id = declare_node_parameter(self, "frame_id")
         child_frame_id = declare_node_parameter(self, "child_frame_id")
 
@@ -126,6 +128,7 @@ class PlantNode(Node):
         self.pacer = make_plant_pacer(self, self.mode, plant_period, self.retry_period, self.MAX_CATCH_UP)
         self.startup_timer = self.create_timer(0.02, self.check_startup)
         self.waiting_since = time.monotonic()
+        self.others_ready_since = None   # wait_for_trajectory: when all but trajectory_node had matched
         self.get_logger().info(
             f"{self.model.describe()} mode={self.mode} duration={flat['run.duration']} s "
             f"rate={self.control_rate_hz:g} Hz integrator_dt={flat['run.integrator_dt']} s "
@@ -140,27 +143,44 @@ class PlantNode(Node):
 
     # ---- start-up ---------------------------------------------------------------------------
     def check_startup(self) -> None:
-        """Start once a controller subscribes to the state and publishes control_input (discovery done)."""
-        controller_up = (self.state_pub.get_subscription_count() >= 1
-                         and self.count_publishers(self.resolve_topic_name(CONTROL_INPUT_TOPIC)) >= 1)
-        if self.mode == "lockstep":   # and the trajectory node (it answers /clock with the reference)
-            controller_up = controller_up and self.count_publishers(self.resolve_topic_name(REFERENCE_TOPIC)) >= 1
-        if self.wait_for_recorder:    # one more subscriber (the recorder) on every topic the plant publishes
-            controller_up = (controller_up and self.state_pub.get_subscription_count() >= 2
-                             and self.pose_pub.get_subscription_count() >= 1
-                             and self.odom_pub.get_subscription_count() >= 1
-                             and (self.clock_pub is None or self.clock_pub.get_subscription_count() >= 2))
-        if not controller_up:
+        """Start once a controller subscribes to the state and publishes control_input (discovery done); with
+        wait_for_trajectory (realtime) once trajectory_node's subscription to state matched too, or
+        TRAJECTORY_WAIT_S after the rest, saying so."""
+        if not self._readers_ready(trajectory=False):
             if time.monotonic() - self.waiting_since > 10.0:
                 self.get_logger().warning("still waiting for the controller (a subscriber on state and a publisher "
                                           "on control_input) and, in lockstep, for a publisher on reference",
                                           throttle_duration_sec=10.0)
             return
+        if self.mode == "realtime" and self.wait_for_trajectory and not self._readers_ready(trajectory=True):
+            self.others_ready_since = self.others_ready_since or time.monotonic()
+            if time.monotonic() - self.others_ready_since < self.TRAJECTORY_WAIT_S:
+                return
+            self.get_logger().warning(
+                f"trajectory_node has not matched state (or published reference) {self.TRAJECTORY_WAIT_S:g} s after "
+                "the controller did: starting without it; its reference starts at the first state it receives, so "
+                "the run has no reference until then (see trajectory_node's log)")
         self.startup_timer.cancel()
         self.destroy_timer(self.startup_timer)
         self.wall_start = time.monotonic()
         self.pacer.start()
-        self.get_logger().info(f"controller found: running ({self.mode})")
+        zero = f", t = 0 at stamp {self.t0_ns} ns" if self.mode == "realtime" else ""   # trajectory_node's t0 too
+        self.get_logger().info(f"controller found: running ({self.mode}{zero})")
+
+    def _readers_ready(self, trajectory: bool) -> bool:
+        """The readers the plant waits for have matched: the controller (and, with `trajectory`, trajectory_node's
+        subscription to state and its reference publisher); in lockstep a reference publisher; the recorder."""
+        state_readers = 2 if trajectory else 1
+        states = self.state_pub.get_subscription_count()
+        ready = states >= state_readers and self.count_publishers(self.resolve_topic_name(CONTROL_INPUT_TOPIC)) >= 1
+        if self.mode == "lockstep" or trajectory:   # the trajectory node (lockstep: it answers /clock)
+            ready = ready and self.count_publishers(self.resolve_topic_name(REFERENCE_TOPIC)) >= 1
+        if self.wait_for_recorder:    # one more subscriber (the recorder) on every topic the plant publishes
+            ready = (ready and states >= state_readers + 1
+                     and self.pose_pub.get_subscription_count() >= 1
+                     and self.odom_pub.get_subscription_count() >= 1
+                     and (self.clock_pub is None or self.clock_pub.get_subscription_count() >= 2))
+        return ready
 
     def begin(self, t0_ns: int) -> None:
         """The pacer started: t = 0 is t0_ns; publish the first state."""
