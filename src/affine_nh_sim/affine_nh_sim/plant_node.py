@@ -164,8 +164,8 @@ class PlantNode(Node):
         self.destroy_timer(self.startup_timer)
         self.wall_start = time.monotonic()
         self.pacer.start()
-        zero = f", t = 0 at stamp {self.t0_ns} ns" if self.mode == "realtime" else ""   # trajectory_node's t0 too
-        self.get_logger().info(f"controller found: running ({self.mode}{zero})")
+        zero = f"; t = 0 at stamp {self.t0_ns} ns" if self.mode == "realtime" else ""   # trajectory_node's t0 too
+        self.get_logger().info(f"controller found: running ({self.mode}){zero}")
 
     def _readers_ready(self, trajectory: bool) -> bool:
         """The readers the plant waits for have matched: the controller (and, with `trajectory`, trajectory_node's
