@@ -2,16 +2,18 @@
 # Replay a bag (ours or any rosbag2 mcap bag) onto the ROS graph of ROS_DOMAIN_ID.
 #   scripts/replay.sh BAG [--rate R] [--topics T1 T2 ...] [--loop] [--clock]
 #       publishes the recorded messages (bit-exact CDR) with their recorded timing scaled by R
-#       and their recorded QoS; --clock also publishes /clock with the bag's time.
+#       and their recorded QoS; --clock also publishes /clock with the bag's time. Cut short by
+#       Ctrl-C/SIGTERM (--loop's only end): exit 130/143, saying how far it got.
 #   scripts/replay.sh BAG --controller [--config FILE] [--set KEY=VALUE ...]
 #       replays the recorded state and reference, lock-step, into a fresh controller_node and
 #       compares its tau with the recorded control_input: prints the max |difference|;
-#       exit 0 when reproduced bit for bit, 1 when any period differs or the controller died. It runs
+#       exit 0 when reproduced bit for bit, 1 when any period differs, the bag is incomplete (e.g. its
+#       data ends early) or the controller died, 2 for a bag with a gap (a dropped chunk). It runs
 #       on ROS_DOMAIN_ID if set, else on a free domain in 1-49, held like run_sim.sh's.
 # Exit 2 on an unreadable bag or bad arguments. Needs the built workspace (scripts/setup.sh).
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { sed -n '2,11p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 [ $# -ge 1 ] || { usage >&2; exit 2; }
 case "$1" in -h|--help) usage; exit 0 ;; esac
 # shellcheck disable=SC1091

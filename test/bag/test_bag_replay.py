@@ -191,3 +191,146 @@ def test_replay_errors_name_the_command_typed(offline_bag, tmp_path, args, line)
     assert result.returncode == 2, result.stdout + result.stderr
     assert result.stderr.splitlines()[0] == line.replace('BAG', bag), result.stderr
     assert 'Traceback' not in result.stderr and 'replay done' not in result.stdout + result.stderr
+
+
+@pytest.fixture(scope='module')
+def two_second_bag(tmp_path_factory):
+    """A 2 s offline paper run at 1 kHz as a bag (2000 lock-step periods in a few chunks), as the trial's."""
+    out = tmp_path_factory.mktemp('replay2') / 'run'
+    result = subprocess.run([str(REPO / 'scripts' / 'simulate.sh'), '--duration', '2', '--out', str(out), '--bag',
+                             '--quiet'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return out / 'bag'
+
+
+def _damaged_and_repaired(bag, into, which: str):
+    """A copy of `bag` with bytes flipped in its middle chunk ('middle': a gap), or in that one and every later
+    one ('tail': the data ends early), then `bag.sh repair`ed (as the trial did)."""
+    import shutil
+    from mcap.reader import make_reader
+
+    from bag_helpers import bag_sh
+    copy = into / f'{which}_bag'
+    shutil.copytree(bag, copy)
+    mcap = copy / 'bag_0.mcap'
+    with open(mcap, 'rb') as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 3, len(chunks)
+    damaged = chunks[len(chunks) // 2:] if which == 'tail' else [chunks[len(chunks) // 2]]
+    data = bytearray(mcap.read_bytes())
+    for chunk in damaged:   # 2 KB in the middle of each (less in a small last chunk)
+        mid, half = chunk.chunk_start_offset + chunk.chunk_length // 2, min(1024, chunk.chunk_length // 8)
+        data[mid - half:mid + half] = bytes(b ^ 0xFF for b in data[mid - half:mid + half])
+    mcap.write_bytes(bytes(data))
+    repaired = bag_sh('repair', copy)
+    assert repaired.returncode == 0, repaired.stdout + repaired.stderr
+    assert repaired.stdout.count('dropped chunk') == len(damaged), repaired.stdout
+    return copy
+
+
+def _user_replay(args, tmp_path, timeout=300):
+    """replay.sh as the user runs it: no ROS_DOMAIN_ID, stderr read, nothing left running."""
+    import os
+    import uuid
+
+    from helpers import assert_no_orphans
+    marker = uuid.uuid4().hex
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    env['AFFINE_NH_TEST_MARKER'] = marker
+    result = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), *map(str, args)], capture_output=True, text=True,
+                            timeout=timeout, env=env, stdin=subprocess.DEVNULL)
+    (tmp_path / 'replay.log').write_text(result.stdout + result.stderr)
+    assert_no_orphans(marker, tmp_path / 'replay.log')
+    assert 'Traceback' not in result.stderr, result.stderr
+    return result
+
+
+def test_replay_controller_of_a_bag_with_a_gap_is_refused_naming_it(two_second_bag, tmp_path):
+    """A dropped chunk (repaired bag): --controller ran 11 s and ended exit 1 with "615 periods differ" on stdout
+    only, reading as a controller regression (issue 10 trial 6, N-16). Refused up front: exit 2, the gap named."""
+    import re
+    bag = _damaged_and_repaired(two_second_bag, tmp_path, 'middle')
+    result = _user_replay([bag, '--controller'], tmp_path)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert re.fullmatch(rf'replay\.sh --controller: error: {re.escape(str(bag))} has a gap: no rows for '
+                        r't = (\d\.\d{3}) \.\. (\d\.\d{3}) s \(a dropped chunk\?\): --controller needs every '
+                        r'period from t = 0\n', result.stderr), result.stderr
+    start, end = map(float, re.search(r't = (\S+) \.\. (\S+) s', result.stderr).groups())
+    assert 0 < start < end < 2
+    assert 'starting a fresh controller' not in result.stderr and 'periods differ' not in result.stdout
+
+
+def test_replay_controller_of_a_bag_that_ends_early_says_so_exit_1(two_second_bag, tmp_path):
+    """A repaired bag holding the first part of a run: "0 periods differ, tau reproduced bit for bit", exit 0,
+    no word that it is incomplete (issue 10 trial 6, N-15). What is there is compared; stderr says the bag is
+    incomplete and how many of the run's periods were compared; exit 1 (no success on incomplete data)."""
+    import re
+    bag = _damaged_and_repaired(two_second_bag, tmp_path, 'tail')
+    result = _user_replay([bag, '--controller'], tmp_path)
+    assert result.returncode == 1, result.stdout + result.stderr
+    steps = int(re.search(r'(\d+) lock-step periods replayed', result.stdout).group(1))
+    assert 1000 < steps < 2000, result.stdout
+    assert 'max |tau_replayed - tau_recorded| = 0.000e+00, 0 periods differ' in result.stdout, result.stdout
+    assert result.stderr.splitlines()[-1] == (f'replay.sh --controller: {bag} is incomplete: data ends at '
+                                              f't = {steps / 1000:.3f} s of the 2 s run: {steps} of 2000 periods '
+                                              'compared (a repaired bag)'), result.stderr
+    assert 'tau reproduced bit for bit\n' not in result.stdout
+
+
+def _interrupted_replay(bag, signame, rate, tmp_path, *args):
+    """replay.sh BAG --rate R, as the user runs it, sent `signame` to its process group once it is publishing."""
+    import os
+    import signal
+    import uuid
+
+    from helpers import assert_no_orphans
+    marker = uuid.uuid4().hex
+    env = dict(os.environ, AFFINE_NH_TEST_MARKER=marker)   # (ros_domain's private domain: it publishes)
+    proc = subprocess.Popen([str(REPO / 'scripts' / 'replay.sh'), str(bag), '--rate', str(rate), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 60
+    while not any('replaying' in line for line in lines) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(3.0)   # the 1 s start delay, then about 2 s of publishing
+    os.killpg(proc.pid, getattr(signal, signame))
+    code = proc.wait(timeout=30)
+    reader.join(timeout=5)
+    stdout = proc.stdout.read()
+    (tmp_path / 'replay.log').write_text(stdout + ''.join(lines))
+    assert_no_orphans(marker, tmp_path / 'replay.log')
+    return code, stdout + ''.join(lines), ''.join(lines)
+
+
+@pytest.mark.parametrize('signame, code', [('SIGINT', 130), ('SIGTERM', 143)])
+def test_an_interrupted_replay_says_how_far_it_got(offline_bag, tmp_path, ros_domain, signame, code):
+    """Ctrl-C of a plain replay 6 s in: exit 0 and "replay done: 17686 messages published", as a complete one
+    (issue 10 trial 6, N-20). Now 128 + the signal and one stderr line: how many of the bag's messages, where."""
+    import re
+
+    from affine_nh_bag.bagfile import BagReader
+    reader = BagReader(offline_bag)
+    total = sum(t.message_count for t in reader.topics.values())
+    got, output, stderr = _interrupted_replay(offline_bag, signame, 0.1, tmp_path)   # the bag's 1 s in 10 s
+    assert got == code, output
+    match = re.search(rf'^replay\.sh: interrupted \({signame}\) after (\d+) of (\d+) messages '
+                      r'\(t = (\d+\.\d{3}) of (\d+\.\d{3}) s\)$', stderr, re.M)
+    assert match, stderr
+    published, of, at, duration = int(match[1]), int(match[2]), float(match[3]), float(match[4])
+    assert of == total and 0 < published < total, stderr
+    assert 0 < at < duration == round((reader.end_ns - reader.start_ns) * 1e-9, 3), stderr
+    assert 'replay done' not in output, output
+
+
+def test_an_interrupted_loop_says_which_pass_exit_130(offline_bag, tmp_path, ros_domain):
+    """--loop ends only by a signal: it exits 130 (SIGINT) like any interrupted replay, saying what it did."""
+    import re
+    got, output, stderr = _interrupted_replay(offline_bag, 'SIGINT', 10, tmp_path, '--loop')   # a pass in 0.1 s
+    assert got == 130, output
+    match = re.search(r'^replay\.sh: interrupted \(SIGINT\) in pass (\d+) of the loop: (\d+) messages published, '
+                      r'(\d+) of (\d+) in this pass \(t = \S+ of \S+ s\)$', stderr, re.M)
+    assert match and int(match[1]) >= 2 and int(match[2]) > int(match[4]) >= int(match[3]), stderr
+    assert 'replay done' not in output, output

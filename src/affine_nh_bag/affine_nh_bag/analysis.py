@@ -440,6 +440,12 @@ def _clean(value):
     return value
 
 
+def is_complete(rows: BagRows) -> bool:
+    """The rows are the whole run (summary.json's "complete"): no gap, no early end, nothing the recorder lost,
+    no restart of the controller, nothing dropped by a repair."""
+    return not (rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early or rows.lost)
+
+
 def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: float | None = None) -> dict:
     """summarize() of the bag's rows; rate and duration from the run info the bag carries, else
     from the configuration's rate when the stamps agree with it, else from the stamps."""
@@ -460,7 +466,7 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
         duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
     summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
     # (a complete bag keeps the offline keys); a message the recorder lost is a missing row, however few
-    if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early or rows.lost:
+    if not is_complete(rows):
         summary['complete'] = False
         summary['gaps'] = [{'topic': g['topic'], 'start_s': g['start_s'], 'end_s': g['end_s'], 'seconds': g['seconds'],
                             **({'topics': g['topics']} if len(g.get('topics', ())) > 1 else {}),

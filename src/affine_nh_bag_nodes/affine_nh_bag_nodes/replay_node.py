@@ -14,9 +14,11 @@ controller regression check of ``scripts/replay.sh --controller`` (see replay_co
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import threading
@@ -92,6 +94,9 @@ class ReplayNode(Node):
             self._clock_type = Clock
             self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.published = 0
+        self.passes = 0          # passes through the bag begun (--loop: more than one)
+        self.at_ns = None        # log time of the last message published
+        self.finished = False    # the last pass reached the bag's end (not stopped by a signal)
         self.stopped = threading.Event()
 
     def _publish_clock(self, bag_ns: int) -> None:
@@ -119,6 +124,7 @@ class ReplayNode(Node):
         time.sleep(self.start_delay)
         self._warn_of_other_publishers()
         while not self.stopped.is_set():
+            self.passes += 1
             first = None
             start = time.monotonic()
             next_clock = 0.0
@@ -143,9 +149,24 @@ class ReplayNode(Node):
                     break
                 self.publishers_[topic].publish(data)
                 self.published += 1
+                self.at_ns = log_time
+            else:
+                self.finished = not self.loop
             if not self.loop:
                 break
         return self.published
+
+    def interrupted_text(self, signame: str) -> str:
+        """What a signal cut short: messages published of the bag's (for --loop: in which pass) and where."""
+        total = sum(self.reader.topics[t].message_count for t in self.topics)
+        start, end = self.reader.start_ns, self.reader.end_ns
+        at = 0.0 if self.at_ns is None else (self.at_ns - start) * 1e-9
+        if self.loop:
+            done = self.published - (self.passes - 1) * total
+            return (f'interrupted ({signame}) in pass {self.passes} of the loop: {self.published} messages '
+                    f'published, {done} of {total} in this pass (t = {at:.3f} of {(end - start) * 1e-9:.3f} s)')
+        return (f'interrupted ({signame}) after {self.published} of {total} messages '
+                f'(t = {at:.3f} of {(end - start) * 1e-9:.3f} s)')
 
 
 def _prog() -> str:
@@ -165,7 +186,10 @@ def main(args=None) -> None:
         rclpy.try_shutdown()
         sys.exit(2)
 
-    def on_signal(*_):
+    received = []
+
+    def on_signal(signum, _frame):
+        received.append(signum)
         node.stopped.set()
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -174,6 +198,11 @@ def main(args=None) -> None:
     except BagError as exc:
         print(f'{_prog()}: error: {exc}', file=sys.stderr)
         sys.exit(2)
+    if received and not node.finished:   # cut short (--loop: its only end): not "done", 128 + the signal
+        print(f'{_prog()}: {node.interrupted_text(signal.Signals(received[0]).name)}', file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        sys.exit(128 + received[0])
     node.get_logger().info(f'replay done: {count} messages published')
     time.sleep(0.5)   # let reliable samples reach late readers before the publishers go away
     node.destroy_node()
@@ -240,7 +269,7 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     controller's control_input with state_stamp t_k before the next pair: the controller sees
     every pair once, in order, whatever the machine's speed.
     """
-    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, pick_topic
+    from affine_nh_bag.analysis import CONTROL, REFERENCE, STATE, pick_topic, read_rows
     from mcap_ros2._dynamic import generate_dynamic
 
     reader = BagReader(bag)
@@ -273,6 +302,11 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
     if not steps:
         raise BagError(f'{bag}: no state with both a reference and a recorded control_input of the same stamp '
                        '(is this a lock-step bag?)')
+    rows = read_rows(bag)   # the analysis' completeness rules (bag.sh info, analyze.sh): one home
+    if rows.gaps:   # a fresh controller misses the periods of the gap: every period after it differs
+        spans = ', '.join(f't = {g["start_s"]:.3f} .. {g["end_s"]:.3f} s' for g in rows.gaps)
+        raise BagError(f'{bag} has a gap: no rows for {spans} (a dropped chunk?): '
+                       '--controller needs every period from t = 0')
     _check_controller_system(bag, decoders['state'](states[steps[0]]).system, controller_args)
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -363,7 +397,23 @@ def replay_controller(bag: str, controller_args: list[str], timeout_s: float = 1
             if first_diff is None:
                 first_diff = (i, stamp, a, b)
         max_diff = max(max_diff, d)
-    return {'steps': len(steps), 'max_abs_diff': max_diff, 'differing': differing, 'first_difference': first_diff}
+    return {'steps': len(steps), 'max_abs_diff': max_diff, 'differing': differing, 'first_difference': first_diff,
+            'incomplete': _incomplete(rows, steps)}
+
+
+def _incomplete(rows, steps: list[int]) -> str | None:
+    """None for a bag that holds the whole run; else why not and how many of the run's periods were compared
+    (the run's periods: its requested duration x its control rate, as the analysis judges the early end)."""
+    from affine_nh_bag.analysis import incomplete_text, is_complete
+    if is_complete(rows):
+        return None
+    compared = f'{len(steps)} periods compared'
+    if rows.ends_early and len(steps) > 1:
+        rate = rows.control_rate_hz or 1e9 / statistics.median(b - a for a, b in zip(steps, steps[1:]))
+        compared = f'{len(steps)} of {round(rows.ends_early["run_duration_s"] * rate)} periods compared'
+    if rows.repaired and (rows.ends_early or rows.lost or rows.restarts_s):   # its long report: bag.sh info's
+        return f'{incomplete_text(dataclasses.replace(rows, repaired=""))}: {compared} (a repaired bag)'
+    return f'{incomplete_text(rows)}: {compared}'
 
 
 def _stamp(t) -> int:
@@ -418,9 +468,17 @@ def replay_controller_main(argv: list[str]) -> int:
         i, stamp, a_tau, b_tau = result['first_difference']
         print(f'[replay] first difference at period {i} (t = {stamp * 1e-9:.9f} s): recorded {a_tau}, '
               f'replayed {b_tau}')
-        return 1
-    print('[replay] tau reproduced bit for bit')
-    return 0
+        code = 1
+    elif result['incomplete']:
+        print(f'[replay] tau reproduced bit for bit for the {result["steps"]} periods in the bag; '
+              'the bag is incomplete (see stderr)')
+        code = 1
+    else:
+        print('[replay] tau reproduced bit for bit')
+        code = 0
+    if result['incomplete']:   # no run reports success on incomplete data (docs/bags.md, "Replay")
+        print(f'replay.sh --controller: {a.bag} is incomplete: {result["incomplete"]}', file=sys.stderr)
+    return code
 
 
 if __name__ == '__main__':
