@@ -39,8 +39,8 @@ for ((i = 0; i < ${#ARGS[@]}; i++)); do   # the values checked here: one usage, 
     opt="${ARGS[$i]}"; val=""
     case "$opt" in --*=*) val="${opt#*=}"; opt="${opt%%=*}" ;; *) i=$((i + 1)); val="${ARGS[$i]}" ;; esac
     case "$opt" in
-        --timeout) [[ "$val" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]] && awk -v t="$val" 'BEGIN { exit !(t > 0) }' \
-                       || die_usage "--timeout must be a number of seconds > 0, got '$val'" ;;
+        --timeout) [[ "$val" =~ ^[0-9]*\.?[0-9]+([eE][-+]?[0-9]+)?$ ]] && awk -v t="$val" 'BEGIN { exit !(t > 0 && t < 1e308) }' \
+                       || die_usage "--timeout must be a finite number of seconds > 0, got '$val'" ;;   # 1e400: awk's inf
         --namespace) [[ "$val" =~ ^/[A-Za-z0-9_/]*$ ]] || die_usage "--namespace must be an absolute ROS namespace such as /affine_nh, got '$val'" ;;
     esac
 done

@@ -154,8 +154,10 @@ def test_lifecycle_sh_with_two_runs_of_yours_names_each_runs_out(tmp_path):
 
 # ---- item 4: one usage, the shell's, and one line naming the bad option --------------------------
 @pytest.mark.parametrize("args, said", [
-    (["controller_node", "get", "--timeout", "abc"], "--timeout must be a number of seconds > 0, got 'abc'"),
-    (["--timeout=-1", "controller_node", "get"], "--timeout must be a number of seconds > 0, got '-1'"),
+    (["controller_node", "get", "--timeout", "abc"], "--timeout must be a finite number of seconds > 0, got 'abc'"),
+    (["--timeout=-1", "controller_node", "get"], "--timeout must be a finite number of seconds > 0, got '-1'"),
+    # 1e400 is inf to awk and Python: it was accepted, then a silent wait for ever (issue 10 trial 6, N-29)
+    (["--timeout", "1e400", "controller_node", "get"], "--timeout must be a finite number of seconds > 0, got '1e400'"),
     (["controller_node", "get", "--namespace", "affine_nh"],
      "--namespace must be an absolute ROS namespace such as /affine_nh, got 'affine_nh'"),
 ])
