@@ -138,7 +138,9 @@ def test_failure_messages_reach_stderr_without_ros_domain_id(tmp_path, monkeypat
 
 # ---- item 2: one run per domain ------------------------------------------------------------------
 def test_second_run_on_a_held_domain_is_refused_and_the_first_is_unharmed(tmp_path, ros_domain):
-    first = Run(tmp_path, "--duration", "2", domain=ros_domain, out="first")
+    """(2.0005 s, not a whole number of periods: the lock-step summary said duration_s 2.0 where simulate.sh says
+    the requested 2.0005, issue 10 trial 6, N-26.)"""
+    first = Run(tmp_path, "--duration", "2.0005", domain=ros_domain, out="first")
     first.wait_for(f"ROS_DOMAIN_ID={ros_domain}")             # it holds the domain from here on
     second = Run(tmp_path, "--duration", "2", domain=ros_domain, out="second")
     assert second.wait(60) == 2, second.stdout + second.stderr
@@ -150,7 +152,7 @@ def test_second_run_on_a_held_domain_is_refused_and_the_first_is_unharmed(tmp_pa
     assert first.wait() == 0, first.stdout + first.stderr
     first.assert_nothing_left()
     offline = tmp_path / "offline"
-    sim = subprocess.run([str(REPO / "scripts" / "simulate.sh"), "--duration", "2", "--out", str(offline), "--quiet"],
+    sim = subprocess.run([str(REPO / "scripts" / "simulate.sh"), "--duration", "2.0005", "--out", str(offline), "--quiet"],
                          capture_output=True, text=True, timeout=300)
     assert sim.returncode == 0, sim.stderr
     a = json.loads((first.out / "summary.json").read_text())

@@ -48,6 +48,7 @@ class BagRows:
     lost: dict = field(default_factory=dict)   # topic -> messages the recorder lost (metadata.yaml's affine_nh.lost)
     scenario: str | None = None           # the scenario the run was recorded as (_recorded_run), None: not known
     control_rate_hz: float | None = None  # the run's control rate as recorded (_recorded_run), None: not known
+    run_duration_s: float | None = None   # the run's requested duration (_requested_duration), None: not known
 
 
 def _ns(stamp) -> int:
@@ -245,7 +246,8 @@ def read_rows(path) -> BagRows:
                   seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
     start = first   # t = 0 (realtime: the first state)
-    ends_early = _ends_early([stamp for stamp, _ in rows], start, first, _requested_duration(reader, run_info))
+    requested_s = _requested_duration(reader, run_info)
+    ends_early = _ends_early([stamp for stamp, _ in rows], start, first, requested_s)
     # a stop after the last row (the safe stop on SIGINT at the end, the controller stopped after the bridge)
     # is no inactive span; one where the rows end, with no row after it, is why the data ends early
     last_s = (rows[-1][0] - first) * 1e-9
@@ -265,7 +267,7 @@ def read_rows(path) -> BagRows:
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
                    reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive,
                    {t['name']: t['lost'] for t in reader.info()['topics'] if t['lost']},
-                   *_recorded_run(reader, run_info))
+                   *_recorded_run(reader, run_info), requested_s)
 
 
 def _input_gaps(rows: list, first_ns: int, topics: dict, states: dict, references: dict, control_ns: list[int],
@@ -456,6 +458,8 @@ def summary_of(rows: BagRows, scenario: str | None = None, control_rate_hz: floa
             rate = control_rate_hz
     if rate is None and len(ts) == 1:   # one stamp measures no rate: the run's recorded one (None: not known)
         rate = rows.control_rate_hz
+    if duration is None and rows.run_duration_s and not rows.ends_early:   # the requested one, as simulate.sh says
+        duration = rows.run_duration_s
     if rate is not None and duration is None:   # with gaps, rows / rate would leave the missing spans out
         duration = (float(ts.t[-1] - ts.t[0]) + 1.0 / float(rate)) if rows.gaps and len(ts) > 1 else len(ts) / float(rate)
     summary = {k: _clean(v) for k, v in summarize(ts, scenario, rows.duration_s, rate, duration).items()}
