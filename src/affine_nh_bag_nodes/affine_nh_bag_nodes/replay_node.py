@@ -56,6 +56,8 @@ def _number(value, name: str) -> float:
 
 class ReplayNode(Node):
     """Timed playback of a bag's topics."""
+    #: the longest single sleep between messages: a stop signal is acted on within it
+    STOP_POLL_S = 0.05
 
     def __init__(self, node_name: str = 'replay', **kwargs: object) -> None:
         super().__init__(node_name, **kwargs)   # kwargs: rclpy Node's (namespace, parameter_overrides, ...)
@@ -97,7 +99,9 @@ class ReplayNode(Node):
         self.passes = 0          # passes through the bag begun (--loop: more than one)
         self.at_ns = None        # log time of the last message published
         self.finished = False    # the last pass reached the bag's end (not stopped by a signal)
-        self.stopped = threading.Event()
+        # set by the signal handler: a plain flag, as an Event's set() there can deadlock on the lock its
+        # wait() holds in the same (main) thread
+        self.stop_requested = False
 
     def _publish_clock(self, bag_ns: int) -> None:
         msg = self._clock_type()
@@ -123,13 +127,13 @@ class ReplayNode(Node):
                                + (', looping' if self.loop else '') + (', publishing /clock' if self.clock else ''))
         time.sleep(self.start_delay)
         self._warn_of_other_publishers()
-        while not self.stopped.is_set():
+        while not self.stop_requested:
             self.passes += 1
             first = None
             start = time.monotonic()
             next_clock = 0.0
             for topic, log_time, _, data in self.reader.messages(topics=self.topics):
-                if self.stopped.is_set():
+                if self.stop_requested:
                     break
                 if first is None:
                     first = log_time
@@ -143,9 +147,10 @@ class ReplayNode(Node):
                     if wait <= 0:
                         break
                     wait = min(wait, next_clock - now) if self.clock else wait
-                    if self.stopped.wait(max(wait, 0.0)):
+                    time.sleep(min(max(wait, 0.0), self.STOP_POLL_S))   # a stop is seen within one slice
+                    if self.stop_requested:
                         break
-                if self.stopped.is_set():
+                if self.stop_requested:
                     break
                 self.publishers_[topic].publish(data)
                 self.published += 1
@@ -190,7 +195,7 @@ def main(args=None) -> None:
 
     def on_signal(signum, _frame):
         received.append(signum)
-        node.stopped.set()
+        node.stop_requested = True
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
