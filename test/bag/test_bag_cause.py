@@ -15,16 +15,21 @@ MS = 1_000_000
 RUN_S = 6
 
 
-def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = True, lost: dict | None = None) -> None:
+def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = True, lost: dict | None = None,
+           bridge: bool = False) -> None:
     """A 6 s realtime bag; `silent` maps 'state' / 'reference' / 'controller' / 'all' to a span (s) with no
     message of it. A controller without its input publishes what controller_node does: tau = 0 and a stale
-    status (a reference never received: 'no reference received yet' at 10 Hz and no control_input)."""
+    status (a reference never received: 'no reference received yet' at 10 Hz and no control_input).
+    bridge: a MAVLink run's, with vehicle_bridge's 10 Hz bridge_status (silent in 'bridge') and its gaps in
+    affine_nh.gaps as recorder_node finds them; 'stale' is a span where the controller had no fresh state."""
     from affine_nh_bag.bagfile import BagWriter
-    from affine_nh_msgs.msg import ConstrainedState, ControlInput, ControllerStatus, Reference
+    from affine_nh_bag.gaps import GapFinder
+    from affine_nh_msgs.msg import BridgeStatus, ConstrainedState, ControlInput, ControllerStatus, Reference
     from rclpy.serialization import serialize_message
 
     writer = BagWriter(path)
     channels = {}
+    recorder_gaps = GapFinder()
 
     def write(topic, type_name, msg, t_ns):
         if topic not in channels:
@@ -41,6 +46,11 @@ def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = Tru
         t, stamp = k / 1000, T0 + k * MS
         sec, nsec = divmod(stamp, 10**9)
         has_state, has_ref = not off('state', t), not off('reference', t)
+        if bridge and k % 100 == 0 and not off('bridge', t):
+            status = BridgeStatus(link_up=True, detail='active')
+            status.header.stamp.sec, status.header.stamp.nanosec = sec, nsec
+            write('/affine_nh/bridge_status', 'affine_nh_msgs/msg/BridgeStatus', status, stamp)
+            recorder_gaps.add('/affine_nh/bridge_status', stamp)
         if has_state:
             state = ConstrainedState(system='boat_on_river', q=[0.1 * t, 0.0, 0.0], q_dot=[0.1, 0.0, 0.0],
                                      z=[0.1 * t, 0.0], z_dot=[0.1, 0.0], multiplier=[0.0], constraint_residual=[0.0])
@@ -65,7 +75,7 @@ def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = Tru
         control.header.stamp.sec, control.header.stamp.nanosec = sec, nsec
         control.state_stamp = status.state_stamp
         write('/affine_nh/control_input', 'affine_nh_msgs/msg/ControlInput', control, stamp)
-        if has_state and has_ref and statuses_ok:
+        if has_state and has_ref and statuses_ok and not off('stale', t):
             status.status, status.sequence, status.theta_hat = ControllerStatus.STATUS_OK, k, 1.0
             status.e1, status.e1_dot, status.e2, status.mu = [0.01, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
             status.multiplier_error, status.multiplier_command, status.tau = [0.0], [0.0], [0.0, 0.0]
@@ -73,7 +83,8 @@ def _write(path, silent: dict[str, tuple[float, float]], statuses_ok: bool = Tru
             status.status = ControllerStatus.STATUS_STALE_STATE if not has_state else ControllerStatus.STATUS_STALE_REFERENCE
             status.detail = 'input is old'
         write('/affine_nh/controller_status', 'affine_nh_msgs/msg/ControllerStatus', status, stamp)
-    writer.close({'affine_nh.run_duration_s': str(RUN_S), **({'affine_nh.lost': json.dumps(lost)} if lost else {})})
+    writer.close({'affine_nh.run_duration_s': str(RUN_S), **({'affine_nh.lost': json.dumps(lost)} if lost else {}),
+                  **({'affine_nh.gaps': json.dumps(recorder_gaps.as_list())} if bridge else {})})
 
 
 def _analyse(tmp_path, silent):
@@ -141,3 +152,36 @@ def test_the_input_that_stays_silent_after_the_others_came_back_is_the_culprit(t
     text = incomplete_text(rows)
     assert text.startswith('no state for t = 1.999 to 4.000 s') and 'plant_node published none' in text, text
     assert text.count(' to ') == 1, text
+
+
+def _bridge_run(tmp_path, silent, lost=None):
+    from affine_nh_bag.analysis import incomplete_text, read_rows, summary_of
+    _write(tmp_path / 'bag', silent, lost=lost, bridge=True)
+    rows = read_rows(tmp_path / 'bag')
+    return summary_of(rows, 'vessel', 1000.0), incomplete_text(rows)
+
+
+def test_a_stalled_vehicle_bridge_is_named_though_its_late_states_fill_the_state_stamps(tmp_path):
+    """Trial 6, N-33: vehicle_bridge SIGSTOPped for 2 s; after SIGCONT it published the telemetry read late with
+    the vehicle's stamps, so the state shows no gap, but the controller had none in time (no rows) and the bridge's
+    own status was silent. The recorder lost nothing: the bridge is named (run_sim.sh then points at its log),
+    not "no rows" (which pointed at recorder_node.log)."""
+    summary, text = _bridge_run(tmp_path, {'stale': (2.0, 4.0), 'bridge': (2.0, 4.0)})
+    assert summary['complete'] is False and [g['node'] for g in summary['gaps']] == ['vehicle_bridge'], summary['gaps']
+    assert text.startswith('no bridge_status, nor a state in time for the controller, for t = 1.900 to 4.000 s') \
+        and 'vehicle_bridge published none (see its log)' in text and text.count(' to ') == 1, text
+    assert 'no rows' not in text, text
+
+
+def test_a_silent_bridge_status_the_recorder_lost_names_no_node(tmp_path):
+    """The same silence with bridge_status messages the recorder counted as lost: the recording's loss, no node."""
+    summary, text = _bridge_run(tmp_path, {'stale': (2.0, 4.0), 'bridge': (2.0, 4.0)},
+                                lost={'/affine_nh/bridge_status': 20})
+    assert 'node' not in summary['gaps'][0] and text.startswith('no rows for t = 1.900 to 4.000 s'), text
+    assert 'the recorder lost 20 messages' in text, text
+
+
+def test_every_topic_of_a_mavlink_run_silent_at_once_names_no_node(tmp_path):
+    """The bridge's status silent with every other topic (a stalled recording, or every node): no node named."""
+    summary, text = _bridge_run(tmp_path, {'all': (2.0, 4.0)})
+    assert 'node' not in summary['gaps'][0] and text.startswith('no rows for t = 1.900 to 4.000 s'), text

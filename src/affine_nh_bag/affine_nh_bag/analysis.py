@@ -242,6 +242,11 @@ def read_rows(path) -> BagRows:
                     if isinstance(g, dict) and g.get('topic') not in judged and 'start_ns' in g and 'end_ns' in g]
     except ValueError:
         recorded = []
+    lost = {t['name']: t['lost'] for t in reader.info()['topics'] if t['lost']}
+    # vehicle_bridge's own 10 Hz status silent, none of it lost: the bridge stalled (its states can come late,
+    # stamped with the vehicle's clock, and fill the state's stamps; the controller had none in time)
+    recorded = [dict(g, kind='bridge_status') if g['topic'] == topics['bridge_status'] and not lost.get(g['topic'])
+                else g for g in recorded]
     spans = [dict(g, start_s=(g['start_ns'] - first) * 1e-9, end_s=(g['end_ns'] - first) * 1e-9,
                   seconds=(g['end_ns'] - g['start_ns']) * 1e-9)
              for g in sorted(found + recorded, key=lambda g: g['start_ns'])]
@@ -266,7 +271,7 @@ def read_rows(path) -> BagRows:
             g.update(_culprit(g, topics, plant))
     return BagRows(ts, missing, notes, run_info, (reader.end_ns - reader.start_ns) * 1e-9, spans,
                    reader.custom_data.get('affine_nh.repaired', ''), _restarts(rows, first), ends_early, inactive,
-                   {t['name']: t['lost'] for t in reader.info()['topics'] if t['lost']},
+                   lost,
                    *_recorded_run(reader, run_info), requested_s)
 
 
@@ -326,8 +331,11 @@ def _culprit(gap: dict, topics: dict, plant: str) -> dict:
     the reference alone trajectory_node's, the controller's output alone (its inputs there) controller_node's.
     Both inputs missing at once is the recording's loss (or every node stalled): no culprit node, unless one came
     back while the other stayed silent for longer than the gap rule's GAP_MIN_S (seen: a plant SIGSTOPped for 2 s,
-    and every other topic silent for its first second)."""
+    and every other topic silent for its first second). vehicle_bridge's own status silent is its state missing
+    (seen: the bridge SIGSTOPped for 2 s, its states read late with their vehicle stamps, no row in that span)."""
     kinds = {g.get('kind'): g for g in gap['members'] if g.get('kind')}
+    if 'state' not in kinds and 'bridge_status' in kinds:
+        kinds['state'] = kinds['bridge_status']
     roots = [k for k in ('state', 'reference') if k in kinds]
     if len(roots) == 2:   # one input back while the other stays silent (beyond the gap rule): the recording works
         (a, b) = sorted(roots, key=lambda k: kinds[k]['end_ns'])
@@ -335,7 +343,7 @@ def _culprit(gap: dict, topics: dict, plant: str) -> dict:
             roots = [b]
     if len(roots) == 1:
         root = kinds[roots[0]]
-        return {'node': plant if roots[0] == 'state' else 'trajectory_node', 'missing': roots[0],
+        return {'node': plant if roots[0] == 'state' else 'trajectory_node', 'missing': root['kind'],
                 'missing_s': [root['start_s'], root['end_s']]}
     if not roots and 'control_input' in kinds:
         own = kinds['control_input']
@@ -498,7 +506,8 @@ def incomplete_text(rows: BagRows) -> str:
     for g in rows.gaps:   # a span a node left without data: what was missing, and who published none
         if g.get('node') and not g.get('cause'):
             start, end = g['missing_s']
-            what = {'state': 'state', 'reference': 'reference', 'control_input': 'controller output (control_input)'}
+            what = {'state': 'state', 'reference': 'reference', 'control_input': 'controller output (control_input)',
+                    'bridge_status': 'bridge_status, nor a state in time for the controller,'}
             parts.append(f'no {what[g["missing"]]} for t = {start:.3f} to {end:.3f} s ({end - start:.3f} s): '
                          f'{g["node"]} published none (see its log)')
     spans = [f't = {g["start_s"]:.3f} to {g["end_s"]:.3f} s ({g["seconds"]:.3f} s)' for g in rows.gaps
