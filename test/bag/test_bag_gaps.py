@@ -60,6 +60,44 @@ def test_bag_info_reports_the_missing_span(tmp_path):
         result.stdout
 
 
+def test_bag_info_times_a_runs_gaps_from_its_first_state_as_the_analysis_does(tmp_path):
+    """Trial 6, N-33: bag.sh info timed a MAVLink run's gap from the bag's first message (bridge_status, before the
+    bridge's first state), run_sim.sh from the first state: t = 6.543 vs 2.118 s for one gap. Both use t = 0 at the
+    run's first state now, and info says so."""
+    import json
+
+    from affine_nh_bag.analysis import read_rows
+    from affine_nh_bag.bagfile import BagWriter
+    from affine_nh_msgs.msg import BridgeStatus, ConstrainedState
+    from rclpy.serialization import serialize_message
+
+    writer = BagWriter(tmp_path / "bag")
+    status_ch = writer.add_topic("/affine_nh/bridge_status", "affine_nh_msgs/msg/BridgeStatus")
+    state_ch = writer.add_topic("/affine_nh/state", "affine_nh_msgs/msg/ConstrainedState")
+    recorder = GapFinder()
+    status, state = BridgeStatus(link_up=True, detail="active"), ConstrainedState(system="boat_on_river")
+    for k in range(6000):              # 1 ms steps: bridge_status at 10 Hz from 0 s, silent 3 to 4 s; state from 2 s
+        stamp = T0 + k * MS
+        if k % 100 == 0 and not 3000 <= k < 4000:
+            status.header.stamp.sec, status.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            writer.write(status_ch, serialize_message(status), stamp, stamp)
+            recorder.add("/affine_nh/bridge_status", stamp)
+        if k >= 2000:
+            state.header.stamp.sec, state.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            state.q, state.q_dot, state.z, state.z_dot = [0.0] * 3, [0.0] * 3, [0.0] * 2, [0.0] * 2
+            state.multiplier, state.constraint_residual = [0.0], [0.0]
+            writer.write(state_ch, serialize_message(state), stamp, stamp)
+    writer.close({"affine_nh.gaps": json.dumps(recorder.as_list())})
+    result = subprocess.run(["bash", "scripts/bag.sh", "info", str(tmp_path / "bag")], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    gaps = result.stdout.split("Gaps:")[1]
+    assert "t from the run's first state" in gaps and "/affine_nh/bridge_status" in gaps, result.stdout
+    assert "t = 0.900 to 2.000 s" in gaps, result.stdout        # 2.9 to 4.0 s after the bag's first message
+    [gap] = read_rows(tmp_path / "bag").gaps
+    assert (round(gap["start_s"], 3), round(gap["end_s"], 3)) == (0.9, 2.0) and gap["node"] == "vehicle_bridge", gap
+
+
 def test_recorder_if_exists_new_picks_a_free_name(tmp_path):
     from affine_nh_bag_nodes.recorder_node import free_output
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from affine_nh_bag.bagfile import MIXED_KEY, BagError, BagReader
-from affine_nh_bag.gaps import GAP_MIN_S, GAP_PERIODS, GapFinder
+from affine_nh_bag.gaps import GAP_MIN_S, GAP_PERIODS, WALL_CLOCK_NS, GapFinder, run_origin_ns
 from affine_nh_bag.repair import require_intact
 
 STATE = 'affine_nh_msgs/msg/ConstrainedState'
@@ -210,9 +210,8 @@ def read_rows(path) -> BagRows:
         if arrays[name] is None:
             arrays[name] = np.full((K, w), np.nan)
     t = np.array(cols['t'])
-    realtime = bool(rows) and rows[0][0] > 100_000_000 * 1_000_000_000   # wall-clock stamps
-    # realtime: t = 0 is the run's start, the first state (the plant's run.duration and the reference count from it)
-    first = min([rows[0][0]] + ([min(states)] if states else [])) if realtime else 0
+    realtime = bool(rows) and rows[0][0] > WALL_CLOCK_NS   # wall-clock stamps
+    first = run_origin_ns(rows[0][0], min(states) if states else None) if rows else 0   # t = 0 (bag.sh info's too)
     if realtime:
         t = np.array([(stamp - first) * 1e-9 for stamp, _ in rows])
         notes.append('stamps are wall-clock time: t is measured from the first state (the run\'s t = 0)')

@@ -21,7 +21,7 @@ from typing import Sequence
 
 from affine_nh_bag import definitions
 from affine_nh_bag.bagfile import BagError, BagReader, _bag_mcaps, format_info, refuse_if_live
-from affine_nh_bag.gaps import GapFinder, format_gaps
+from affine_nh_bag.gaps import GapFinder, format_gaps, run_origin_ns
 from affine_nh_bag.repair import Scan, damage_message, repair, scan_mcap
 
 
@@ -32,6 +32,7 @@ class _Span:
     count: int = 0
     first_msg: tuple | None = None      # (channel, schema, data) of the first and last message
     last_msg: tuple | None = None
+    earliest_stamp: int | None = None   # the smallest publish time (header stamp), ns
 
 
 def topic_spans(reader: BagReader, gaps: GapFinder | None = None) -> tuple[dict[str, _Span], Scan]:
@@ -42,13 +43,15 @@ def topic_spans(reader: BagReader, gaps: GapFinder | None = None) -> tuple[dict[
     def on_message(channel, schema, message) -> None:
         if channel is None:
             return
+        stamp = message.publish_time or message.log_time
         if gaps is not None:
-            gaps.add(channel.topic, message.publish_time or message.log_time)
+            gaps.add(channel.topic, stamp)
         s = spans.get(channel.topic)
         if s is None:
             s = spans[channel.topic] = _Span(message.log_time, message.log_time, 0)
             s.first_msg = s.last_msg = (channel, schema, message.data)
         s.count += 1
+        s.earliest_stamp = stamp if s.earliest_stamp is None else min(s.earliest_stamp, stamp)
         if message.log_time < s.first:
             s.first, s.first_msg = message.log_time, (channel, schema, message.data)
         if message.log_time >= s.last:
@@ -82,7 +85,6 @@ def cmd_info(args) -> int:
     gaps = GapFinder()
     spans, scan = topic_spans(reader, gaps)
     info['gaps'] = gaps.as_list()
-    first_stamp = min(gaps.first.values(), default=0)
     sim = simulated_span(reader, spans)
     info['simulated_s'], info['simulated_from'] = (sim[1], sim[0]) if sim else (None, None)
     for t in info['topics']:
@@ -96,13 +98,25 @@ def cmd_info(args) -> int:
         print(json.dumps(info, indent=2))
     else:
         print(format_info(info))
-        print(format_gaps(info['gaps'], first_stamp))
+        print(format_gaps(info['gaps'], *_gap_origin(reader, spans, gaps)))
         if info['data_ends']:
             print(f"Incomplete:   {info['data_ends']} (scripts/analyze.sh says the same; its summary.json has "
                   '"complete": false)')
     if scan.damaged:
         raise BagError(damage_message(reader, args.bag, scan))
     return 0
+
+
+def _gap_origin(reader: BagReader, spans: dict[str, _Span], gaps: GapFinder) -> tuple[int, str]:
+    """(t = 0 in ns, what it is) for the Gaps block: a run's bag, the analysis' t = 0 (run_sim.sh's and
+    summary.json's times); a bag without a state topic, its first stamp."""
+    from affine_nh_bag.analysis import STATE, pick_topic
+    state = pick_topic(reader, STATE)
+    if state in spans and spans[state].earliest_stamp is not None:
+        origin = run_origin_ns(spans[state].earliest_stamp)
+        return origin, ("the run's first state, as in analyze.sh and run_sim.sh" if origin else
+                        'simulated t = 0, as in analyze.sh and run_sim.sh')
+    return min(gaps.first.values(), default=0), 'the first stamp'
 
 
 def _data_ends(bag, reader) -> str | None:

@@ -16,6 +16,7 @@ GAP_MIN_S = 0.5          # shorter silences are scheduling hiccups, not lost lin
 GAP_PERIODS = 10.0       # ... and so are silences of fewer than this many typical intervals
 MIN_MESSAGES = 10       # fewer messages give no mean interval to judge by
 _YEAR_2001_NS = 978_307_200 * 10**9
+WALL_CLOCK_NS = 100_000_000 * 10**9   # stamps past 1973 are wall-clock time (a realtime run), not simulated time
 
 
 class GapFinder:
@@ -55,13 +56,22 @@ class GapFinder:
         return sorted(rows, key=lambda r: (r['start_ns'], r['topic']))
 
 
-def format_gaps(gaps: list[dict], first_ns: int) -> str:
-    """The `Gaps:` block of bag.sh info: UTC (for wall-clock stamps) and t from the first stamp `first_ns`."""
+def run_origin_ns(first_row_ns: int, first_state_ns: int | None = None) -> int:
+    """t = 0 of a run, for the analysis (summary.json, run_sim.sh's messages) and bag.sh info alike: with
+    wall-clock stamps (realtime) the first state, the run's start (the plant's run.duration and the reference
+    count from it), or an earlier row; with simulated time 0 (t is the stamp)."""
+    if first_row_ns <= WALL_CLOCK_NS:
+        return 0
+    return first_row_ns if first_state_ns is None else min(first_row_ns, first_state_ns)
+
+
+def format_gaps(gaps: list[dict], first_ns: int, origin: str = 'the first stamp') -> str:
+    """The `Gaps:` block of bag.sh info: UTC (for wall-clock stamps) and t from `first_ns`, which is `origin`."""
     if not gaps:
         return 'Gaps:         none (no topic went silent for longer than ' \
                f'max({GAP_MIN_S:g} s, {GAP_PERIODS:g} of its intervals))'
     lines = [f'Gaps:         {len(gaps)} (a topic silent for longer than max({GAP_MIN_S:g} s, '
-             f'{GAP_PERIODS:g} of its intervals); no message of it exists in these spans)']
+             f'{GAP_PERIODS:g} of its intervals); no message of it exists in these spans; t from {origin})']
     width = max(len(g['topic']) for g in gaps)
     for g in gaps:
         wall = ''
