@@ -193,7 +193,9 @@ env_ok() {
 if ! env_ok; then
     say "environment not built yet: running scripts/setup.sh"
     # (a failed setup leaves no empty run directory: it would be refused as "holds a run already")
-    bash "$REPO/scripts/setup.sh" || { rc=$?; echo "run_sim.sh: scripts/setup.sh failed" >&2; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; [ "$rc" = 2 ] && exit 2; exit 1; }
+    bash "$REPO/scripts/setup.sh" || { rc=$?; rmdir "$LOG_DIR" "$OUT" 2>/dev/null
+        case "$rc" in 130|143) echo "run_sim.sh: interrupted (SIG$([ "$rc" = 130 ] && echo INT || echo TERM)) during scripts/setup.sh; nothing was run" >&2; exit "$rc" ;; esac
+        echo "run_sim.sh: scripts/setup.sh failed" >&2; [ "$rc" = 2 ] && exit 2; exit 1; }
     env_ok || { echo "run_sim.sh: the environment does not import after setup (see above)" >&2; rmdir "$LOG_DIR" "$OUT" 2>/dev/null; exit 1; }
 fi
 # Check --config and the keys of --set before any node starts (ROS would silently ignore a misspelt

@@ -37,11 +37,18 @@ T0=$SECONDS
 step() { STEP="$1"; echo "[setup] [$((SECONDS - T0)) s] $1"; }
 on_exit() {
     local rc=$?
-    if [ "$rc" -ne 0 ]; then
+    if [ "$rc" -ne 0 ] && [ -z "${INTERRUPTED:-}" ]; then
         echo "[setup] FAILED in step: $STEP (exit code $rc)" >&2
     fi
 }
+on_signal() {  # Ctrl-C or SIGTERM: said as such, not as the failure of the step it cut short (pip's "index")
+    INTERRUPTED=1
+    echo "[setup] interrupted (SIG$1) in step: $STEP; run it again to finish (it picks up where it stopped)" >&2
+    exit "$2"
+}
 trap on_exit EXIT
+trap 'on_signal INT 130' INT
+trap 'on_signal TERM 143' TERM
 
 # ---------------------------------------------------------------------------------------------
 step "lock: serialising with other setup.sh runs ($LOCK)"

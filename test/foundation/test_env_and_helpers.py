@@ -266,3 +266,40 @@ def test_a_clone_path_with_a_space_is_refused_by_the_build_naming_it(tmp_path):
     assert not (tmp_path / "run").exists()     # no empty run directory left (it would be refused next time)
     got = bash(f"bash scripts/simulate.sh --duration 0.5 --quiet --out '{tmp_path / 'sim'}'", cwd=clone)
     assert got.returncode == 0 and (tmp_path / "sim" / "summary.json").is_file(), got
+
+
+def test_ctrl_c_during_the_first_setup_says_interrupted_not_a_pip_failure(tmp_path):
+    """Ctrl-C of a fresh clone's first run_sim.sh during pip's install ended exit 1 with "pip failed: is the
+    package index reachable?" and "setup.sh failed" (issue 10 trial 7, T-7): now 130 and one line each saying
+    it was interrupted, in which step; nothing of the clone is left running. (The user's environment.)"""
+    import time
+    clone = tmp_path / "affine_nh"
+    subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True, timeout=120)
+    for script in ("setup.sh", "run_sim.sh"):   # the working tree's (what is tested)
+        (clone / "scripts" / script).write_text((REPO / "scripts" / script).read_text())
+    env = {k: v for k, v in os.environ.items() if k not in ("ROS_DOMAIN_ID", "VIRTUAL_ENV")}
+    out, err = tmp_path / "out.log", tmp_path / "err.log"
+    proc = subprocess.Popen(["bash", "scripts/run_sim.sh", "--duration", "1", "--out", str(tmp_path / "run")],
+                            cwd=clone, env=env, stdout=open(out, "wb"), stderr=open(err, "wb"),
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while "] pip: installing" not in out.read_text(errors="replace"):
+            assert proc.poll() is None and time.monotonic() < deadline, out.read_text() + err.read_text()
+            time.sleep(0.1)
+        time.sleep(2.0)                            # pip at work
+        os.killpg(proc.pid, signal.SIGINT)         # Ctrl-C: the terminal signals the whole group
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    said = err.read_text(errors="replace")
+    assert rc == 130, said
+    assert "[setup] interrupted (SIGINT) in step: pip: installing" in said, said
+    assert said.rstrip().endswith("run_sim.sh: interrupted (SIGINT) during scripts/setup.sh; nothing was run"), said
+    assert "pip failed" not in said and "FAILED" not in said and "Traceback" not in said, said
+    assert not (tmp_path / "run").exists()
+    time.sleep(1.0)
+    left = subprocess.run(["pgrep", "-af", str(clone)], capture_output=True, text=True).stdout
+    assert not left, left
