@@ -391,3 +391,15 @@ def test_analysis_into_a_run_directory_takes_only_its_own_bag_in_any_spelling(of
     result = subprocess.run([str(ANALYZE), str(run / 'bag' / 'bag_0.mcap'), '--out', str(run)], capture_output=True,
                             text=True, timeout=300)
     assert result.returncode == 0, result.stderr
+
+
+def test_analysis_into_a_studys_directory_is_refused(offline_run, tmp_path):
+    """analyze.sh BAG --out STUDY_DIR wrote a summary.json and figures beside a study's results, exit 0 (issue 10
+    trial 7, T-12); simulate.sh, run_sim.sh and study.sh refuse such a directory."""
+    study = tmp_path / 'study'
+    study.mkdir()
+    (study / 'robustness.json').write_text('{}')
+    result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', str(study)], capture_output=True,
+                            text=True, timeout=300)
+    _assert_clean_error(result, f'analyze.sh: error: --out {study} holds another run (robustness.json)')
+    assert sorted(p.name for p in study.iterdir()) == ['robustness.json']

@@ -149,3 +149,6 @@ def test_replay_into_fresh_controller_reproduces_tau(lockstep_bag, ros_domain):
     changed = subprocess.run([str(REPO / 'scripts' / 'replay.sh'), str(bag), '--controller', '--set',
                               'controller.ks=2.0'], capture_output=True, text=True, timeout=300)
     assert changed.returncode == 1 and 'first difference at period' in changed.stdout  # a real check
+    # said on stderr too: it was on stdout only, so a failure looked like no message (issue 10 trial 7, T-15)
+    assert 'replay.sh --controller: the fresh controller does not reproduce the recorded tau: ' in changed.stderr, \
+        changed.stderr

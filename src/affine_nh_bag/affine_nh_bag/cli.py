@@ -153,15 +153,15 @@ def cmd_repair(args) -> int:
 
 
 def _another_runs_files(out, bags) -> str:
-    """The data of a run other than the analysed bags that `out` holds (its bag, or a simulate.sh run's
-    timeseries), comma-separated; '' when `out` holds no run, or every bag given is its own bag (in any
-    spelling: the directory or its .mcap), so an earlier analysis' figures may be redone."""
+    """The data of a run other than the analysed bags that `out` holds (its bag, a simulate.sh run's
+    timeseries, a study's results), comma-separated; '' when `out` holds no run, or every bag given is its
+    own bag (in any spelling: the directory or its .mcap), so an earlier analysis' figures may be redone."""
     from pathlib import Path
     out = Path(out)
     own = (out / 'bag').resolve()
     if all(own in (Path(b).resolve(), Path(b).resolve().parent) for b in bags):
         return ''
-    return ', '.join(name for name in ('bag', 'timeseries.npz') if (out / name).exists())
+    return ', '.join(name for name in ('bag', 'timeseries.npz', 'robustness.json') if (out / name).exists())
 
 
 def cmd_analyze(args) -> int:

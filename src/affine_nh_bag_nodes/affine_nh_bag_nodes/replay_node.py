@@ -473,6 +473,9 @@ def replay_controller_main(argv: list[str]) -> int:
         i, stamp, a_tau, b_tau = result['first_difference']
         print(f'[replay] first difference at period {i} (t = {stamp * 1e-9:.9f} s): recorded {a_tau}, '
               f'replayed {b_tau}')
+        print(f'replay.sh --controller: the fresh controller does not reproduce the recorded tau: '
+              f'{result["differing"]} of {result["steps"]} periods differ, the first at period {i} (see stdout)',
+              file=sys.stderr)
         code = 1
     elif result['incomplete']:
         print(f'[replay] tau reproduced bit for bit for the {result["steps"]} periods in the bag; '
