@@ -684,7 +684,8 @@ report_stall() {  # a stopped, hung or starved plant writes nothing: say so whil
     local still=$((SECONDS - progress_at))
     [ "$still" -ge $((stall_said + STALL_REPORT)) ] || return 0
     stall_said=$((still - still % STALL_REPORT))
-    echo "run_sim.sh: warning: no progress for $stall_said s (no new line in $LOG_DIR/$PLANT_LABEL.log; last: $(grep -oE 't = [0-9.]+ s' "$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null | tail -n 1 || true)): is $PLANT_LABEL (pid $PLANT_PID) stopped, hung or starved?" >&"$ERR"
+    local last; last="$(grep -oE 't = [0-9.]+ s' "$LOG_DIR/$PLANT_LABEL.log" 2>/dev/null | tail -n 1 || true)"
+    echo "run_sim.sh: warning: no progress for $stall_said s (no new line in $LOG_DIR/$PLANT_LABEL.log; last: ${last:-no time yet}): is $PLANT_LABEL (pid $PLANT_PID) stopped, hung or starved?" >&"$ERR"
 }
 RESULT=""
 while [ -z "$RESULT" ]; do

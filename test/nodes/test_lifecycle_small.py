@@ -52,6 +52,25 @@ def test_sigint_then_sigterm_while_waiting_exits_130_without_a_traceback(ros_dom
     assert "Traceback" not in proc.output() and "KeyboardInterrupt" not in proc.output(), proc.describe()
 
 
+def test_ctrl_c_of_lifecycle_sh_says_so(tmp_path):
+    """Ctrl-C of lifecycle.sh waiting for a node ended it, exit 130, without a word (issue 10 trial 7). In the
+    user's environment; the terminal signals the whole group."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    proc = subprocess.Popen(["bash", str(LIFECYCLE_SH), "--domain", "58", "--timeout", "30", "controller_node",
+                             "configure"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        time.sleep(3.0)                       # waiting for the (absent) node
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert err == "lifecycle.sh: interrupted (SIGINT); the transitions printed above were made, no other\n", err
+
+
 def test_ctrl_c_with_a_node_that_ignores_it_names_the_node(tmp_path, monkeypatch):
     """A node that does not end on SIGINT (here stopped, as a hung one) is named in the escalation line."""
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)

@@ -187,7 +187,10 @@ def main(argv: list[str] | None = None) -> int:
     except LifecycleError as exc:
         print(f"{prog}: {exc}", file=sys.stderr, flush=True)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:   # (said: a Ctrl-C of lifecycle.sh ended it without a word)
+        name = signal.Signals(_ENDING[0]).name if _ENDING and _ENDING[0] else "SIGINT"
+        print(f"{prog}: interrupted ({name}); the transitions printed above were made, no other", file=sys.stderr,
+              flush=True)
         return 130
     finally:
         _teardown(node)
