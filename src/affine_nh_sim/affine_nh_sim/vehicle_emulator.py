@@ -29,7 +29,7 @@ from typing import Optional
 import numpy as np
 
 from affine_nh_core.config import yaml_load
-from affine_nh_core.errors import AffineNHError
+from affine_nh_core.errors import AffineNHError, ConfigError
 from affine_nh_core.vessel import (ThrusterLag, VesselConfig, commands_from_manual_control,
                                    load_vessel_config)
 
@@ -50,8 +50,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--vehicle-set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a vessel key, e.g. vehicle.half_beam=0.4 (repeatable)")
     parser.add_argument("--telemetry-rate", type=float, default=50.0, help="Hz (default 50)")
-    parser.add_argument("--physics-rate", type=float, default=200.0,
-                        help="Hz of the plant steps (a multiple of the telemetry rate; default 200)")
+    parser.add_argument("--physics-rate", type=float, default=None,
+                        help="Hz of the plant steps, a multiple of the telemetry rate (default: the multiple "
+                             "nearest 200, i.e. 200 at 50 Hz telemetry)")
     parser.add_argument("--telemetry-phase", type=float, default=0.0,
                         help="samples at this fraction of the telemetry period past the wall-clock grid "
                              "(default 0, like plant_node; a controller_node timer fires at timer_phase)")
@@ -61,7 +62,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--noise-velocity", type=float, default=0.0, help="m/s, std of velocity noise")
     parser.add_argument("--noise-yaw", type=float, default=0.0, help="rad, std of yaw noise")
     parser.add_argument("--noise-yaw-rate", type=float, default=0.0, help="rad/s, std of yaw-rate noise")
-    parser.add_argument("--seed", type=int, default=1, help="noise seed")
+    parser.add_argument("--seed", type=int, default=1, help="noise seed (an integer >= 0)")
     parser.add_argument("--latency", type=float, default=0.0, help="s, telemetry delivery delay")
     parser.add_argument("--thruster-time-constant", type=float, default=0.02,
                         help="s, first-order thruster lag (default 0.02; see docs/vehicle-bridge.md for its effect)")
@@ -73,16 +74,36 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="do not hold the vessel at q0 until the first non-neutral command")
     parser.add_argument("--duration", type=float, default=0.0, help="s, stop after (0: run until killed)")
     parser.add_argument("--record", default=None, help="write the true state and events as JSON lines")
-    parser.add_argument("--system-id", type=int, default=1)
-    parser.add_argument("--component-id", type=int, default=1)
+    parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id, 1..255 (default 1)")
+    parser.add_argument("--component-id", type=int, default=1, help="MAVLink component id, 1..255 (default 1)")
     args = parser.parse_args(argv)
+    explicit_physics = args.physics_rate is not None
+    if not explicit_physics:
+        args.physics_rate = 200.0
     for name, low in (("telemetry_rate", 0.0), ("physics_rate", 0.0), ("thruster_time_constant", None),
                       ("command_timeout", 0.0), ("duration", None), ("telemetry_phase", None)):
         value = getattr(args, name)
         if not math.isfinite(value) or (low is not None and value <= low) or (low is None and value < 0.0):
             parser.error(f"--{name.replace('_', '-')} must be a finite number {'> 0' if low is not None else '>= 0'}, "
                          f"got {value!r}")
+    _check_rates_and_ids(parser, args, explicit_physics)
     return args
+
+
+def _check_rates_and_ids(parser: argparse.ArgumentParser, args: argparse.Namespace, explicit_physics: bool) -> None:
+    """The checks argparse types cannot express: one line on stderr and exit 2 (no usage block)."""
+    def refuse(message: str) -> None:
+        parser.exit(2, f"{parser.prog}: {message}\n")
+    if explicit_physics:
+        ratio = args.physics_rate / args.telemetry_rate
+        if not math.isfinite(ratio) or round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            refuse(f"--physics-rate must be a multiple of --telemetry-rate ({args.telemetry_rate:g} Hz), "
+                   f"got {args.physics_rate:g}")
+    if args.seed < 0:
+        refuse(f"--seed must be an integer >= 0, got {args.seed}")
+    for flag, value in (("--system-id", args.system_id), ("--component-id", args.component_id)):
+        if not 1 <= value <= 255:   # a uint8 on the wire; 0 addresses all systems/components (broadcast)
+            refuse(f"{flag} must be 1..255 (0 is MAVLink's broadcast id), got {value}")
 
 
 def _overrides(pairs) -> dict:
@@ -98,6 +119,17 @@ def _overrides(pairs) -> dict:
     return result
 
 
+def _vessel_overrides(pairs) -> dict:
+    """--vehicle-set pairs; a key without the `vehicle.` prefix is refused (it would be ignored)."""
+    result = _overrides(pairs)
+    for key in result:
+        if not key.startswith("vehicle."):
+            hint = f"did you mean vehicle.{key}? " if key in VesselConfig.FIELDS else ""
+            raise ConfigError(key, f"unknown vehicle parameter; {hint}keys are vehicle.NAME "
+                                   f"(known: {', '.join(VesselConfig.FIELDS)})")
+    return result
+
+
 class VehicleEmulator:
     """The emulated vessel: plant + thrusters + MAVLink endpoint (step() once per physics tick)."""
 
@@ -105,7 +137,7 @@ class VehicleEmulator:
         from affine_nh_core.config import build_model, build_plant, load_config
         self.args = args
         self.config = load_config(args.config, overrides=_overrides(args.set))
-        self.vessel: VesselConfig = load_vessel_config(args.vehicle_config, _overrides(args.vehicle_set))
+        self.vessel: VesselConfig = load_vessel_config(args.vehicle_config, _vessel_overrides(args.vehicle_set))
         self.model = build_model(self.config)
         self.plant = build_plant(self.config)
         self.initial = self.plant.state
