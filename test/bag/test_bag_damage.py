@@ -10,6 +10,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import yaml
 
 from bag_helpers import REPO, bag_sh, metadata, read_with_rosbags
 
@@ -243,3 +244,42 @@ def test_analyze_of_a_bag_whose_data_ends_before_the_run_says_incomplete(offline
     # the last period alone missing is lost data too (simulated time: an exact grid)
     proc = _script('analyze.sh', cut('last', 5_999_000_000), '--out', tmp_path / 'last')
     assert 'incomplete: data ends at t = 5.999 s of the 6 s run' in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize('how', ['counts', 'missing'])
+def test_repair_of_a_complete_mcap_rewrites_only_metadata_yaml_and_the_bag_stays_complete(offline_bag, tmp_path, how):
+    """Trial 8 U-8: metadata.yaml edited wrong (or gone) beside a complete .mcap. repair rewrites
+    metadata.yaml alone from the .mcap: the .mcap byte for byte the same, no .mcap.damaged, every message
+    kept, and the bag not marked repaired (analyze: no "incomplete", "complete" not false)."""
+    import json
+    bag = tmp_path / 'bag'
+    shutil.copytree(offline_bag, bag)
+    good_meta = metadata(bag)
+    mcap_bytes = (bag / 'bag_0.mcap').read_bytes()
+    if how == 'counts':
+        wrong = yaml.safe_load((bag / 'metadata.yaml').read_text())
+        wrong['rosbag2_bagfile_information']['message_count'] = 999999
+        (bag / 'metadata.yaml').write_text(yaml.safe_dump(wrong))
+        info = bag_sh('info', bag)
+        assert info.returncode == 2 and 'does not describe bag_0.mcap' in info.stderr, info.stderr
+    else:
+        (bag / 'metadata.yaml').unlink()
+    repaired = bag_sh('repair', bag)
+    assert repaired.returncode == 0 and 'Traceback' not in repaired.stderr, repaired.stdout + repaired.stderr
+    assert 'metadata.yaml rewritten from the complete bag_0.mcap' in repaired.stdout, repaired.stdout
+    assert '24000 messages' in repaired.stdout and 'dropped chunk' not in repaired.stdout, repaired.stdout
+    assert (bag / 'bag_0.mcap').read_bytes() == mcap_bytes
+    assert not (bag / 'bag_0.mcap.damaged').exists()
+    assert (bag / 'metadata.yaml.damaged').is_file() == (how == 'counts')
+    meta = metadata(bag)
+    assert 'affine_nh.repaired' not in meta['custom_data']
+    for key in ('message_count', 'topics_with_message_count', 'starting_time', 'duration', 'custom_data',
+                'relative_file_paths', 'files'):
+        assert meta[key] == good_meta[key], key
+    info = bag_sh('info', bag)
+    assert info.returncode == 0 and 'affine_nh.repaired' not in info.stdout, info.stdout + info.stderr
+    proc = _script('analyze.sh', bag, '--out', tmp_path / 'analysis', timeout=300)
+    assert proc.returncode == 0 and 'incomplete' not in proc.stderr, proc.stderr
+    assert 'complete' not in json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
+    again = bag_sh('repair', bag)
+    assert again.returncode == 2 and 'nothing to repair' in again.stderr, again.stderr

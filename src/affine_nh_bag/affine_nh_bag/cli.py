@@ -137,6 +137,13 @@ def cmd_repair(args) -> int:
     result = repair(args.bag, args.out)
     if result.leftover is not None:
         print(f'removed {result.leftover}, left by an earlier repair that did not finish')
+    if result.metadata_from:
+        print(f'repaired {result.bag}: metadata.yaml rewritten from the complete {result.metadata_from} '
+              f'({result.messages} messages from {result.chunks} chunks, every one intact: nothing dropped; '
+              'the .mcap is untouched and the bag stays complete)')
+        for kept in result.kept:
+            print(f'the wrong metadata.yaml is kept as {kept}')
+        return 0
     print(f'repaired {result.bag}: recovered {result.messages} messages from {result.chunks} '
           f'complete chunks')
     for topic, count in sorted(result.topics.items()):

@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 
 from affine_nh_bag.bagfile import (METADATA_FILE, REPAIRING, BagError, BagReader, BagWriter, _bag_mcaps,
+                                   MIXED_KEY, build_metadata,
                                    _check_magic, _has_footer, _inner_bag_hint, _mcap_name, qos_from_yaml,
                                    recording_mcap, refuse_if_live, write_metadata_file, writer_pid)
 
@@ -252,6 +253,7 @@ class RepairResult:
     kept: list[Path] = field(default_factory=list)   # the damaged originals, kept beside the repaired bag
     index_damage: list[str] = field(default_factory=list)
     leftover: Path | None = None     # an earlier repair's unfinished output, removed first
+    metadata_from: str = ''          # the complete .mcap metadata.yaml alone was rewritten from ('': a full repair)
 
 
 def _source_mcap(path: Path) -> Path:
@@ -298,6 +300,10 @@ def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Rep
         if not found.damaged:
             raise BagError(f'{path}: already complete (metadata.yaml, summary, index and every chunk read); '
                            'nothing to repair')
+    elif out is None and path.is_dir():
+        only_metadata = _rewrite_metadata_only(path, source)
+        if only_metadata is not None:
+            return only_metadata
     if out is None and path.is_file() and recording_mcap(path.parent) != path:
         out = path.with_name(f'{path.stem}_repaired')   # a lone .mcap among other files: a new bag beside it
     if out is not None and Path(out).exists():
@@ -384,6 +390,42 @@ def repair(path: str | os.PathLike, out: str | os.PathLike | None = None) -> Rep
                         found.dropped, start[0], kept, found.index_damage, leftover)
 
 
+def _rewrite_metadata_only(bag_dir: Path, source: Path) -> RepairResult | None:
+    """When the .mcap is complete and every chunk and index reads, and only metadata.yaml is wrong or
+    missing: rewrite metadata.yaml from the .mcap (the wrong one kept as metadata.yaml.damaged) and leave the
+    .mcap and the bag's completeness as they are (nothing was dropped). None: the .mcap needs the full repair."""
+    if not _has_footer(source):
+        return None
+    found = scan_mcap(source)
+    if found.damaged or not found.summary_readable:
+        return None
+    try:
+        reader = BagReader(source)   # the bare .mcap: its summary, without metadata.yaml
+    except BagError:
+        return None
+    kept_meta = bag_dir / (METADATA_FILE + '.damaged')
+    old_meta = bag_dir / METADATA_FILE
+    if old_meta.is_file() and kept_meta.exists():
+        raise BagError(f'{kept_meta}: exists from an earlier repair; move it away first')
+    topics = list(reader.topics.values())
+    custom = _saved_custom_data(bag_dir, found)
+    mixed = _yaml_custom_data(old_meta).get(MIXED_KEY)   # written into metadata.yaml alone, after the recording
+    if mixed:
+        custom[MIXED_KEY] = mixed
+    info = build_metadata(source.name, topics, reader.start_ns, reader.end_ns - reader.start_ns, custom)
+    kept = []
+    try:
+        if old_meta.is_file():
+            os.replace(old_meta, kept_meta)
+            kept.append(kept_meta)
+        write_metadata_file(bag_dir, info)
+    except OSError as exc:
+        raise _write_failure(bag_dir, exc) from None
+    counts = {t.name: t.message_count for t in topics}
+    return RepairResult(bag_dir, sum(counts.values()), found.chunks, counts, None, '', [], reader.start_ns, kept,
+                        metadata_from=source.name)
+
+
 def _write_failure(target: Path, exc: OSError) -> RepairWriteError:
     return RepairWriteError(f'cannot write the repaired bag {target}: {exc.strerror or exc}; the original is '
                             'untouched' + (' (free some space and run the repair again)'
@@ -432,3 +474,12 @@ def _saved_custom_data(path: Path, scan: Scan) -> dict:
         except yaml.YAMLError:
             continue
     return {}
+
+
+def _yaml_custom_data(meta_path: Path) -> dict:
+    """custom_data of a metadata.yaml ({} when it is missing or does not read)."""
+    try:
+        custom = (yaml.safe_load(meta_path.read_text()) or {})['rosbag2_bagfile_information']['custom_data']
+    except (yaml.YAMLError, OSError, KeyError, TypeError):
+        return {}
+    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
