@@ -403,3 +403,37 @@ def test_analysis_into_a_studys_directory_is_refused(offline_run, tmp_path):
                             text=True, timeout=300)
     _assert_clean_error(result, f'analyze.sh: error: --out {study} holds another run (robustness.json)')
     assert sorted(p.name for p in study.iterdir()) == ['robustness.json']
+
+
+def test_analyze_of_a_ros_bag_of_a_config_run_asks_for_its_config_and_leaves_no_empty_dir(tmp_path):
+    """Trial 8 U-5: a ROS bag of `run_sim.sh --config config/sled_on_conveyor.yaml` does not carry its
+    configuration (the recorder's custom_data: run_scenario, no affine_nh.run). With neither --scenario nor
+    --config, analyze.sh says so and asks for --config (it blamed the options left out); a contradicting
+    --config keeps its message; no refusal leaves an --out directory behind; the sled's config: exit 0."""
+    run = tmp_path / 'sled'
+    made = subprocess.run([str(SIMULATE), '--duration', '1', '--config', str(REPO / 'config' / 'sled_on_conveyor.yaml'),
+                           '--out', str(run), '--bag', '--quiet'], capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    bag = run / 'bag'
+    text = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    custom = text['rosbag2_bagfile_information']['custom_data']
+    offline = json.loads(custom.pop('affine_nh.run'))
+    assert offline['config'] and offline['scenario'] == 'sled_on_conveyor'
+    custom.update({'affine_nh.recorder': 'affine_nh_bag_nodes recorder_node', 'affine_nh.run_scenario': 'sled_on_conveyor',
+                   'affine_nh.run_duration_s': '1.0', 'affine_nh.run_control_rate_hz': '1000.0'})
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(text, sort_keys=False))
+    for args in ((), ('--out', tmp_path / 'new')):
+        result = subprocess.run([str(ANALYZE), str(bag), *map(str, args)], capture_output=True, text=True, timeout=300)
+        _assert_clean_error(result, f'{bag}: recorded from the system sled_on_conveyor with a configuration file the '
+                            'bag does not carry: pass --config FILE (e.g. config/sled_on_conveyor.yaml)')
+        assert 'leave both out' not in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert not (tmp_path / 'new').exists() and not (run / 'bag_analysis').exists()
+    paper = subprocess.run([str(ANALYZE), str(bag), '--config', str(REPO / 'config' / 'paper.yaml'), '--out',
+                            str(tmp_path / 'new')], capture_output=True, text=True, timeout=300)
+    _assert_clean_error(paper, 'recorded from the system sled_on_conveyor, but the configuration (--scenario/--config) '
+                        'is boat_on_river; leave both out')
+    assert not (tmp_path / 'new').exists()
+    own = subprocess.run([str(ANALYZE), str(bag), '--config', str(REPO / 'config' / 'sled_on_conveyor.yaml'),
+                          '--out', str(tmp_path / 'new')], capture_output=True, text=True, timeout=300)
+    assert own.returncode == 0, own.stderr
+    assert json.loads((tmp_path / 'new' / 'summary.json').read_text())['scenario'] == 'sled_on_conveyor'

@@ -13,6 +13,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -525,13 +526,18 @@ def incomplete_text(rows: BagRows) -> str:
     return '; '.join(parts)
 
 
-def _check_system(bags: list, all_rows: list, system: str | None, log) -> None:
+def _check_system(bags: list, all_rows: list, system: str | None, log, guessed: bool = False) -> None:
     """BagError when the first bag was recorded from another system than the configuration's (--scenario,
-    --config): its figures and summary would carry the wrong model; a later bag of another system: a warning."""
+    --config): its figures and summary would carry the wrong model; a later bag of another system: a warning.
+    ``guessed``: neither option was given and the bag carries no configuration (the paper's was assumed)."""
     for i, (bag, rows) in enumerate(zip(bags, all_rows)):
         recorded = rows.timeseries.meta.get('system')
         if not recorded or not system or recorded == system:
             continue
+        if i == 0 and guessed:   # a ROS bag of a --config run: the file is not in the bag
+            example = f' (e.g. config/{rows.scenario}.yaml)' if rows.scenario else ''
+            raise BagError(f'{bag}: recorded from the system {recorded} with a configuration file the bag does not '
+                           f'carry: pass --config FILE{example}')
         if i == 0:
             raise BagError(f'{bag}: recorded from the system {recorded}, but the configuration (--scenario/--config) '
                            f'is {system}; leave both out to use the bag\'s own, or name a configuration of {recorded}')
@@ -580,10 +586,28 @@ def _same_configuration(a, b) -> bool:
     return one == other
 
 
+def _configuration(rows: BagRows, scenario: str | None, config_path):
+    """(RunConfig, model, system name) the analysis uses: --config/--scenario, else the bag's own."""
+    from affine_nh_core.config import SCENARIOS, build_model, load_config
+    recorded = rows.scenario
+    if scenario is None and recorded and recorded not in SCENARIOS and config_path:
+        # the run's configuration file named the scenario (its file name, e.g. vessel): the file is the config
+        cfg = load_config(config_path)
+        cfg.scenario = recorded
+    else:
+        builtin = recorded if recorded in SCENARIOS else None   # (a ROS bag of a --config run: its file is not here)
+        cfg = load_config(config_path, scenario=scenario or builtin or (None if config_path else 'paper'))
+    model = build_model(cfg)
+    system = getattr(model, 'name', None)
+    if scenario in SCENARIOS:   # a built-in scenario named by --scenario is its system, whatever file was read
+        system = getattr(build_model(load_config(None, scenario=scenario)), 'name', system)
+    return cfg, model, system
+
+
 def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str | None = None,
             config_path: str | None = None, log=print) -> dict:
     """Figures (overlaid for several bags), trajectory and summary.json (summary_2.json, ...)."""
-    from affine_nh_core.config import SCENARIOS, build_model, load_config
+    from affine_nh_core.config import SCENARIOS
     from affine_nh_core.outputs import write_text
     from affine_nh_core.plots import (ROBUST_STATUS_FILE, has_robust_status, plot_paper_figures,
                                       plot_robust_status, plot_trajectory)
@@ -599,30 +623,24 @@ def analyze(bags: list, out_dir, labels: list[str] | None = None, scenario: str 
         if rows.gaps or rows.repaired or rows.restarts_s or rows.ends_early:
             log(f'[analyze] warning: {bag} is incomplete: {incomplete_text(rows)}; summary.json says "complete": false')
         all_rows.append(rows)
-    try:   # once every bag has read: a refused bag leaves no empty directory behind
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
-        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
     first_info = all_rows[0].run_info
     named = scenario or (Path(config_path).stem if config_path else None)   # what --scenario/--config call it
     given_config = config_path
-    if config_path is None and first_info.get('config'):  # the offline run's own configuration
-        config_path = out_dir / 'config_from_bag.yaml'
-        write_text(config_path, first_info['config'])
-    recorded = all_rows[0].scenario
-    if scenario is None and recorded and recorded not in SCENARIOS and config_path:
-        # the run's configuration file named the scenario (its file name, e.g. vessel): the file is the config
-        cfg = load_config(config_path)
-        cfg.scenario = recorded
-    else:
-        builtin = recorded if recorded in SCENARIOS else None   # (a ROS bag of a --config run: its file is not here)
-        cfg = load_config(config_path, scenario=scenario or builtin or (None if config_path else 'paper'))
-    model = build_model(cfg)
-    system = getattr(model, 'name', None)
-    if scenario in SCENARIOS:   # a built-in scenario named by --scenario is its system, whatever file was read
-        system = getattr(build_model(load_config(None, scenario=scenario)), 'name', system)
-    _check_system(bags, all_rows, system, log)
+    with tempfile.TemporaryDirectory() as tmp:   # (the output directory is made once every check passed)
+        if config_path is None and first_info.get('config'):  # the offline run's own configuration
+            config_path = Path(tmp) / 'config_from_bag.yaml'
+            write_text(config_path, first_info['config'])
+        cfg, model, system = _configuration(all_rows[0], scenario, config_path)
+    # neither option given, nor a configuration carried by the bag: the paper's was assumed
+    guessed = scenario is None and config_path is None and all_rows[0].scenario not in SCENARIOS
+    _check_system(bags, all_rows, system, log, guessed)
     _check_scenario(bags[0], all_rows[0], named, given_config, scenario, log)
+    try:   # once every bag has read and every check passed: a refused bag leaves no empty directory behind
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:   # /proc/x, a read-only file system: the directory named, not an exception's name
+        raise BagError(f'{out_dir}: cannot create the output directory: {exc.strerror or exc}') from None
+    if config_path is not None and given_config is None:
+        write_text(out_dir / 'config_from_bag.yaml', first_info['config'])
     paths: dict[str, Path] = {}
     labels = labels or ([None] if len(bags) == 1 else [Path(b).name for b in bags])
     runs = []
