@@ -345,3 +345,14 @@ def hold_out_lock(out: Path, env: dict, holder: str) -> subprocess.Popen:
     assert proc.stdout.readline() == "held\n", proc.poll()
     return proc
 
+
+def run_with_out_lock_held(argv: list[str], out: Path, env: dict, holder: str,
+                           timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run argv (text output captured) while --out's lock is held as `holder` (another run) would hold it."""
+    proc = hold_out_lock(out, env, holder)
+    try:
+        return subprocess.run(argv, capture_output=True, text=True, timeout=timeout, env=env)
+    finally:
+        proc.kill()
+        proc.wait()
+

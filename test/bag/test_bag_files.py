@@ -341,15 +341,10 @@ def test_a_second_mcap_in_a_bag_directory_is_named_not_ignored(offline_run, tmp_
 def test_analysis_into_an_out_dir_another_run_is_writing_is_refused(offline_run, tmp_path):
     """Two analyze.sh into one --out at once both exited 0, summary of one, figures of both (issue 10 trial,
     N-25): with the out-dir lock of run_sim.sh held as another run would, analyze.sh is refused naming its pid."""
-    from helpers import hold_out_lock, out_lock_env
+    from helpers import out_lock_env, run_with_out_lock_held
     out, env = tmp_path / 'o', out_lock_env(tmp_path)
-    holder = hold_out_lock(out, env, f'pid 4343: simulate.sh --out {out}')
-    try:
-        result = subprocess.run([str(ANALYZE), str(offline_run / 'bag'), '--out', str(out)], capture_output=True,
-                                text=True, timeout=300, env=env)
-    finally:
-        holder.kill()
-        holder.wait()
+    result = run_with_out_lock_held([str(ANALYZE), str(offline_run / 'bag'), '--out', str(out)], out, env,
+                                    f'pid 4343: simulate.sh --out {out}')
     _assert_clean_error(result, f'analyze.sh: error: --out {out} is being written by another run (pid 4343: '
                                 f'simulate.sh --out {out})')
     assert len(result.stderr.splitlines()) == 1, result.stderr

@@ -9,7 +9,7 @@ import pytest
 from affine_nh_core.closed_loop import SUMMARY_KEYS, Timeseries, run_closed_loop
 from affine_nh_core.config import build_model, load_config
 from affine_nh_core.plots import FIGURE_FILES, plot_paper_figures, plot_trajectory
-from helpers import hold_out_lock, out_lock_env
+from helpers import out_lock_env, run_with_out_lock_held
 
 REPO = Path(__file__).resolve().parents[2]
 SIMULATE = REPO / "scripts" / "simulate.sh"
@@ -127,13 +127,8 @@ def test_simulate_refuses_an_out_dir_another_run_is_writing(tmp_path):
     """Two simulate.sh into one --out at once both exited 0 with files of both (T3-57): the lock run_sim.sh
     takes is held here as another run would, and simulate.sh is refused naming its pid, before writing."""
     out, env = tmp_path / "run", out_lock_env(tmp_path)
-    holder = hold_out_lock(out, env, f"pid 4242: run_sim.sh --out {out}")
-    try:
-        busy = subprocess.run(["bash", str(SIMULATE), "--duration", "0.5", "--quiet", "--out", str(out)],
-                              capture_output=True, text=True, timeout=120, env=env)
-    finally:
-        holder.kill()
-        holder.wait()
+    busy = run_with_out_lock_held(["bash", str(SIMULATE), "--duration", "0.5", "--quiet", "--out", str(out)], out, env,
+                                  f"pid 4242: run_sim.sh --out {out}", timeout=120)
     assert busy.returncode == 2, busy.stderr
     assert busy.stderr == (f"simulate: error: --out {out} is being written by another run (pid 4242: run_sim.sh "
                            f"--out {out}); wait for it to end, or choose another --out\n")
@@ -205,13 +200,8 @@ def test_study_into_a_directory_holding_a_run_or_being_written_is_refused(tmp_pa
                             "--out or remove it\n")
     assert (study / "robustness.json").read_text() == "{}"
     out, env = tmp_path / "live", out_lock_env(tmp_path)
-    holder = hold_out_lock(out, env, f"pid 4242: run_sim.sh --out {out}")
-    try:
-        busy = subprocess.run([str(REPO / "scripts" / "study.sh"), "robustness", "--duration", "21", "--out", str(out)],
-                              capture_output=True, text=True, timeout=120, env=env)
-    finally:
-        holder.kill()
-        holder.wait()
+    busy = run_with_out_lock_held([str(REPO / "scripts" / "study.sh"), "robustness", "--duration", "21", "--out",
+                                   str(out)], out, env, f"pid 4242: run_sim.sh --out {out}", timeout=120)
     assert busy.returncode == 2, busy.stderr
     assert busy.stderr == (f"study.sh: error: --out {out} is being written by another run (pid 4242: run_sim.sh "
                            f"--out {out}); wait for it to end, or choose another --out\n")
